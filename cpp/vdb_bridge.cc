@@ -1,0 +1,471 @@
+// OpenVDB side of the bridge. Every entry point catches OpenVDB's exceptions and rethrows
+// them as std::runtime_error naming the file and the grid; cxx turns those into Rust errors
+// (a bridge function without Result would terminate the process instead).
+#include "nulltrack/cpp/vdb_bridge.h"
+#include "nulltrack/src/vdb/ffi.rs.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/io/File.h>
+#include <openvdb/io/Stream.h>
+#include <openvdb/tools/Count.h>
+#include <openvdb/tools/Interpolation.h>
+
+#include <algorithm>
+#include <climits>
+#include <cstring>
+#include <fstream>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace nulltrack {
+
+using openvdb::Coord;
+using openvdb::CoordBBox;
+using openvdb::FloatGrid;
+using openvdb::GridBase;
+
+namespace {
+
+std::string str(rust::Str s) { return std::string(s.data(), s.size()); }
+
+[[noreturn]] void fail(const std::string& where, const std::exception& e) {
+    throw std::runtime_error(where + ": " + e.what());
+}
+
+rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
+    rust::Vec<MetaEntry> out;
+    for (auto it = meta.beginMeta(); it != meta.endMeta(); ++it) {
+        if (!it->second) continue;
+        out.push_back(MetaEntry{it->first, it->second->typeName(), it->second->str()});
+    }
+    return out;
+}
+
+GridInfo info_of(const GridBase& grid) {
+    GridInfo g;
+    g.name = grid.getName();
+    g.value_type = grid.valueType();
+    g.stored_as_half = grid.saveFloatAsHalf();
+    g.grid_class = GridBase::gridClassToString(grid.getGridClass());
+    const auto& xf = grid.transform();
+    const auto vs = xf.voxelSize();
+    g.voxel_size = Vec3d{vs.x(), vs.y(), vs.z()};
+    g.linear = xf.isLinear();
+    const auto m = xf.baseMap()->getAffineMap()->getMat4();
+    for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) g.index_to_world.push_back(m(r, c));
+    g.active_voxels = grid.activeVoxelCount();
+    g.empty = grid.empty();
+    const CoordBBox box = grid.evalActiveVoxelBoundingBox();
+    g.index_min = Coord3{box.min().x(), box.min().y(), box.min().z()};
+    g.index_max = Coord3{box.max().x(), box.max().y(), box.max().z()};
+    if (!g.empty) {
+        // World box = index box widened by half a voxel, mapped by the transform.
+        const openvdb::BBoxd ibox(box.min().asVec3d() - 0.5, box.max().asVec3d() + 0.5);
+        const openvdb::BBoxd wbox = xf.indexToWorld(ibox);
+        g.world_min = Vec3d{wbox.min().x(), wbox.min().y(), wbox.min().z()};
+        g.world_max = Vec3d{wbox.max().x(), wbox.max().y(), wbox.max().z()};
+    }
+    g.has_range = false;
+    g.range = ValueRange{0.0, 0.0};
+    if (!g.empty && grid.isType<FloatGrid>()) {
+        const auto mm = openvdb::tools::minMax(static_cast<const FloatGrid&>(grid).tree());
+        g.has_range = true;
+        g.range = ValueRange{mm.min(), mm.max()};
+    } else if (!g.empty && grid.isType<openvdb::DoubleGrid>()) {
+        const auto mm =
+            openvdb::tools::minMax(static_cast<const openvdb::DoubleGrid&>(grid).tree());
+        g.has_range = true;
+        g.range = ValueRange{mm.min(), mm.max()};
+    }
+    g.metadata = metadata_of(grid);
+    return g;
+}
+
+// Range of every value a trilinear lookup inside `box` (index space) can read, from the
+// tree's nodes that overlap it: leaves voxel by voxel, tiles as one value, no densifying.
+struct RangeOverBox {
+    CoordBBox box;
+    float lo = std::numeric_limits<float>::infinity();
+    float hi = -std::numeric_limits<float>::infinity();
+
+    void add(float v) {
+        lo = std::min(lo, v);
+        hi = std::max(hi, v);
+    }
+
+    void visit(const FloatGrid::TreeType::LeafNodeType& leaf) {
+        CoordBBox b = leaf.getNodeBoundingBox();
+        b.intersect(box);
+        const float* data = leaf.buffer().data();
+        for (int x = b.min().x(); x <= b.max().x(); ++x)
+            for (int y = b.min().y(); y <= b.max().y(); ++y)
+                for (int z = b.min().z(); z <= b.max().z(); ++z)
+                    add(data[leaf.coordToOffset(Coord(x, y, z))]);
+    }
+
+    template <typename NodeT> void visit(const NodeT& node) {
+        for (auto it = node.cbeginChildOn(); it; ++it)
+            if (it->getNodeBoundingBox().hasOverlap(box)) visit(*it);
+        for (auto it = node.cbeginValueAll(); it; ++it)
+            if (CoordBBox::createCube(it.getCoord(), NodeT::ChildNodeType::DIM).hasOverlap(box))
+                add(*it);
+    }
+
+    // The root's entries are disjoint; where they do not cover the box, lookups read the
+    // background.
+    void visit_root(const FloatGrid::TreeType::RootNodeType& root) {
+        using Child = FloatGrid::TreeType::RootNodeType::ChildNodeType;
+        uint64_t covered = 0;
+        auto overlap = [&](CoordBBox b) {
+            b.intersect(box);
+            covered += b.volume();
+        };
+        for (auto it = root.cbeginChildOn(); it; ++it) {
+            if (!it->getNodeBoundingBox().hasOverlap(box)) continue;
+            overlap(it->getNodeBoundingBox());
+            visit(*it);
+        }
+        for (auto it = root.cbeginValueAll(); it; ++it) {
+            const CoordBBox tile = CoordBBox::createCube(it.getCoord(), Child::DIM);
+            if (!tile.hasOverlap(box)) continue;
+            overlap(tile);
+            add(*it);
+        }
+        if (covered < box.volume()) add(root.background());
+    }
+};
+
+} // namespace
+
+// ---------------------------------------------------------------------------------------
+struct VdbFile::Impl {
+    std::string path;
+    std::string version;
+    openvdb::GridPtrVecPtr grids;
+    openvdb::MetaMap::Ptr meta;
+};
+
+struct ScalarGrid::Impl {
+    FloatGrid::ConstPtr grid;
+    std::string where;
+};
+
+struct Sampler::Impl {
+    FloatGrid::ConstPtr grid;
+    FloatGrid::ConstUnsafeAccessor acc;
+    FloatGrid::ConstAccessor box_acc;
+    openvdb::tools::GridSampler<FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> box;
+    bool linear;
+    double w2i[12];  // world-to-index affine map, rows of a 3x4 matrix (column vectors)
+    float background;
+
+    explicit Impl(FloatGrid::ConstPtr g)
+        : grid(g), acc(g->getConstUnsafeAccessor()), box_acc(g->getConstAccessor()),
+          box(box_acc, g->transform()), linear(g->transform().isLinear()),
+          background(g->background()), background_leaf(512, g->background()) {
+        const auto inv = g->transform().baseMap()->getAffineMap()->getMat4().inverse();
+        // OpenVDB matrices act on row vectors: index = [x y z 1] * inv.
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 4; ++c) w2i[r * 4 + c] = inv(c, r);
+    }
+
+    openvdb::Vec3d to_index(float x, float y, float z) const {
+        if (!linear) return grid->transform().worldToIndex(openvdb::Vec3d(x, y, z));
+        const double* m = w2i;
+        return openvdb::Vec3d(m[0] * x + m[1] * y + m[2] * z + m[3],
+                              m[4] * x + m[5] * y + m[6] * z + m[7],
+                              m[8] * x + m[9] * y + m[10] * z + m[11]);
+    }
+
+    // The 2x2x2 block of leaves whose first leaf contains the current cell's first corner:
+    // a cell's 8 corners always lie in it. Each slot points at a leaf's buffer, or at a
+    // buffer holding a tile's value; slots are probed lazily and kept until the block moves,
+    // so lookups along a ray rarely walk the tree.
+    Coord block_origin{INT_MAX, INT_MAX, INT_MAX};
+    unsigned loaded = 0;
+    const float* slot[8] = {};
+    std::vector<float> tiles = std::vector<float>(8 * 512);
+    std::vector<float> background_leaf;
+
+    const float* leaf_buffer(unsigned sel) {
+        if (!(loaded & (1u << sel))) {
+            loaded |= 1u << sel;
+            const Coord c =
+                block_origin.offsetBy(8 * (sel >> 2), 8 * ((sel >> 1) & 1), 8 * (sel & 1));
+            if (const auto* leaf = acc.probeConstLeaf(c)) {
+                slot[sel] = leaf->buffer().data();
+            } else if (const float tile = acc.getValue(c); tile == background) {
+                slot[sel] = background_leaf.data();
+            } else {
+                std::fill_n(tiles.begin() + 512 * sel, 512, tile);
+                slot[sel] = tiles.data() + 512 * sel;
+            }
+        }
+        return slot[sel];
+    }
+
+    // The 8 corner values of the cell at (i, j, k), ordered by (dx << 2) | (dy << 1) | dz.
+    void corners(int i, int j, int k, float v[8]) {
+        const Coord origin(i & ~7, j & ~7, k & ~7);
+        if (origin != block_origin) {
+            block_origin = origin;
+            loaded = 0;
+        }
+        const int li = i & 7, lj = j & 7, lk = k & 7;
+        if (li != 7 && lj != 7 && lk != 7) {
+            // The common case: all 8 corners in the first leaf.
+            const float* d = leaf_buffer(0) + ((li << 6) | (lj << 3) | lk);
+            v[0] = d[0], v[1] = d[1], v[2] = d[8], v[3] = d[9];
+            v[4] = d[64], v[5] = d[65], v[6] = d[72], v[7] = d[73];
+            return;
+        }
+        // Straddling a leaf boundary: per axis, the second corner's leaf slot and offset.
+        const unsigned sx[2] = {0, unsigned(li == 7) << 2}, sy[2] = {0, unsigned(lj == 7) << 1},
+                       sz[2] = {0, unsigned(lk == 7)};
+        const int ox[2] = {li << 6, ((li + 1) & 7) << 6}, oy[2] = {lj << 3, ((lj + 1) & 7) << 3},
+                  oz[2] = {lk, (lk + 1) & 7};
+        for (unsigned n = 0; n < 8; ++n) {
+            const unsigned dx = n >> 2, dy = (n >> 1) & 1, dz = n & 1;
+            v[n] = leaf_buffer(sx[dx] | sy[dy] | sz[dz])[ox[dx] | oy[dy] | oz[dz]];
+        }
+    }
+
+    float sample(float x, float y, float z) {
+        const openvdb::Vec3d p = to_index(x, y, z);
+        // Non-finite or out-of-range points read the background (no int overflow).
+        constexpr double limit = 1.0e9;
+        if (!(std::abs(p.x()) < limit && std::abs(p.y()) < limit && std::abs(p.z()) < limit))
+            return background;
+        // floor by truncation: baseline x86-64 has no floor instruction, std::floor is a call.
+        auto ifloor = [](double a) { const int t = int(a); return t - (a < double(t)); };
+        const int i = ifloor(p.x()), j = ifloor(p.y()), k = ifloor(p.z());
+        const float tx = float(p.x() - i), ty = float(p.y() - j), tz = float(p.z() - k);
+        float v[8];
+        corners(i, j, k, v);
+        auto lerp = [](float a, float b, float t) { return a + (b - a) * t; };
+        const float c00 = lerp(v[0], v[1], tz), c01 = lerp(v[2], v[3], tz);
+        const float c10 = lerp(v[4], v[5], tz), c11 = lerp(v[6], v[7], tz);
+        return lerp(lerp(c00, c01, ty), lerp(c10, c11, ty), tx);
+    }
+};
+
+struct VdbWriter::Impl {
+    openvdb::GridPtrVec grids;
+    openvdb::MetaMap meta;
+};
+
+// ---------------------------------------------------------------------------------------
+VdbFile::VdbFile(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
+VdbFile::~VdbFile() = default;
+ScalarGrid::ScalarGrid(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
+ScalarGrid::~ScalarGrid() = default;
+Sampler::Sampler(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
+Sampler::~Sampler() = default;
+VdbWriter::VdbWriter(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
+VdbWriter::~VdbWriter() = default;
+
+void initialize() { openvdb::initialize(); }
+
+std::unique_ptr<VdbFile> open_vdb(rust::Str path_str) {
+    const std::string path = str(path_str);
+    try {
+        // Read through a stream that throws on a short read, so a truncated file is an
+        // error rather than a file with fewer grids.
+        std::ifstream in(path, std::ios::binary);
+        if (!in) throw std::runtime_error("cannot open file");
+        char magic[8] = {};
+        in.read(magic, 8);
+        if (in.gcount() != 8 || std::memcmp(magic, "\x20\x42\x44\x56\0\0\0\0", 8) != 0)
+            throw std::runtime_error("not a VDB file (it does not start with OpenVDB's magic number)");
+        in.seekg(0);
+        in.exceptions(std::ios::failbit | std::ios::badbit);
+        openvdb::io::Stream stream(in, /*delayLoad=*/false);
+        auto impl = std::make_unique<VdbFile::Impl>();
+        impl->path = path;
+        impl->version = stream.version();
+        impl->meta = stream.getMetadata();
+        impl->grids = stream.getGrids();
+        return std::make_unique<VdbFile>(std::move(impl));
+    } catch (const std::ios_base::failure&) {
+        throw std::runtime_error(path + ": file ends early (truncated or not a complete VDB file)");
+    } catch (const std::exception& e) {
+        fail(path, e);
+    }
+}
+
+FileInfo VdbFile::info() const {
+    FileInfo f;
+    f.path = impl->path;
+    f.version = impl->version;
+    if (impl->meta) f.metadata = metadata_of(*impl->meta);
+    for (const auto& g : *impl->grids)
+        if (g) f.grids.push_back(info_of(*g));
+    return f;
+}
+
+std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
+    const std::string name = str(name_str);
+    const std::string where = impl->path + ", grid '" + name + "'";
+    GridBase::ConstPtr found;
+    std::vector<std::string> names;
+    for (const auto& g : *impl->grids) {
+        if (!g) continue;
+        names.push_back(g->getName());
+        if (g->getName() == name && !found) found = g;
+    }
+    if (!found) {
+        std::sort(names.begin(), names.end());
+        std::string list;
+        for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+        throw std::runtime_error(impl->path + ": no grid named '" + name +
+                                 "'; the file has: " + (list.empty() ? "no grids" : list));
+    }
+    if (found->getGridClass() == openvdb::GRID_LEVEL_SET)
+        throw std::runtime_error(
+            where + " is a level set (signed distance), not a density; convert it to a fog "
+                    "volume first (e.g. openvdb::tools::sdfToFogVolume or Houdini's Convert VDB)");
+    auto impl_out = std::make_unique<ScalarGrid::Impl>();
+    impl_out->where = where;
+    try {
+        if (auto f = openvdb::GridBase::constGrid<FloatGrid>(found)) {
+            impl_out->grid = f;
+        } else if (auto d = openvdb::GridBase::constGrid<openvdb::DoubleGrid>(found)) {
+            // Densities are sampled in single precision: convert once, keeping sparsity.
+            auto converted = FloatGrid::create(std::make_shared<FloatGrid::TreeType>(d->tree()));
+            converted->setTransform(d->transform().copy());
+            converted->setName(d->getName());
+            converted->setGridClass(d->getGridClass());
+            impl_out->grid = converted;
+        } else {
+            throw std::runtime_error("has value type " + found->valueType() +
+                                     "; a density must be a float or double grid");
+        }
+    } catch (const std::exception& e) {
+        fail(where, e);
+    }
+    return std::make_unique<ScalarGrid>(std::move(impl_out));
+}
+
+std::unique_ptr<Sampler> ScalarGrid::new_sampler() const {
+    return std::make_unique<Sampler>(std::make_unique<Sampler::Impl>(impl->grid));
+}
+
+ValueRange ScalarGrid::range_over_box(Vec3d wmin, Vec3d wmax) const {
+    try {
+        const auto& xf = impl->grid->transform();
+        // Index-space bounds of the box's 8 corners, then the trilinear stencil's voxels.
+        openvdb::Vec3d lo(std::numeric_limits<double>::infinity());
+        openvdb::Vec3d hi(-std::numeric_limits<double>::infinity());
+        for (int n = 0; n < 8; ++n) {
+            const openvdb::Vec3d c((n & 4) ? wmax.x : wmin.x, (n & 2) ? wmax.y : wmin.y,
+                                   (n & 1) ? wmax.z : wmin.z);
+            const openvdb::Vec3d p = xf.worldToIndex(c);
+            lo = openvdb::math::minComponent(lo, p);
+            hi = openvdb::math::maxComponent(hi, p);
+        }
+        constexpr double limit = 1.0e9;
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::max(lo[a], -limit);
+            hi[a] = std::min(hi[a], limit);
+        }
+        RangeOverBox r;
+        r.box = CoordBBox(Coord::floor(lo), Coord::floor(hi).offsetBy(1));
+        r.visit_root(impl->grid->tree().root());
+        return ValueRange{r.lo, r.hi};
+    } catch (const std::exception& e) {
+        fail(impl->where, e);
+    }
+}
+
+float Sampler::sample(float x, float y, float z) { return impl->sample(x, y, z); }
+
+void Sampler::sample_many(rust::Slice<const float> xyz, rust::Slice<float> out) {
+    const float* p = xyz.data();
+    float* o = out.data();
+    const size_t n = std::min(xyz.size() / 3, out.size());
+    for (size_t i = 0; i < n; ++i) o[i] = impl->sample(p[3 * i], p[3 * i + 1], p[3 * i + 2]);
+}
+
+float Sampler::sample_box_sampler(float x, float y, float z) {
+    return impl->box.wsSample(openvdb::Vec3d(x, y, z));
+}
+
+std::unique_ptr<VdbWriter> new_vdb_writer() {
+    return std::make_unique<VdbWriter>(std::make_unique<VdbWriter::Impl>());
+}
+
+void VdbWriter::add_grid(rust::Str name, rust::Slice<const double> m, rust::Str storage_str) {
+    try {
+        if (m.size() != 16) throw std::runtime_error("a transform needs 16 values");
+        openvdb::Mat4d mat;
+        for (int r = 0; r < 4; ++r)
+            for (int c = 0; c < 4; ++c) mat(r, c) = m.data()[r * 4 + c];
+        const std::string storage = str(storage_str);
+        GridBase::Ptr grid;
+        if (storage == "double") {
+            grid = openvdb::DoubleGrid::create(0.0);
+        } else if (storage == "float" || storage == "half") {
+            grid = FloatGrid::create(0.0f);
+            grid->setSaveFloatAsHalf(storage == "half");
+        } else {
+            throw std::runtime_error("storage '" + storage + "' is not float, half or double");
+        }
+        grid->setName(str(name));
+        grid->setGridClass(openvdb::GRID_FOG_VOLUME);
+        grid->setTransform(openvdb::math::Transform::createLinearTransform(mat));
+        impl->grids.push_back(grid);
+    } catch (const std::exception& e) {
+        fail("grid '" + str(name) + "'", e);
+    }
+}
+
+namespace {
+// z varies fastest, as in OpenVDB's leaf buffers; zero stays inactive background.
+template <typename GridT>
+void fill_block(GridT& grid, const int32_t* origin, const int32_t* dims, const float* v) {
+    auto acc = grid.getAccessor();
+    for (int x = 0; x < dims[0]; ++x)
+        for (int y = 0; y < dims[1]; ++y)
+            for (int z = 0; z < dims[2]; ++z, ++v)
+                if (*v != 0.0f)
+                    acc.setValue(Coord(origin[0] + x, origin[1] + y, origin[2] + z),
+                                 typename GridT::ValueType(*v));
+}
+} // namespace
+
+void VdbWriter::set_block(rust::Slice<const int32_t> origin, rust::Slice<const int32_t> dims,
+                          rust::Slice<const float> values) {
+    if (impl->grids.empty()) throw std::runtime_error("set_block before add_grid");
+    if (origin.size() != 3 || dims.size() != 3 || dims[0] < 0 || dims[1] < 0 || dims[2] < 0 ||
+        values.size() != size_t(dims[0]) * size_t(dims[1]) * size_t(dims[2]))
+        throw std::runtime_error("set_block: block shape does not match its values");
+    const auto& grid = impl->grids.back();
+    if (auto f = openvdb::gridPtrCast<FloatGrid>(grid))
+        fill_block(*f, origin.data(), dims.data(), values.data());
+    else if (auto d = openvdb::gridPtrCast<openvdb::DoubleGrid>(grid))
+        fill_block(*d, origin.data(), dims.data(), values.data());
+}
+
+void VdbWriter::set_metadata(rust::Str key, rust::Str value) {
+    impl->meta.insertMeta(str(key), openvdb::StringMetadata(str(value)));
+}
+
+void VdbWriter::write(rust::Str path_str) {
+    const std::string path = str(path_str);
+    try {
+        for (auto& g : impl->grids) g->pruneGrid(0.0f);
+        openvdb::io::File file{path};
+        uint32_t compression = openvdb::io::COMPRESS_ACTIVE_MASK;
+        if (openvdb::io::Archive::hasBloscCompression()) compression |= openvdb::io::COMPRESS_BLOSC;
+        file.setCompression(compression);
+        file.write(impl->grids, impl->meta);
+        file.close();
+    } catch (const std::exception& e) {
+        fail(path, e);
+    }
+}
+
+} // namespace nulltrack

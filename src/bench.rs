@@ -1,0 +1,101 @@
+//! `nulltrack bench`: timings printed as ratios against a baseline run in the same process.
+
+use crate::rng::Rng;
+use crate::vdb::{Sampler, ScalarGrid};
+use anyhow::Result;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Lookup points: along random rays at half-voxel steps (coherent) or uniform (random).
+pub fn lookup_points(
+    lo: Vec3,
+    hi: Vec3,
+    voxel: f32,
+    n: usize,
+    coherent: bool,
+    seed: u64,
+) -> Vec<Vec3> {
+    let mut rng = Rng::new(seed, coherent as u64);
+    let mut pts = Vec::with_capacity(n);
+    while pts.len() < n {
+        if !coherent {
+            pts.push(rng.in_box(lo, hi));
+            continue;
+        }
+        let (a, b) = (rng.in_box(lo, hi), rng.in_box(lo, hi));
+        let steps = ((b - a).length() / (0.5 * voxel)).ceil().max(1.0) as usize;
+        pts.extend((0..steps).map(|s| a.lerp(b, s as f32 / steps as f32)));
+    }
+    pts.truncate(n);
+    pts
+}
+
+/// Nanoseconds per lookup of `f` over `pts`, best of `reps` runs, on the calling thread.
+fn ns_per_lookup(
+    pts: &[Vec3],
+    reps: usize,
+    sampler: &mut Sampler,
+    f: fn(&mut Sampler, Vec3) -> f32,
+) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..reps {
+        let t = Instant::now();
+        let mut sum = 0.0f32;
+        for p in pts {
+            sum += f(sampler, *p);
+        }
+        std::hint::black_box(sum);
+        best = best.min(t.elapsed().as_nanos() as f64 / pts.len() as f64);
+    }
+    best
+}
+
+/// Wall nanoseconds per lookup with every rayon thread sampling its share.
+fn ns_all_threads(pts: &[Vec3], grid: &ScalarGrid, f: fn(&mut Sampler, Vec3) -> f32) -> f64 {
+    let chunk = pts.len().div_ceil(rayon::current_num_threads() * 8).max(1);
+    let t = Instant::now();
+    let sum: f32 = pts
+        .par_chunks(chunk)
+        .map_init(
+            || grid.sampler(),
+            |s, c| c.iter().map(|p| f(s, *p)).sum::<f32>(),
+        )
+        .sum();
+    std::hint::black_box(sum);
+    t.elapsed().as_nanos() as f64 / pts.len() as f64
+}
+
+pub fn lookups(grid: &ScalarGrid, lo: Vec3, hi: Vec3, voxel: f32, n: usize) -> Result<()> {
+    let ours: fn(&mut Sampler, Vec3) -> f32 = |s, p| s.sample(p);
+    let openvdb: fn(&mut Sampler, Vec3) -> f32 = |s, p| s.sample_openvdb(p);
+    println!(
+        "trilinear lookups, {n} points, ns per lookup (best of 5 single-threaded runs; {} threads)",
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:<10} {:>14} {:>14} {:>10} {:>14} {:>14}",
+        "points", "BoxSampler", "nulltrack", "speed-up", "batched", "all threads"
+    );
+    for coherent in [true, false] {
+        let pts = lookup_points(lo, hi, voxel, n, coherent, 7);
+        let mut sampler = grid.sampler();
+        let base = ns_per_lookup(&pts, 5, &mut sampler, openvdb);
+        let fast = ns_per_lookup(&pts, 5, &mut sampler, ours);
+        let mut out = vec![0.0; pts.len()];
+        let batched = (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                sampler.sample_many(&pts, &mut out);
+                t.elapsed().as_nanos() as f64 / pts.len() as f64
+            })
+            .fold(f64::INFINITY, f64::min);
+        let all = ns_all_threads(&pts, grid, ours);
+        let label = if coherent { "coherent" } else { "random" };
+        println!(
+            "{label:<10} {base:>14.1} {fast:>14.1} {:>9.1}x {batched:>14.1} {all:>14.1}",
+            base / fast
+        );
+    }
+    Ok(())
+}

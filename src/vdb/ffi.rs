@@ -1,0 +1,106 @@
+//! The cxx bridge to `cpp/vdb_bridge.{h,cc}`. Only `crate::vdb` uses these items.
+
+#[cxx::bridge(namespace = "nulltrack")]
+pub(super) mod bridge {
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    struct Vec3d {
+        x: f64,
+        y: f64,
+        z: f64,
+    }
+
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    struct Coord3 {
+        x: i32,
+        y: i32,
+        z: i32,
+    }
+
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    struct ValueRange {
+        min: f64,
+        max: f64,
+    }
+
+    #[derive(Clone, Debug)]
+    struct MetaEntry {
+        key: String,
+        type_name: String,
+        value: String,
+    }
+
+    #[derive(Clone, Debug)]
+    struct GridInfo {
+        name: String,
+        value_type: String,
+        stored_as_half: bool,
+        grid_class: String,
+        voxel_size: Vec3d,
+        /// OpenVDB's index-to-world matrix, row-major, acting on row vectors.
+        index_to_world: Vec<f64>,
+        linear: bool,
+        active_voxels: u64,
+        empty: bool,
+        index_min: Coord3,
+        index_max: Coord3,
+        world_min: Vec3d,
+        world_max: Vec3d,
+        has_range: bool,
+        range: ValueRange,
+        metadata: Vec<MetaEntry>,
+    }
+
+    #[derive(Clone, Debug)]
+    struct FileInfo {
+        path: String,
+        version: String,
+        grids: Vec<GridInfo>,
+        metadata: Vec<MetaEntry>,
+    }
+
+    unsafe extern "C++" {
+        include!("nulltrack/cpp/vdb_bridge.h");
+
+        type VdbFile;
+        type ScalarGrid;
+        type Sampler;
+        type VdbWriter;
+
+        fn initialize();
+        fn open_vdb(path: &str) -> Result<UniquePtr<VdbFile>>;
+        fn info(self: &VdbFile) -> Result<FileInfo>;
+        fn scalar_grid(self: &VdbFile, name: &str) -> Result<UniquePtr<ScalarGrid>>;
+
+        fn new_sampler(self: &ScalarGrid) -> UniquePtr<Sampler>;
+        fn range_over_box(self: &ScalarGrid, lo: Vec3d, hi: Vec3d) -> Result<ValueRange>;
+
+        fn sample(self: Pin<&mut Sampler>, x: f32, y: f32, z: f32) -> f32;
+        fn sample_many(self: Pin<&mut Sampler>, xyz: &[f32], out: &mut [f32]);
+        fn sample_box_sampler(self: Pin<&mut Sampler>, x: f32, y: f32, z: f32) -> f32;
+
+        fn new_vdb_writer() -> UniquePtr<VdbWriter>;
+        fn add_grid(
+            self: Pin<&mut VdbWriter>,
+            name: &str,
+            index_to_world: &[f64],
+            storage: &str,
+        ) -> Result<()>;
+        fn set_block(
+            self: Pin<&mut VdbWriter>,
+            origin: &[i32],
+            dims: &[i32],
+            values: &[f32],
+        ) -> Result<()>;
+        fn set_metadata(self: Pin<&mut VdbWriter>, key: &str, value: &str);
+        fn write(self: Pin<&mut VdbWriter>, path: &str) -> Result<()>;
+    }
+}
+
+// SAFETY: a ScalarGrid is immutable after loading and only read through per-thread
+// accessors, so it may be shared. A Sampler owns its accessor and is used by one thread at a
+// time (it is Send, not Sync). A VdbFile is immutable after loading.
+unsafe impl Send for bridge::ScalarGrid {}
+unsafe impl Sync for bridge::ScalarGrid {}
+unsafe impl Send for bridge::Sampler {}
+unsafe impl Send for bridge::VdbFile {}
+unsafe impl Sync for bridge::VdbFile {}

@@ -1,0 +1,225 @@
+//! The safe Rust face of the OpenVDB bridge: open files, list their grids, sample float grids
+//! from many threads, bound a grid over a box from its tree, and write fog volumes.
+//! Nothing outside this module sees a C++ type.
+
+mod ffi;
+
+use anyhow::{Context, Result, bail};
+use cxx::UniquePtr;
+use glam::{DMat4, IVec3, Vec3};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Once};
+
+use ffi::bridge;
+pub use ffi::bridge::{Coord3, FileInfo, GridInfo, MetaEntry};
+
+fn initialize() {
+    static INIT: Once = Once::new();
+    INIT.call_once(bridge::initialize);
+}
+
+fn path_str(path: &Path) -> Result<&str> {
+    path.to_str()
+        .with_context(|| format!("{}: path is not valid UTF-8", path.display()))
+}
+
+impl GridInfo {
+    /// The grid's index-to-world map as a column-vector matrix (world = M * [i j k 1]).
+    pub fn index_to_world(&self) -> DMat4 {
+        let mut m = [0.0; 16];
+        m.copy_from_slice(&self.index_to_world[..16]);
+        // OpenVDB's row-major rows for row vectors are glam's columns for column vectors.
+        DMat4::from_cols_array(&m)
+    }
+
+    /// The world-space box of the active voxels (empty grids: an inverted box).
+    pub fn world_bounds(&self) -> (Vec3, Vec3) {
+        let v = |p: bridge::Vec3d| Vec3::new(p.x as f32, p.y as f32, p.z as f32);
+        if self.empty {
+            (Vec3::INFINITY, Vec3::NEG_INFINITY)
+        } else {
+            (v(self.world_min), v(self.world_max))
+        }
+    }
+
+    pub fn is_scalar(&self) -> bool {
+        matches!(self.value_type.as_str(), "float" | "double")
+    }
+
+    /// The value type as a reader sees it: half-stored floats are read as float.
+    pub fn type_label(&self) -> String {
+        if self.stored_as_half {
+            format!("{} (half)", self.value_type)
+        } else {
+            self.value_type.clone()
+        }
+    }
+}
+
+/// An opened, fully loaded `.vdb` file.
+pub struct VdbFile {
+    path: PathBuf,
+    inner: UniquePtr<bridge::VdbFile>,
+}
+
+impl VdbFile {
+    pub fn open(path: &Path) -> Result<Self> {
+        if !path.exists() {
+            bail!("{}: no such file", path.display());
+        }
+        if path.is_dir() {
+            bail!("{}: is a directory, expected a .vdb file", path.display());
+        }
+        initialize();
+        let inner =
+            bridge::open_vdb(path_str(path)?).map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            inner,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn info(&self) -> Result<FileInfo> {
+        self.inner
+            .info()
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))
+    }
+
+    /// A float or double grid to sample as a density. Names the grids that do exist when
+    /// `name` is not one of them, and says why a vec3, bool or level-set grid is refused.
+    pub fn scalar_grid(&self, name: &str) -> Result<ScalarGrid> {
+        let inner = self
+            .inner
+            .scalar_grid(name)
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        Ok(ScalarGrid {
+            inner: Arc::new(inner),
+        })
+    }
+}
+
+/// A read-only float grid shared by every thread; sample it through a per-thread [`Sampler`].
+#[derive(Clone)]
+pub struct ScalarGrid {
+    inner: Arc<UniquePtr<bridge::ScalarGrid>>,
+}
+
+impl ScalarGrid {
+    pub fn sampler(&self) -> Sampler {
+        Sampler {
+            inner: self.inner.new_sampler(),
+        }
+    }
+
+    /// The minimum and maximum of every value a trilinear lookup inside the world box can
+    /// read, from the tree's leaves and tiles overlapping it (widened by the stencil).
+    pub fn range_over_box(&self, lo: Vec3, hi: Vec3) -> Result<(f32, f32)> {
+        let v = |p: Vec3| bridge::Vec3d {
+            x: p.x as f64,
+            y: p.y as f64,
+            z: p.z as f64,
+        };
+        let r = self
+            .inner
+            .range_over_box(v(lo), v(hi))
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        Ok((r.min as f32, r.max as f32))
+    }
+}
+
+/// One thread's trilinear sampler (world space) over a [`ScalarGrid`].
+pub struct Sampler {
+    inner: UniquePtr<bridge::Sampler>,
+}
+
+impl Sampler {
+    #[inline]
+    pub fn sample(&mut self, p: Vec3) -> f32 {
+        self.inner.pin_mut().sample(p.x, p.y, p.z)
+    }
+
+    /// Samples every point of `points` into `out` (same length) in one bridge call.
+    pub fn sample_many(&mut self, points: &[Vec3], out: &mut [f32]) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        self.inner
+            .pin_mut()
+            .sample_many(bytemuck::cast_slice(points), out);
+    }
+
+    /// OpenVDB's own `BoxSampler` through an accessor: the reference the fast path matches.
+    pub fn sample_openvdb(&mut self, p: Vec3) -> f32 {
+        self.inner.pin_mut().sample_box_sampler(p.x, p.y, p.z)
+    }
+}
+
+/// How a written grid stores its values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Storage {
+    #[default]
+    Float,
+    /// 16-bit floats on disk, read back as float: half the file size.
+    Half,
+    Double,
+}
+
+impl Storage {
+    fn as_str(self) -> &'static str {
+        match self {
+            Storage::Float => "float",
+            Storage::Half => "half",
+            Storage::Double => "double",
+        }
+    }
+}
+
+/// Writes fog volumes (sparse, blosc-compressed) to one `.vdb` file.
+pub struct VdbWriter {
+    inner: UniquePtr<bridge::VdbWriter>,
+}
+
+impl Default for VdbWriter {
+    fn default() -> Self {
+        initialize();
+        Self {
+            inner: bridge::new_vdb_writer(),
+        }
+    }
+}
+
+impl VdbWriter {
+    /// Starts a new fog volume; the following [`set_block`](Self::set_block) calls fill it.
+    pub fn add_grid(&mut self, name: &str, index_to_world: DMat4, storage: Storage) -> Result<()> {
+        self.inner
+            .pin_mut()
+            .add_grid(name, &index_to_world.to_cols_array(), storage.as_str())
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))
+    }
+
+    /// Sets the voxels of the box `origin .. origin + dims` (z fastest); zeros stay inactive.
+    pub fn set_block(&mut self, origin: IVec3, dims: IVec3, values: &[f32]) -> Result<()> {
+        self.inner
+            .pin_mut()
+            .set_block(&origin.to_array(), &dims.to_array(), values)
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))
+    }
+
+    pub fn set_metadata(&mut self, key: &str, value: &str) {
+        self.inner.pin_mut().set_metadata(key, value);
+    }
+
+    /// Writes atomically: to a temporary file beside `path`, then renamed over it.
+    pub fn write(mut self, path: &Path) -> Result<()> {
+        let tmp = crate::output::temp_path(path);
+        let result = self
+            .inner
+            .pin_mut()
+            .write(path_str(&tmp)?)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.what()));
+        crate::output::finish_temp(result, &tmp, path)
+    }
+}

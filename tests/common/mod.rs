@@ -1,0 +1,50 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+pub fn asset(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes/assets")
+        .join(name)
+}
+
+pub fn test_data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+pub fn scene(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+}
+
+pub const SMOKE: &str = "smoke_plume_res64_f60_full.vdb";
+pub const CLOUD: &str = "cloud_geonodes_vox0.02.vdb";
+
+/// Runs the nulltrack binary with `args`.
+pub fn nulltrack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nulltrack"))
+        .args(args)
+        .output()
+        .expect("run nulltrack")
+}
+
+/// Asserts that a run failed cleanly: non-zero exit, no panic, and stderr containing each of
+/// `needles`. Returns stderr.
+pub fn assert_clean_failure(out: &Output, needles: &[&str]) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        !out.status.success(),
+        "expected failure, got success; stderr: {err}"
+    );
+    assert_eq!(out.status.code(), Some(1), "exit code; stderr: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr lacks {n:?}: {err}");
+    }
+    err
+}

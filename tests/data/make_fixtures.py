@@ -1,0 +1,43 @@
+#!/usr/bin/python3
+"""Writes tests/data/pyopenvdb_fixtures.vdb with Debian's pyopenvdb (python3-openvdb), an
+independent writer: the grid kinds a density reader must accept or refuse by name.
+Run with Debian's own /usr/bin/python3; the output is committed, so tests do not need it."""
+import math
+import pyopenvdb as vdb
+
+grids = []
+
+# A level set (signed distance): refused as a density with a hint to convert it.
+sphere = vdb.createLevelSetSphere(radius=1.0, center=(0, 0, 0), voxelSize=0.1, halfWidth=3)
+sphere.name = "sphere_sdf"
+grids.append(sphere)
+
+# Non-scalar grids: refused as densities.
+mask = vdb.BoolGrid()
+mask.name = "mask"
+mask.fill((0, 0, 0), (7, 7, 7), True)
+grids.append(mask)
+vel = vdb.Vec3SGrid()
+vel.name = "vel"
+vel.fill((0, 0, 0), (7, 7, 7), (1, 0, 0))
+grids.append(vel)
+
+# A float fog volume stored as half, under a rotated, scaled, translated transform, holding
+# a linear field of the index coordinates: v = 1 + 0.25 i + 0.5 j + 0.125 k (exact in half).
+lin = vdb.FloatGrid()
+lin.name = "linear_half"
+lin.gridClass = vdb.GridClass.FOG_VOLUME
+acc = lin.getAccessor()
+for i in range(0, 12):
+    for j in range(0, 12):
+        for k in range(0, 12):
+            acc.setValueOn((i, j, k), 1.0 + 0.25 * i + 0.5 * j + 0.125 * k)
+lin.saveFloatAsHalf = True
+c, s = math.cos(0.5), math.sin(0.5)
+h = 0.2
+lin.transform = vdb.createLinearTransform(
+    [[h * c, h * s, 0, 0], [-h * s, h * c, 0, 0], [0, 0, h, 0], [0.3, -0.7, 1.1, 1]]
+)
+grids.append(lin)
+
+vdb.write("pyopenvdb_fixtures.vdb", grids=grids, metadata={"creator": "make_fixtures.py"})

@@ -1,0 +1,452 @@
+//! The OpenVDB bridge: reading real files, trilinear sampling, bounds over boxes, writing.
+
+mod common;
+
+use common::*;
+use glam::{DMat4, DVec3, IVec3, Vec3};
+use nulltrack::rng::Rng;
+use nulltrack::vdb::{GridInfo, Storage, VdbFile, VdbWriter};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::process::Command;
+
+fn grid_info(file: &VdbFile, name: &str) -> GridInfo {
+    file.info()
+        .unwrap()
+        .grids
+        .into_iter()
+        .find(|g| g.name == name)
+        .unwrap()
+}
+
+/// A rotated, non-uniformly scaled, translated index-to-world map.
+fn affine() -> DMat4 {
+    DMat4::from_translation(DVec3::new(0.5, -1.25, 2.0))
+        * DMat4::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7)
+        * DMat4::from_scale(DVec3::new(0.1, 0.15, 0.12))
+}
+
+fn linear_field(i: DVec3) -> f64 {
+    6.0 + 0.5 * i.x - 0.25 * i.y + 0.125 * i.z
+}
+
+/// Writes a 20^3 block of `linear_field` and reads it back with the given storage.
+fn round_trip(storage: Storage) -> (tempfile::TempDir, VdbFile) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("linear.vdb");
+    let n = 20;
+    let mut values = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                values.push(linear_field(DVec3::new(i as f64, j as f64, k as f64)) as f32);
+            }
+        }
+    }
+    let mut w = VdbWriter::default();
+    w.add_grid("linear", affine(), storage).unwrap();
+    w.set_block(IVec3::splat(-4), IVec3::splat(n), &values)
+        .unwrap();
+    w.write(&path).unwrap();
+    let file = VdbFile::open(&path).unwrap();
+    (dir, file)
+}
+
+#[test]
+fn a_linear_field_is_reproduced_exactly_by_trilinear_lookup_after_a_round_trip() {
+    for (storage, type_name) in [(Storage::Float, "float"), (Storage::Double, "double")] {
+        let (_dir, file) = round_trip(storage);
+        let info = grid_info(&file, "linear");
+        assert_eq!(info.value_type, type_name);
+        assert_eq!(info.grid_class, "fog volume");
+        assert_eq!(info.active_voxels, 8000);
+        let m = info.index_to_world();
+        assert!(
+            m.abs_diff_eq(affine(), 1e-12),
+            "transform round trip: {m:?}"
+        );
+        let mut sampler = file.scalar_grid("linear").unwrap().sampler();
+        let mut rng = Rng::new(1, 0);
+        let inv = m.inverse();
+        for _ in 0..5000 {
+            // Index points whose whole stencil lies inside the written block (-4 .. 15).
+            let idx = rng
+                .in_box(Vec3::splat(-4.0), Vec3::splat(14.999))
+                .as_dvec3();
+            let p = m.transform_point3(idx).as_vec3();
+            let expected = linear_field(inv.transform_point3(p.as_dvec3()) - DVec3::splat(-4.0));
+            let got = sampler.sample(p) as f64;
+            assert!(
+                (got - expected).abs() < 2e-5 * expected.abs().max(1.0),
+                "{got} vs {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_half_float_grid_with_a_rotated_transform_from_pyopenvdb_reads_as_float() {
+    let file = VdbFile::open(&test_data("pyopenvdb_fixtures.vdb")).unwrap();
+    let info = grid_info(&file, "linear_half");
+    assert!(info.stored_as_half);
+    assert_eq!(info.type_label(), "float (half)");
+    let m = info.index_to_world();
+    let inv = m.inverse();
+    let mut sampler = file.scalar_grid("linear_half").unwrap().sampler();
+    let mut rng = Rng::new(2, 0);
+    for _ in 0..2000 {
+        let idx = rng.in_box(Vec3::ZERO, Vec3::splat(10.999)).as_dvec3();
+        let p = m.transform_point3(idx).as_vec3();
+        let i = inv.transform_point3(p.as_dvec3());
+        let expected = 1.0 + 0.25 * i.x + 0.5 * i.y + 0.125 * i.z;
+        let got = sampler.sample(p) as f64;
+        assert!(
+            (got - expected).abs() < 2e-5 * expected,
+            "{got} vs {expected}"
+        );
+    }
+}
+
+/// Points along random rays through the grid (coherent) and uniform points (random).
+fn test_points(lo: Vec3, hi: Vec3, seed: u64) -> Vec<Vec3> {
+    let mut rng = Rng::new(seed, 0);
+    let pad = (hi - lo) * 0.1;
+    let mut pts: Vec<Vec3> = (0..20000).map(|_| rng.in_box(lo - pad, hi + pad)).collect();
+    for _ in 0..50 {
+        let (a, b) = (
+            rng.in_box(lo - pad, hi + pad),
+            rng.in_box(lo - pad, hi + pad),
+        );
+        pts.extend((0..200).map(|s| a.lerp(b, s as f32 / 199.0)));
+    }
+    pts
+}
+
+#[test]
+fn the_leaf_cached_sampler_agrees_with_openvdbs_box_sampler() {
+    for (asset_name, grid) in [(SMOKE, "density"), (SMOKE, "shadow"), (CLOUD, "density")] {
+        let file = VdbFile::open(&asset(asset_name)).unwrap();
+        let (lo, hi) = grid_info(&file, grid).world_bounds();
+        let mut sampler = file.scalar_grid(grid).unwrap().sampler();
+        let pts = test_points(lo, hi, 3);
+        let mut batch = vec![0.0; pts.len()];
+        sampler.sample_many(&pts, &mut batch);
+        let mut nonzero = 0;
+        for (p, b) in pts.iter().zip(&batch) {
+            let ours = sampler.sample(*p);
+            let theirs = sampler.sample_openvdb(*p);
+            assert!(
+                (ours - theirs).abs() <= 1e-6,
+                "{asset_name}/{grid} at {p}: {ours} vs {theirs}"
+            );
+            assert_eq!(ours, *b, "batched lookup differs at {p}");
+            nonzero += (ours != 0.0) as usize;
+        }
+        assert!(
+            nonzero > 1000,
+            "{asset_name}/{grid}: the points missed the grid"
+        );
+    }
+}
+
+#[test]
+fn samplers_on_many_threads_read_the_same_values_as_one() {
+    let file = VdbFile::open(&asset(SMOKE)).unwrap();
+    let grid = file.scalar_grid("density").unwrap();
+    let (lo, hi) = grid_info(&file, "density").world_bounds();
+    let pts = test_points(lo, hi, 4);
+    let mut one = grid.sampler();
+    let serial: Vec<f32> = pts.iter().map(|p| one.sample(*p)).collect();
+    let parallel: Vec<f32> = pts
+        .par_chunks(97)
+        .map_init(
+            || grid.sampler(),
+            |s, chunk| chunk.iter().map(|p| s.sample(*p)).collect::<Vec<_>>(),
+        )
+        .flatten()
+        .collect();
+    assert_eq!(serial, parallel);
+}
+
+/// Brute force: every voxel a trilinear lookup in the box can read, at its centre.
+fn brute_force_range(
+    m: DMat4,
+    sampler: &mut nulltrack::vdb::Sampler,
+    lo: Vec3,
+    hi: Vec3,
+) -> (f32, f32) {
+    let inv = m.inverse();
+    let (a, b) = (
+        inv.transform_point3(lo.as_dvec3()),
+        inv.transform_point3(hi.as_dvec3()),
+    );
+    let (imin, imax) = (a.min(b).floor().as_ivec3(), a.max(b).floor().as_ivec3() + 1);
+    let (mut vmin, mut vmax) = (f32::INFINITY, f32::NEG_INFINITY);
+    for i in imin.x..=imax.x {
+        for j in imin.y..=imax.y {
+            for k in imin.z..=imax.z {
+                let p = m
+                    .transform_point3(DVec3::new(i as f64, j as f64, k as f64))
+                    .as_vec3();
+                let v = sampler.sample(p);
+                vmin = vmin.min(v);
+                vmax = vmax.max(v);
+            }
+        }
+    }
+    (vmin, vmax)
+}
+
+#[test]
+fn the_range_over_a_box_equals_a_brute_force_scan_of_its_voxels() {
+    // Power-of-two voxel sizes: voxel centres map to exact index coordinates.
+    let file = VdbFile::open(&asset(SMOKE)).unwrap();
+    for name in ["density", "shadow", "flame"] {
+        let info = grid_info(&file, name);
+        let m = info.index_to_world();
+        let grid = file.scalar_grid(name).unwrap();
+        let mut sampler = grid.sampler();
+        let (lo, hi) = (Vec3::splat(-0.5), Vec3::new(3.0, 3.0, 4.5));
+        let mut rng = Rng::new(5, 0);
+        for n in 0..400 {
+            let size = (hi - lo) * rng.next_f32().powi(3) * if n % 10 == 0 { 0.0 } else { 1.0 };
+            let a = rng.in_box(lo, hi - size);
+            let (bmin, bmax) = (a, a + size);
+            let ours = grid.range_over_box(bmin, bmax).unwrap();
+            let brute = brute_force_range(m, &mut sampler, bmin, bmax);
+            assert_eq!(ours, brute, "{name} over {bmin}..{bmax}");
+        }
+    }
+}
+
+#[test]
+fn the_range_over_a_box_bounds_dense_samples_inside_it() {
+    for asset_name in [SMOKE, CLOUD] {
+        let file = VdbFile::open(&asset(asset_name)).unwrap();
+        let (glo, ghi) = grid_info(&file, "density").world_bounds();
+        let grid = file.scalar_grid("density").unwrap();
+        let mut sampler = grid.sampler();
+        let mut rng = Rng::new(6, 0);
+        for _ in 0..300 {
+            let size = (ghi - glo) * rng.next_f32().powi(2) * 0.5;
+            let a = rng.in_box(glo - size, ghi);
+            let (vmin, vmax) = grid.range_over_box(a, a + size).unwrap();
+            assert!(vmin <= vmax);
+            for _ in 0..200 {
+                let v = sampler.sample(rng.in_box(a, a + size));
+                assert!(vmin <= v && v <= vmax, "{v} outside [{vmin}, {vmax}]");
+            }
+        }
+    }
+}
+
+/// Parses `vdb_print -l`: per grid, (active voxels, index box, min, max) as printed.
+fn vdb_print(path: &std::path::Path) -> BTreeMap<String, BTreeMap<String, String>> {
+    let out = Command::new("vdb_print")
+        .arg("-l")
+        .arg(path)
+        .output()
+        .expect("vdb_print (libopenvdb-tools) is installed by the set-up");
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut grids = BTreeMap::new();
+    let mut current = None;
+    for line in text.lines() {
+        let line = line.trim();
+        if let Some(name) = line.strip_prefix("Name: ") {
+            current = Some(name.to_string());
+            grids.insert(name.to_string(), BTreeMap::new());
+        } else if let (Some(g), Some((k, v))) = (&current, line.split_once(':')) {
+            grids
+                .get_mut(g)
+                .unwrap()
+                .entry(k.to_string())
+                .or_insert(v.trim().to_string());
+        }
+    }
+    grids
+}
+
+#[test]
+fn blender_files_read_as_vdb_print_reports_them() {
+    for asset_name in [SMOKE, CLOUD] {
+        let path = asset(asset_name);
+        let printed = vdb_print(&path);
+        let info = VdbFile::open(&path).unwrap().info().unwrap();
+        let ours: Vec<&str> = info.grids.iter().map(|g| g.name.as_str()).collect();
+        let theirs: Vec<&str> = printed.keys().map(String::as_str).collect();
+        let mut sorted = ours.clone();
+        sorted.sort();
+        assert_eq!(sorted, theirs, "{asset_name}: grid names");
+        for g in &info.grids {
+            let p = &printed[&g.name];
+            let count: u64 = p["Number of active voxels"]
+                .replace(',', "")
+                .parse()
+                .unwrap();
+            assert_eq!(g.active_voxels, count, "{}: active voxels", g.name);
+            if g.empty {
+                continue;
+            }
+            let bbox = format!(
+                "[{}, {}, {}] -> [{}, {}, {}]",
+                g.index_min.x,
+                g.index_min.y,
+                g.index_min.z,
+                g.index_max.x,
+                g.index_max.y,
+                g.index_max.z
+            );
+            assert_eq!(p["Bounding box of active voxels"], bbox, "{}: bbox", g.name);
+            if g.is_scalar() {
+                // vdb_print prints 6 significant digits.
+                for (key, v) in [("Min value", g.range.min), ("Max value", g.range.max)] {
+                    let printed: f64 = p[key].parse().unwrap();
+                    assert!(
+                        (printed - v).abs() <= 1e-5 * v.abs().max(1e-30),
+                        "{}: {key} {printed} vs {v}",
+                        g.name
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn written_files_are_sparse_blosc_fog_volumes_that_vdb_print_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sparse.vdb");
+    // A 40^3 block, nonzero only inside a ball: zeros must stay inactive.
+    let n = 40;
+    let mut values = Vec::new();
+    let mut nonzero = 0;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let r = IVec3::new(i, j, k).as_vec3().distance(Vec3::splat(20.0));
+                let v = if r < 10.0 { 1.0 - r / 10.0 } else { 0.0 };
+                nonzero += (v != 0.0) as u64;
+                values.push(v);
+            }
+        }
+    }
+    let mut w = VdbWriter::default();
+    w.add_grid(
+        "ball",
+        DMat4::from_scale(DVec3::splat(0.05)),
+        Storage::Float,
+    )
+    .unwrap();
+    w.set_block(IVec3::ZERO, IVec3::splat(n), &values).unwrap();
+    w.set_metadata("creator", "nulltrack test");
+    w.write(&path).unwrap();
+    let printed = vdb_print(&path);
+    let p = &printed["ball"];
+    assert_eq!(
+        p["Number of active voxels"]
+            .replace(',', "")
+            .parse::<u64>()
+            .unwrap(),
+        nonzero
+    );
+    assert_eq!(p["class"], "fog volume");
+    assert!(
+        p["file_compression"].contains("blosc"),
+        "{:?}",
+        p["file_compression"]
+    );
+    let info = VdbFile::open(&path).unwrap().info().unwrap();
+    assert!(
+        info.metadata
+            .iter()
+            .any(|m| m.key == "creator" && m.value == "nulltrack test")
+    );
+    assert!(
+        std::fs::read_dir(dir.path()).unwrap().count() == 1,
+        "no temporary file left behind"
+    );
+}
+
+#[test]
+fn bad_files_are_clear_errors_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.vdb");
+    let not_vdb = dir.path().join("notes.vdb");
+    std::fs::write(&not_vdb, "this is not a VDB file\n").unwrap();
+    let bytes = std::fs::read(asset(SMOKE)).unwrap();
+    let mut cases = vec![
+        (missing.clone(), "no such file"),
+        (not_vdb.clone(), "not a VDB file"),
+    ];
+    for cut in [10, 100, 5000, bytes.len() / 2, bytes.len() - 10] {
+        let p = dir.path().join(format!("truncated_{cut}.vdb"));
+        std::fs::write(&p, &bytes[..cut]).unwrap();
+        cases.push((p, "ends early"));
+    }
+    for (path, why) in cases {
+        let err = VdbFile::open(&path).err().expect("an error").to_string();
+        assert!(
+            err.contains(&*path.to_string_lossy()) && err.contains(why),
+            "{err}"
+        );
+        let out = nulltrack(&["info", path.to_str().unwrap()]);
+        assert_clean_failure(&out, &[why]);
+    }
+}
+
+#[test]
+fn grids_that_are_not_densities_are_refused_by_name() {
+    let smoke = VdbFile::open(&asset(SMOKE)).unwrap();
+    let fixtures = VdbFile::open(&test_data("pyopenvdb_fixtures.vdb")).unwrap();
+    let err = |f: &VdbFile, g: &str| f.scalar_grid(g).err().expect("an error").to_string();
+    let e = err(&smoke, "densty");
+    assert!(
+        e.contains("no grid named 'densty'")
+            && e.contains("density, flame, shadow, temperature, velocity"),
+        "{e}"
+    );
+    let e = err(&smoke, "velocity");
+    assert!(
+        e.contains("'velocity'") && e.contains("vec3s") && e.contains("float or double"),
+        "{e}"
+    );
+    let e = err(&fixtures, "mask");
+    assert!(e.contains("'mask'") && e.contains("bool"), "{e}");
+    let e = err(&fixtures, "sphere_sdf");
+    assert!(e.contains("level set") && e.contains("fog volume"), "{e}");
+    assert!(smoke.scalar_grid("density").is_ok());
+}
+
+#[test]
+fn info_prints_every_grid_and_json_for_scripts() {
+    let path = asset(SMOKE);
+    let out = nulltrack(&["info", path.to_str().unwrap()]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    for g in [
+        "density",
+        "flame",
+        "shadow",
+        "temperature",
+        "velocity",
+        "vec3s",
+        "staggered",
+        "39255",
+    ] {
+        assert!(text.contains(g), "table lacks {g}: {text}");
+    }
+    let out = nulltrack(&["info", "--json", path.to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let density = v["grids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["name"] == "density")
+        .unwrap();
+    assert_eq!(density["active_voxels"], 39255);
+    assert_eq!(
+        density["index_bbox"],
+        serde_json::json!([[1, 1, 1], [38, 38, 54]])
+    );
+    assert_eq!(density["voxel_size"][0], 0.0625);
+}
