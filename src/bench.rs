@@ -99,3 +99,14 @@ pub fn lookups(grid: &ScalarGrid, lo: Vec3, hi: Vec3, voxel: f32, n: usize) -> R
     }
     Ok(())
 }
+
+/// The process's peak resident memory (Linux `VmHWM`), 0 where unknown.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+            line.split_whitespace().nth(1)?.parse::<u64>().ok()
+        })
+        .map_or(0, |kb| kb * 1024)
+}

@@ -24,6 +24,19 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Bake a scene's density graph into a sparse VDB fog volume (its "baked twin").
+    Bake {
+        scene: PathBuf,
+        /// Voxel size in scene units (default: the finest VDB input's voxel size).
+        #[arg(long)]
+        voxel_size: Option<f32>,
+        /// The .vdb file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// How values are stored on disk.
+        #[arg(long, value_enum, default_value_t = nulltrack::vdb::Storage::Float)]
+        storage: nulltrack::vdb::Storage,
+    },
     /// Benchmarks: ns per trilinear lookup (OpenVDB's BoxSampler against the bridge's path).
     Bench {
         /// A .vdb file (default: the shipped Blender smoke plume).
@@ -49,6 +62,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 print!("{}", nulltrack::info::table(&info));
             }
+        }
+        Command::Bake {
+            scene,
+            voxel_size,
+            output,
+            storage,
+        } => {
+            let scene = nulltrack::scene::Scene::load(&scene)?;
+            let field = scene.field()?;
+            let h = match voxel_size.or(field.finest_voxel()) {
+                Some(h) => h,
+                None => anyhow::bail!("the scene has no VDB input: give --voxel-size"),
+            };
+            let r = nulltrack::field::bake::bake(&field, h, &output, storage)?;
+            println!(
+                "baked {} at voxel size {}: {} active voxels in {} leaves ({} of {} blocks skipped by range), {:.3} s",
+                output.display(),
+                r.voxel_size,
+                r.active_voxels,
+                r.leaves,
+                r.blocks_skipped_by_range,
+                r.blocks_total,
+                r.seconds
+            );
+            println!(
+                "memory: {:.1} MiB of voxel data, file {:.1} MiB, process peak {:.1} MiB",
+                r.voxel_bytes as f64 / 1048576.0,
+                r.file_bytes as f64 / 1048576.0,
+                nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
+            );
         }
         Command::Bench {
             file,

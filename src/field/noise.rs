@@ -1,0 +1,216 @@
+//! Gradient noise (Perlin's improved noise, 2002) with a seeded permutation, summed over
+//! octaves as fbm, ridged or turbulence, with proven bounds on value and slope.
+//!
+//! Bounds used by the density graph's interval arithmetic:
+//! - the base noise is clamped to [-1, 1] (the improved noise's true range is just inside it,
+//!   the clamp makes the bound a fact rather than an estimate);
+//! - its slope along any axis is at most 8.5: with fade `f(t) = 6t^5 - 15t^4 + 10t^3`,
+//!   `|f'| <= 15/8`, the corner weights along an axis sum to 1, and each corner's gradient
+//!   has two unit components, so `|dn/dx| <= 2 * 15/8 * 2 + 1`. The clamp keeps that bound.
+
+use crate::bbox::Interval;
+use crate::rng::Rng;
+use glam::Vec3;
+
+/// Slope bound of the base noise along one axis (see the module doc).
+const SLOPE: f32 = 8.5;
+
+/// Improved Perlin noise with a permutation shuffled from a seed.
+#[derive(Clone, Debug)]
+pub struct Perlin {
+    perm: [u8; 512],
+}
+
+fn fade(t: f32) -> f32 {
+    t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+}
+
+fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
+    let h = hash & 15;
+    let u = if h < 8 { x } else { y };
+    let v = if h < 4 {
+        y
+    } else if h == 12 || h == 14 {
+        x
+    } else {
+        z
+    };
+    (if h & 1 == 0 { u } else { -u }) + (if h & 2 == 0 { v } else { -v })
+}
+
+fn lerp(t: f32, a: f32, b: f32) -> f32 {
+    a + t * (b - a)
+}
+
+impl Perlin {
+    pub fn new(seed: u64) -> Self {
+        let mut p: [u8; 256] = std::array::from_fn(|i| i as u8);
+        let mut rng = Rng::new(seed, 0x6e6f697365);
+        for i in (1..256).rev() {
+            let j = (rng.next_u32() as usize) % (i + 1);
+            p.swap(i, j);
+        }
+        Perlin {
+            perm: std::array::from_fn(|i| p[i & 255]),
+        }
+    }
+
+    /// Noise in [-1, 1], zero at integer lattice points.
+    pub fn noise(&self, p: Vec3) -> f32 {
+        let f = p.floor();
+        let (x, y, z) = (p.x - f.x, p.y - f.y, p.z - f.z);
+        // Lattice coordinates wrap with period 256, like the permutation.
+        let xi = (f.x as i64 & 255) as usize;
+        let yi = (f.y as i64 & 255) as usize;
+        let zi = (f.z as i64 & 255) as usize;
+        let (u, v, w) = (fade(x), fade(y), fade(z));
+        let pm = &self.perm;
+        let a = pm[xi] as usize + yi;
+        let (aa, ab) = (pm[a] as usize + zi, pm[a + 1] as usize + zi);
+        let b = pm[xi + 1] as usize + yi;
+        let (ba, bb) = (pm[b] as usize + zi, pm[b + 1] as usize + zi);
+        let n = lerp(
+            w,
+            lerp(
+                v,
+                lerp(u, grad(pm[aa], x, y, z), grad(pm[ba], x - 1.0, y, z)),
+                lerp(
+                    u,
+                    grad(pm[ab], x, y - 1.0, z),
+                    grad(pm[bb], x - 1.0, y - 1.0, z),
+                ),
+            ),
+            lerp(
+                v,
+                lerp(
+                    u,
+                    grad(pm[aa + 1], x, y, z - 1.0),
+                    grad(pm[ba + 1], x - 1.0, y, z - 1.0),
+                ),
+                lerp(
+                    u,
+                    grad(pm[ab + 1], x, y - 1.0, z - 1.0),
+                    grad(pm[bb + 1], x - 1.0, y - 1.0, z - 1.0),
+                ),
+            ),
+        );
+        n.clamp(-1.0, 1.0)
+    }
+}
+
+/// How octaves are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fractal {
+    /// `sum a_o n_o`: values in [-A, A].
+    Fbm,
+    /// `sum a_o (1 - |n_o|)^2`: sharp crests, values in [0, A].
+    Ridged,
+    /// `sum a_o |n_o|`: billows, values in [0, A].
+    Turbulence,
+}
+
+/// Fractal noise: `offset + sum over octaves o of amplitude gain^o g(n(p frequency lacunarity^o))`.
+#[derive(Clone, Debug)]
+pub struct FractalNoise {
+    pub fractal: Fractal,
+    pub frequency: f32,
+    pub octaves: u32,
+    pub lacunarity: f32,
+    pub gain: f32,
+    pub amplitude: f32,
+    pub offset: f32,
+    perlin: Perlin,
+}
+
+/// Shifts each octave's lattice so octaves do not share the zero at the origin.
+const OCTAVE_SHIFT: Vec3 = Vec3::new(19.191, 47.713, 83.317);
+
+impl FractalNoise {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        fractal: Fractal,
+        frequency: f32,
+        octaves: u32,
+        lacunarity: f32,
+        gain: f32,
+        amplitude: f32,
+        offset: f32,
+        seed: u64,
+    ) -> Self {
+        FractalNoise {
+            fractal,
+            frequency,
+            octaves,
+            lacunarity,
+            gain,
+            amplitude,
+            offset,
+            perlin: Perlin::new(seed),
+        }
+    }
+
+    pub fn eval(&self, p: Vec3) -> f32 {
+        let (mut sum, mut amp, mut freq) = (0.0, self.amplitude, self.frequency);
+        for o in 0..self.octaves {
+            let n = self.perlin.noise(p * freq + OCTAVE_SHIFT * o as f32);
+            sum += amp
+                * match self.fractal {
+                    Fractal::Fbm => n,
+                    Fractal::Ridged => (1.0 - n.abs()) * (1.0 - n.abs()),
+                    Fractal::Turbulence => n.abs(),
+                };
+            amp *= self.gain;
+            freq *= self.lacunarity;
+        }
+        self.offset + sum
+    }
+
+    /// `sum |amplitude gain^o|`: the largest magnitude the octave sum can reach.
+    fn total_amplitude(&self) -> f32 {
+        (0..self.octaves)
+            .map(|o| (self.amplitude * self.gain.powi(o as i32)).abs())
+            .sum()
+    }
+
+    /// The proven range of values anywhere.
+    pub fn bound(&self) -> Interval {
+        let a = self.total_amplitude();
+        let lo = if self.fractal == Fractal::Fbm {
+            -a
+        } else {
+            0.0
+        };
+        let sum = if self.amplitude >= 0.0 {
+            Interval::new(lo, a)
+        } else {
+            Interval::new(-a, -lo)
+        };
+        Interval::new(self.offset + sum.lo, self.offset + sum.hi)
+    }
+
+    /// Slope bound along one axis: `|f(p + d e_i) - f(p)| <= slope |d|`.
+    pub fn slope(&self) -> f32 {
+        // (1 - |n|)^2 has slope at most 2 in n.
+        let per_octave = if self.fractal == Fractal::Ridged {
+            2.0 * SLOPE
+        } else {
+            SLOPE
+        };
+        (0..self.octaves)
+            .map(|o| {
+                (self.amplitude * self.gain.powi(o as i32)).abs()
+                    * self.frequency
+                    * self.lacunarity.powi(o as i32)
+                    * per_octave
+            })
+            .sum()
+    }
+
+    /// A range over the box with centre `c` and half-size `h`: the value at the centre
+    /// widened by the slope bound, within the global bound.
+    pub fn range_over_box(&self, c: Vec3, h: Vec3) -> Interval {
+        let v = self.eval(c);
+        let r = self.slope() * (h.x + h.y + h.z);
+        Interval::new(v - r, v + r).intersect(self.bound())
+    }
+}
