@@ -1,6 +1,9 @@
 //! The `nulltrack` command line.
 
+use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
+use nulltrack::scene::Scene;
+use nulltrack::vdb::{Storage, VdbFile};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -34,26 +37,71 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
         /// How values are stored on disk.
-        #[arg(long, value_enum, default_value_t = nulltrack::vdb::Storage::Float)]
-        storage: nulltrack::vdb::Storage,
+        #[arg(long, value_enum, default_value_t = Storage::Float)]
+        storage: Storage,
     },
-    /// Benchmarks: ns per trilinear lookup (OpenVDB's BoxSampler against the bridge's path).
+    /// Benchmarks, printed with their baselines from the same run.
     Bench {
-        /// A .vdb file (default: the shipped Blender smoke plume).
-        file: Option<PathBuf>,
-        /// The grid to sample.
-        #[arg(long, default_value = "density")]
-        grid: String,
-        /// Lookups per measurement.
-        #[arg(long, default_value_t = 4_000_000)]
-        lookups: usize,
+        #[command(subcommand)]
+        what: BenchWhat,
     },
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// ns per trilinear lookup: OpenVDB's BoxSampler against the bridge's leaf-cached path.
+    Lookups {
+        /// A .vdb file (default: the shipped Blender smoke plume).
+        file: Option<PathBuf>,
+        #[arg(long, default_value = "density")]
+        grid: String,
+        #[arg(long, default_value_t = 4_000_000)]
+        lookups: usize,
+    },
+    /// ns per density-graph evaluation, and bake time and memory at two voxel sizes.
+    Graph {
+        /// A scene (default: scenes/plume_detail.toml, two VDB grids and a 5-octave fbm).
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 2_000_000)]
+        evals: usize,
+    },
+}
+
+/// A file shipped in the repository.
+fn shipped(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Storage) -> Result<()> {
+    let scene = Scene::load(&scene)?;
+    let field = scene.field()?;
+    let Some(h) = voxel_size.or(field.finest_voxel()) else {
+        bail!("the scene has no VDB input to take a voxel size from: give --voxel-size");
+    };
+    let r = nulltrack::field::bake::bake(&field, h, &output, storage)?;
+    println!(
+        "baked {} at voxel size {}: {} active voxels in {} leaves ({} of {} blocks skipped by range), {:.3} s",
+        output.display(),
+        r.voxel_size,
+        r.active_voxels,
+        r.leaves,
+        r.blocks_skipped_by_range,
+        r.blocks_total,
+        r.seconds
+    );
+    println!(
+        "memory: {:.1} MiB of voxel data, file {:.1} MiB, process peak {:.1} MiB",
+        r.voxel_bytes as f64 / 1048576.0,
+        r.file_bytes as f64 / 1048576.0,
+        nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
+    );
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { file, json } => {
-            let info = nulltrack::vdb::VdbFile::open(&file)?.info()?;
+            let info = VdbFile::open(&file)?.info()?;
             if json {
                 println!(
                     "{}",
@@ -68,47 +116,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             voxel_size,
             output,
             storage,
+        } => bake(scene, voxel_size, output, storage)?,
+        Command::Bench {
+            what:
+                BenchWhat::Lookups {
+                    file,
+                    grid,
+                    lookups,
+                },
         } => {
-            let scene = nulltrack::scene::Scene::load(&scene)?;
-            let field = scene.field()?;
-            let h = match voxel_size.or(field.finest_voxel()) {
-                Some(h) => h,
-                None => anyhow::bail!("the scene has no VDB input: give --voxel-size"),
-            };
-            let r = nulltrack::field::bake::bake(&field, h, &output, storage)?;
-            println!(
-                "baked {} at voxel size {}: {} active voxels in {} leaves ({} of {} blocks skipped by range), {:.3} s",
-                output.display(),
-                r.voxel_size,
-                r.active_voxels,
-                r.leaves,
-                r.blocks_skipped_by_range,
-                r.blocks_total,
-                r.seconds
-            );
-            println!(
-                "memory: {:.1} MiB of voxel data, file {:.1} MiB, process peak {:.1} MiB",
-                r.voxel_bytes as f64 / 1048576.0,
-                r.file_bytes as f64 / 1048576.0,
-                nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
-            );
+            let file =
+                file.unwrap_or_else(|| shipped("scenes/assets/smoke_plume_res64_f60_full.vdb"));
+            let vdb = VdbFile::open(&file)?;
+            let scalar = vdb.scalar_grid(&grid)?;
+            let info = vdb
+                .info()?
+                .grids
+                .into_iter()
+                .find(|g| g.name == grid)
+                .expect("scalar_grid found it");
+            let (lo, hi) = info.world_bounds();
+            nulltrack::bench::lookups(&scalar, lo, hi, info.voxel_size.x as f32, lookups)?;
         }
         Command::Bench {
-            file,
-            grid,
-            lookups,
+            what: BenchWhat::Graph { scene, evals },
         } => {
-            let file = file.unwrap_or_else(|| {
-                PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                    .join("scenes/assets/smoke_plume_res64_f60_full.vdb")
-            });
-            let vdb = nulltrack::vdb::VdbFile::open(&file)?;
-            let info = vdb.info()?;
-            let g = info.grids.iter().find(|g| g.name == grid);
-            let scalar = vdb.scalar_grid(&grid)?;
-            let g = g.expect("scalar_grid found it");
-            let (lo, hi) = g.world_bounds();
-            nulltrack::bench::lookups(&scalar, lo, hi, g.voxel_size.x as f32, lookups)?;
+            let scene = Scene::load(&scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml")))?;
+            let field = scene.field()?;
+            nulltrack::bench::eval(&field, evals)?;
+            let h = field.finest_voxel().unwrap_or(0.02);
+            nulltrack::bench::bake(&field, &[h, h / 2.0])?;
         }
     }
     Ok(())

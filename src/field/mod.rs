@@ -42,9 +42,9 @@ impl Fold {
 
     fn interval(self, a: Interval, b: Interval) -> Interval {
         match self {
-            Fold::Add => a.add(b),
-            Fold::Sub => a.sub(b),
-            Fold::Mul => a.mul(b),
+            Fold::Add => a + b,
+            Fold::Sub => a - b,
+            Fold::Mul => a * b,
             Fold::Min => a.min(b),
             Fold::Max => a.max(b),
         }
@@ -308,7 +308,7 @@ fn fractal_noise(fractal: Fractal, n: &NoiseSpec) -> FractalNoise {
 
 /// Orders the nodes reachable from `output` so that inputs come first; finds missing inputs
 /// and cycles.
-fn topological_order<'a>(spec: &'a GraphSpec) -> Result<Vec<&'a str>> {
+fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
     if !spec.nodes.contains_key(&spec.output) {
         let names: Vec<&str> = spec.nodes.keys().map(String::as_str).collect();
         bail!(
@@ -741,6 +741,10 @@ impl Field {
         self.nodes.len() - 1
     }
 
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+
     /// The box outside of which the density is zero.
     pub fn support(&self) -> Aabb {
         self.nodes[self.output()].support
@@ -841,6 +845,11 @@ impl FieldEval<'_> {
             Op::Fold { op, inputs } => {
                 let mut acc = self.eval_node(inputs[0], p);
                 for i in &inputs[1..] {
+                    // A product that is zero stays zero: skip the other inputs (the noise
+                    // of a masked medium is evaluated only where the mask is not zero).
+                    if *op == Fold::Mul && acc == 0.0 {
+                        return 0.0;
+                    }
                     acc = op.apply(acc, self.eval_node(*i, p));
                 }
                 acc

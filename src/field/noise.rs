@@ -25,17 +25,37 @@ fn fade(t: f32) -> f32 {
     t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
 }
 
+/// Perlin's 12 cube-edge gradients, padded to 16 (as in his reference `grad`), as a table so
+/// that the hash selects a gradient without branches.
+const GRADIENTS: [[f32; 3]; 16] = [
+    [1.0, 1.0, 0.0],
+    [-1.0, 1.0, 0.0],
+    [1.0, -1.0, 0.0],
+    [-1.0, -1.0, 0.0],
+    [1.0, 0.0, 1.0],
+    [-1.0, 0.0, 1.0],
+    [1.0, 0.0, -1.0],
+    [-1.0, 0.0, -1.0],
+    [0.0, 1.0, 1.0],
+    [0.0, -1.0, 1.0],
+    [0.0, 1.0, -1.0],
+    [0.0, -1.0, -1.0],
+    [1.0, 1.0, 0.0],
+    [0.0, -1.0, 1.0],
+    [-1.0, 1.0, 0.0],
+    [0.0, -1.0, -1.0],
+];
+
 fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
-    let h = hash & 15;
-    let u = if h < 8 { x } else { y };
-    let v = if h < 4 {
-        y
-    } else if h == 12 || h == 14 {
-        x
-    } else {
-        z
-    };
-    (if h & 1 == 0 { u } else { -u }) + (if h & 2 == 0 { v } else { -v })
+    let g = GRADIENTS[(hash & 15) as usize];
+    g[0] * x + g[1] * y + g[2] * z
+}
+
+/// floor as an integer, by truncation: baseline x86-64 has no floor instruction, and
+/// `f32::floor` is a library call. Saturates far outside the noise's useful range.
+fn floor(x: f32) -> i64 {
+    let t = x as i64;
+    t - (x < t as f32) as i64
 }
 
 fn lerp(t: f32, a: f32, b: f32) -> f32 {
@@ -57,12 +77,14 @@ impl Perlin {
 
     /// Noise in [-1, 1], zero at integer lattice points.
     pub fn noise(&self, p: Vec3) -> f32 {
-        let f = p.floor();
-        let (x, y, z) = (p.x - f.x, p.y - f.y, p.z - f.z);
+        let (fx, fy, fz) = (floor(p.x), floor(p.y), floor(p.z));
+        let (x, y, z) = (p.x - fx as f32, p.y - fy as f32, p.z - fz as f32);
         // Lattice coordinates wrap with period 256, like the permutation.
-        let xi = (f.x as i64 & 255) as usize;
-        let yi = (f.y as i64 & 255) as usize;
-        let zi = (f.z as i64 & 255) as usize;
+        let (xi, yi, zi) = (
+            (fx & 255) as usize,
+            (fy & 255) as usize,
+            (fz & 255) as usize,
+        );
         let (u, v, w) = (fade(x), fade(y), fade(z));
         let pm = &self.perm;
         let a = pm[xi] as usize + yi;

@@ -1,0 +1,388 @@
+//! The density graph: noise, interval ranges, supports, composite evaluation, baking.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use nulltrack::bbox::Aabb;
+use nulltrack::field::noise::{Fractal, FractalNoise};
+use nulltrack::field::spec::GraphSpec;
+use nulltrack::field::{Field, bake};
+use nulltrack::rng::Rng;
+use nulltrack::scene::Scene;
+use nulltrack::vdb::{Storage, VdbFile};
+
+fn graph(text: &str) -> Field {
+    let spec: GraphSpec = toml::from_str(text).unwrap_or_else(|e| panic!("{e}"));
+    Field::compile(&spec, &scene("")).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+fn graph_err(text: &str) -> String {
+    let spec: GraphSpec = toml::from_str(text).unwrap_or_else(|e| panic!("{e}"));
+    match Field::compile(&spec, &scene("")).and_then(|f| f.check_bounded()) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
+const KINDS: [Fractal; 3] = [Fractal::Fbm, Fractal::Ridged, Fractal::Turbulence];
+
+#[test]
+fn noise_is_deterministic_per_seed_and_differs_between_seeds() {
+    let mut rng = Rng::new(10, 0);
+    let pts: Vec<Vec3> = (0..1000)
+        .map(|_| rng.in_box(Vec3::splat(-50.0), Vec3::splat(50.0)))
+        .collect();
+    for kind in KINDS {
+        let a = FractalNoise::new(kind, 1.3, 5, 2.0, 0.5, 1.0, 0.0, 42);
+        let b = FractalNoise::new(kind, 1.3, 5, 2.0, 0.5, 1.0, 0.0, 42);
+        let c = FractalNoise::new(kind, 1.3, 5, 2.0, 0.5, 1.0, 0.0, 43);
+        let differ = pts.iter().filter(|p| a.eval(**p) != c.eval(**p)).count();
+        assert!(pts.iter().all(|p| a.eval(*p) == b.eval(*p)));
+        assert!(
+            differ > 900,
+            "{kind:?}: seeds 42 and 43 agree at {} of 1000 points",
+            1000 - differ
+        );
+    }
+}
+
+#[test]
+fn noise_stays_within_its_bound_and_its_slope_bound() {
+    let mut rng = Rng::new(11, 0);
+    for kind in KINDS {
+        for (freq, octaves, gain, amplitude, offset) in [
+            (1.0, 1, 0.5, 1.0, 0.0),
+            (3.7, 6, 0.6, 0.8, 0.5),
+            (0.4, 3, 1.3, -2.0, 1.0),
+        ] {
+            let n = FractalNoise::new(kind, freq, octaves, 2.1, gain, amplitude, offset, 9);
+            let (bound, slope) = (n.bound(), n.slope());
+            let mut seen = bound.hi;
+            for _ in 0..20000 {
+                let p = rng.in_box(Vec3::splat(-20.0), Vec3::splat(20.0));
+                let v = n.eval(p);
+                assert!(bound.contains(v), "{kind:?}: {v} outside {bound:?}");
+                seen = seen.min(v);
+                // Continuity: a step of d along an axis changes the value by at most slope * d.
+                let d = 1e-3 * rng.next_f32();
+                let axis = [Vec3::X, Vec3::Y, Vec3::Z][(rng.next_u32() % 3) as usize];
+                let dv = (n.eval(p + axis * d) - v).abs();
+                assert!(
+                    dv <= slope * d + 1e-5,
+                    "{kind:?}: step {d} changed {dv} > {}",
+                    slope * d
+                );
+            }
+            assert!(seen < bound.hi, "{kind:?} is constant");
+        }
+    }
+}
+
+/// Boxes of every size, from a point to larger than the medium, some outside it.
+fn random_boxes(rng: &mut Rng, lo: Vec3, hi: Vec3, n: usize) -> Vec<Aabb> {
+    (0..n)
+        .map(|_| {
+            let size = (hi - lo) * rng.next_f32().powi(3);
+            let a = rng.in_box(lo - size, hi);
+            Aabb::new(a, a + size)
+        })
+        .collect()
+}
+
+const SMOKE_NODE: &str = r#"
+[nodes.smoke]
+kind = "vdb"
+file = "assets/smoke_plume_res64_f60_full.vdb"
+"#;
+
+/// One graph per node kind, each bounded so that its range is meaningful.
+fn every_kind() -> Vec<(&'static str, String)> {
+    let one = |kind: &str, body: &str| {
+        format!(
+            "output = \"n\"\n{SMOKE_NODE}\n[nodes.fbm]\nkind = \"fbm\"\nfrequency = 3.0\n\n[nodes.n]\nkind = \"{kind}\"\n{body}"
+        )
+    };
+    vec![
+        ("vdb", ("output = \"v\"\n[nodes.v]\nkind = \"vdb\"\nfile = \"assets/smoke_plume_res64_f60_full.vdb\"\ntranslate = [0.1, -0.3, 0.2]\nrotate = [20, 0, 45]\nscale = [1.5, 1.0, 0.8]\nvalue_scale = -2.0\nvalue_offset = 0.5\n").to_string()),
+        ("vdb (translated cloud)", "output = \"v\"\n[nodes.v]\nkind = \"vdb\"\nfile = \"assets/cloud_geonodes_vox0.02.vdb\"\n".to_string()),
+        ("constant", one("constant", "value = 1.5")),
+        ("fbm", one("fbm", "frequency = 2.0\noctaves = 6\noffset = 0.3")),
+        ("ridged", one("ridged", "frequency = 5.0\noctaves = 4\namplitude = 0.7")),
+        ("turbulence", one("turbulence", "frequency = 1.0\ngain = 0.7")),
+        ("add", one("add", "inputs = [\"smoke\", \"fbm\", \"smoke\"]")),
+        ("sub", one("sub", "inputs = [\"smoke\", \"fbm\"]")),
+        ("mul", one("mul", "inputs = [\"smoke\", \"fbm\"]")),
+        ("min", one("min", "inputs = [\"smoke\", \"fbm\"]")),
+        ("max", one("max", "inputs = [\"smoke\", \"fbm\"]")),
+        ("clamp", one("clamp", "input = \"fbm\"\nmin = -0.2\nmax = 0.3")),
+        ("affine", one("affine", "input = \"fbm\"\nscale = -3.0\nbias = 1.0")),
+        ("remap", one("remap", "input = \"fbm\"\nfrom = [0.5, -0.5]\nto = [2.0, 4.0]")),
+        ("smoothstep", one("smoothstep", "input = \"smoke\"\nfrom = [0.1, 0.6]")),
+        ("pow", one("pow", "input = \"smoke\"\nexponent = 0.5")),
+        ("sphere", one("sphere", "center = [1.2, 1.2, 1.5]\nradius = 0.8\nedge = 0.3")),
+        ("box", one("box", "center = [1.2, 1.2, 1.5]\nsize = [1.0, 0.5, 2.0]\nedge = 0.2")),
+        ("warp", one("warp", "input = \"smoke\"\namplitude = 0.2\nfrequency = 2.0")),
+        ("transform", one("transform", "input = \"smoke\"\ntranslate = [0.3, 0.0, -0.2]\nrotate = [0, 30, 0]\nscale = 1.2")),
+    ]
+}
+
+#[test]
+fn the_range_of_every_kind_bounds_dense_samples_in_random_boxes() {
+    let (lo, hi) = (Vec3::new(-1.0, -1.0, -1.0), Vec3::new(3.5, 3.5, 4.5));
+    for (name, text) in every_kind() {
+        let field = graph(&text);
+        let mut eval = field.evaluator();
+        let mut rng = Rng::new(12, 0);
+        let global = field.range(&Aabb::new(lo, hi)).unwrap();
+        let mut informative = 0;
+        for b in random_boxes(&mut rng, lo, hi, 1500) {
+            let r = field.range(&b).unwrap();
+            let slack = 1e-5 * (r.lo.abs().max(r.hi.abs()) + 1.0);
+            for _ in 0..64 {
+                let v = eval.eval(rng.in_box(b.min, b.max));
+                assert!(
+                    r.lo - slack <= v && v <= r.hi + slack,
+                    "{name}: {v} outside {r:?} over {b:?}"
+                );
+            }
+            informative += (r.hi - r.lo < 0.5 * (global.hi - global.lo)) as usize;
+        }
+        // The ranges depend on the box: some (5%) are much narrower than the whole region's.
+        assert!(
+            global.hi == global.lo || informative > 75,
+            "{name}: only {informative} of 1500 ranges narrower than {global:?}"
+        );
+    }
+}
+
+#[test]
+fn values_are_zero_outside_the_support() {
+    for (name, text) in every_kind() {
+        let field = graph(&text);
+        let s = field.support();
+        if !s.is_finite() {
+            continue;
+        }
+        let mut eval = field.evaluator();
+        let mut rng = Rng::new(13, 0);
+        let pad = (s.max - s.min) * 0.5 + 0.1;
+        for _ in 0..20000 {
+            let p = rng.in_box(s.min - pad, s.max + pad);
+            if !s.contains(p) {
+                assert_eq!(eval.eval(p), 0.0, "{name}: nonzero at {p} outside {s:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn composite_graphs_evaluate_to_the_hand_computed_result() {
+    let field = graph(&format!(
+        r#"output = "out"
+{SMOKE_NODE}
+[nodes.two]
+kind = "constant"
+value = 2.0
+[nodes.ball]
+kind = "sphere"
+center = [1.0, 0.0, 0.0]
+radius = 1.0
+edge = 0.5
+[nodes.moved]
+kind = "transform"
+input = "ball"
+translate = [0.0, 3.0, 0.0]
+[nodes.scaled]
+kind = "affine"
+input = "smoke"
+scale = 4.0
+bias = -1.0
+[nodes.sq]
+kind = "pow"
+input = "scaled"
+exponent = 2.0
+[nodes.ramp]
+kind = "remap"
+input = "sq"
+from = [0.0, 4.0]
+to = [1.0, 3.0]
+[nodes.sum]
+kind = "add"
+inputs = ["two", "moved", "ramp"]
+[nodes.out]
+kind = "mul"
+inputs = ["sum", "smoke"]
+"#
+    ));
+    let file = VdbFile::open(&asset(SMOKE)).unwrap();
+    let mut smoke = file.scalar_grid("density").unwrap().sampler();
+    let mut eval = field.evaluator();
+    let mut rng = Rng::new(14, 0);
+    for _ in 0..5000 {
+        let p = rng.in_box(Vec3::splat(-0.5), Vec3::new(3.0, 4.0, 4.0));
+        let s = smoke.sample(p);
+        // The ball moved to (1, 3, 0): 1 inside 0.5 of the surface, smooth to 0 at it.
+        let d = p.distance(Vec3::new(1.0, 3.0, 0.0)) - 1.0;
+        let t = ((d / 0.5) + 1.0).clamp(0.0, 1.0);
+        let ball = 1.0 - t * t * (3.0 - 2.0 * t);
+        let sq = (4.0 * s - 1.0).max(0.0).powi(2);
+        let ramp = 1.0 + (sq / 4.0).clamp(0.0, 1.0) * 2.0;
+        let expected = (2.0 + ball + ramp) * s;
+        let got = eval.eval(p);
+        assert!(
+            (got - expected).abs() <= 1e-5 * expected.abs().max(1.0),
+            "at {p}: {got} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn a_baked_grid_sampled_at_voxel_centres_equals_eval() {
+    let scene = Scene::load(&scene("plume_detail.toml")).unwrap();
+    let field = scene.field().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let h = 0.05;
+    for (storage, tol) in [(Storage::Float, 2e-5), (Storage::Half, 1e-3)] {
+        let path = dir.path().join("baked.vdb");
+        let report = bake::bake(&field, h, &path, storage).unwrap();
+        assert!(report.active_voxels > 10000);
+        let mut baked = VdbFile::open(&path)
+            .unwrap()
+            .scalar_grid("density")
+            .unwrap()
+            .sampler();
+        let mut eval = field.evaluator();
+        let s = field.support();
+        let (lo, hi) = (
+            (s.min / h).floor().as_ivec3(),
+            (s.max / h).ceil().as_ivec3(),
+        );
+        let mut rng = Rng::new(15, 0);
+        let mut nonzero = 0;
+        for _ in 0..20000 {
+            let t = rng.in_box(Vec3::ZERO, Vec3::ONE);
+            let i = lo + ((hi - lo).as_vec3() * t).as_ivec3();
+            let p = bake::voxel_center(i, h);
+            let expected = bake::sanitize(eval.eval(p));
+            let got = baked.sample(p);
+            assert!(
+                (got - expected).abs() <= tol * expected.max(1.0),
+                "voxel {i}: {got} vs {expected}"
+            );
+            nonzero += (expected > 0.0) as usize;
+        }
+        assert!(nonzero > 1000);
+    }
+}
+
+#[test]
+fn the_bake_error_falls_as_the_voxel_size_shrinks() {
+    let scene = Scene::load(&scene("procedural_cloud.toml")).unwrap();
+    let field = scene.field().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut errors = Vec::new();
+    for h in [0.1, 0.05, 0.025] {
+        let path = dir.path().join(format!("cloud_{h}.vdb"));
+        bake::bake(&field, h, &path, Storage::Float).unwrap();
+        let mut baked = VdbFile::open(&path)
+            .unwrap()
+            .scalar_grid("density")
+            .unwrap()
+            .sampler();
+        let mut eval = field.evaluator();
+        let s = field.support();
+        let mut rng = Rng::new(16, 0);
+        let sq: f64 = (0..20000)
+            .map(|_| {
+                let p = rng.in_box(s.min, s.max);
+                (baked.sample(p) as f64 - bake::sanitize(eval.eval(p)) as f64).powi(2)
+            })
+            .sum();
+        errors.push((h, (sq / 20000.0).sqrt()));
+    }
+    for w in errors.windows(2) {
+        assert!(
+            w[1].1 < 0.8 * w[0].1,
+            "RMS bake error did not fall: {errors:?}"
+        );
+    }
+}
+
+#[test]
+fn bake_skips_blocks_whose_range_is_zero_and_writes_an_empty_medium() {
+    let field = graph("output = \"z\"\n[nodes.z]\nkind = \"constant\"\nvalue = 0.0\n");
+    assert!(field.support().is_empty());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.vdb");
+    let r = bake::bake(&field, 0.1, &path, Storage::Float).unwrap();
+    assert_eq!(r.active_voxels, 0);
+    let info = VdbFile::open(&path).unwrap().info().unwrap();
+    assert!(info.grids[0].empty);
+    let scene = Scene::load(&scene("procedural_cloud.toml")).unwrap();
+    let r = bake::bake(&scene.field().unwrap(), 0.05, &path, Storage::Float).unwrap();
+    assert!(r.blocks_skipped_by_range > 0 && r.leaves > 0, "{r:?}");
+}
+
+#[test]
+fn bad_graphs_are_clear_errors_naming_the_node_and_key() {
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"fbm\"\noctaves = 0\n"), vec!["'n'", "octaves", "between 1 and 24"]),
+        (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"ridged\"\nfrequency = -1.0\n"), vec!["'n'", "frequency", "positive"]),
+        (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"add\"\ninputs = [\"smoke\", \"smok\"]\n"), vec!["'n'", "input 'smok' is not a node"]),
+        (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"add\"\ninputs = [\"smoke\"]\n"), vec!["'n'", "inputs", "2 or more"]),
+        ("output = \"a\"\n[nodes.a]\nkind = \"affine\"\ninput = \"b\"\n[nodes.b]\nkind = \"clamp\"\ninput = \"a\"\n".into(), vec!["cycle", "a -> b -> a"]),
+        ("output = \"a\"\n[nodes.a]\nkind = \"vdb\"\nfile = \"assets/smoke_plume_res64_f60_full.vdb\"\ngrid = \"dens\"\n".into(), vec!["'a'", "grid", "no grid named 'dens'", "density, flame"]),
+        ("output = \"a\"\n[nodes.a]\nkind = \"vdb\"\nfile = \"assets/nope.vdb\"\n".into(), vec!["'a'", "file", "nope.vdb", "no such file"]),
+        ("output = \"a\"\n[nodes.a]\nkind = \"vdb\"\nfile = \"assets/smoke_plume_res64_f60_full.vdb\"\ngrid = \"velocity\"\n".into(), vec!["'a'", "vec3s"]),
+        ("output = \"x\"\n[nodes.a]\nkind = \"constant\"\nvalue = 1.0\n".into(), vec!["density.output", "'x'", "nodes: a"]),
+        ("output = \"m\"\n[nodes.n]\nkind = \"fbm\"\n[nodes.m]\nkind = \"affine\"\ninput = \"n\"\n".into(), vec!["nonzero everywhere", "'n'", "shape"]),
+        ("output = \"s\"\n[nodes.s]\nkind = \"sphere\"\nradius = 0.0\n".into(), vec!["'s'", "radius", "positive"]),
+        ("output = \"s\"\n[nodes.s]\nkind = \"pow\"\ninput = \"s2\"\nexponent = -1.0\n[nodes.s2]\nkind = \"box\"\nsize = [1, 1, 1]\n".into(), vec!["'s'", "exponent"]),
+    ];
+    for (text, needles) in cases {
+        let e = graph_err(&text);
+        for n in needles {
+            assert!(e.contains(n), "error lacks {n:?}: {e}");
+        }
+    }
+}
+
+#[test]
+fn bad_scene_files_name_the_node_the_key_and_the_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "[density]\noutput = \"a\"\n[density.nodes.a]\nkind = \"perlin\"\n",
+            vec!["density node 'a'", "perlin", "line 4"],
+        ),
+        (
+            "[density]\noutput = \"a\"\n[density.nodes.a]\nkind = \"sphere\"\nradius = 1.0\nraduis = 2.0\n",
+            vec!["density node 'a'", "raduis"],
+        ),
+        (
+            "[density]\noutput = \"a\"\n[density.nodes.a]\nkind = \"sphere\"\nradius = \"big\"\n",
+            vec!["density node 'a'", "expected f32", "line 3"],
+        ),
+        ("[density\noutput = \"a\"\n", vec!["line 1"]),
+        ("[densty]\noutput = \"a\"\n", vec!["densty"]),
+    ];
+    for (text, needles) in cases {
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, text).unwrap();
+        let out = nulltrack(&[
+            "bake",
+            path.to_str().unwrap(),
+            "--voxel-size",
+            "0.1",
+            "-o",
+            dir.path().join("o.vdb").to_str().unwrap(),
+        ]);
+        let err = assert_clean_failure(&out, &needles);
+        assert!(err.contains("bad.toml"), "{err}");
+    }
+    assert!(
+        !dir.path().join("o.vdb").exists(),
+        "nothing written on error"
+    );
+}
