@@ -65,6 +65,16 @@ impl Aabb {
         p.cmpge(self.min).all() && p.cmple(self.max).all()
     }
 
+    /// The parametric range `[t0, t1]` (with `t0 >= 0`) where the ray `o + t d` is inside.
+    pub fn intersect_ray(&self, o: Vec3, d: Vec3) -> Option<(f32, f32)> {
+        let inv = d.recip();
+        let (a, b) = ((self.min - o) * inv, (self.max - o) * inv);
+        // NaN (0 * inf on a face) compares false: max/min ignore it.
+        let t0 = a.min(b).max_element().max(0.0);
+        let t1 = a.max(b).min_element();
+        (t0 <= t1 && !self.is_empty()).then_some((t0, t1))
+    }
+
     /// The bounding box of this box mapped by `m`.
     pub fn transformed(&self, m: &Affine3A) -> Aabb {
         if self.is_empty() || !self.is_finite() {

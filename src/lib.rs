@@ -3,9 +3,19 @@
 
 pub mod bbox;
 pub mod bench;
+pub mod camera;
 pub mod field;
+pub mod film;
+pub mod image;
 pub mod info;
+pub mod integrator;
+pub mod light;
+pub mod majorant;
+pub mod medium;
 pub mod output;
+pub mod phase;
+pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod tracking;
 pub mod vdb;

@@ -40,11 +40,71 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Storage::Float)]
         storage: Storage,
     },
+    /// Render a scene (.toml), or a .vdb file framed and lit automatically.
+    Render(RenderArgs),
     /// Benchmarks, printed with their baselines from the same run.
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
     },
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// A scene file (.toml) or a .vdb file.
+    input: PathBuf,
+    /// Samples per pixel in all (render.spp).
+    #[arg(long)]
+    spp: Option<u32>,
+    /// Samples per pixel per pass (render.pass_spp).
+    #[arg(long)]
+    pass_spp: Option<u32>,
+    /// Resolution as WxH (camera.resolution).
+    #[arg(long, value_parser = parse_res)]
+    res: Option<[u32; 2]>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Random seed (render.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Scattering events per path (render.max_depth).
+    #[arg(long)]
+    max_depth: Option<u32>,
+    /// The EXR to write (default: render.output, or the input's name with .exr).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Write the images every N passes, not only at the end.
+    #[arg(long)]
+    write_every: Option<u32>,
+    /// PNG preview exposure, in stops.
+    #[arg(long, default_value_t = 0.0)]
+    exposure: f32,
+    /// Do not write the PNG preview.
+    #[arg(long)]
+    no_png: bool,
+    /// Override any scene value: --set medium.density_scale=20 --set camera.fov=30.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// For a .vdb input: the grid to render (default: density, else the first fog volume).
+    #[arg(long)]
+    grid: Option<String>,
+    /// For a .vdb input: the up axis (Blender's files are Z-up).
+    #[arg(long, value_enum, default_value_t = nulltrack::scene::Up::Y)]
+    up: nulltrack::scene::Up,
+    /// Write the effective scene as TOML (a starting point for a real scene).
+    #[arg(long)]
+    scene_out: Option<PathBuf>,
+}
+
+fn parse_res(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or("expected WxH, e.g. 640x480")?;
+    Ok([
+        w.trim().parse().map_err(|_| "width is not a number")?,
+        h.trim().parse().map_err(|_| "height is not a number")?,
+    ])
 }
 
 #[derive(Subcommand)]
@@ -98,6 +158,126 @@ fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Stora
     Ok(())
 }
 
+/// Fails now, not after the render, if `path`'s directory cannot be written.
+fn check_writable(path: &std::path::Path) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let probe = nulltrack::output::temp_path(path);
+    std::fs::write(&probe, b"").map_err(|e| {
+        anyhow::anyhow!(
+            "cannot write {} (in {}): {e}",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    use nulltrack::render::{INTERRUPTED, RenderOptions, Renderer, run};
+    let mut overrides = args.overrides.clone();
+    let mut set = |key: &str, v: Option<String>| {
+        if let Some(v) = v {
+            overrides.push(format!("{key}={v}"));
+        }
+    };
+    set("render.spp", args.spp.map(|v| v.to_string()));
+    set("render.pass_spp", args.pass_spp.map(|v| v.to_string()));
+    set("render.seed", args.seed.map(|v| v.to_string()));
+    set("render.max_depth", args.max_depth.map(|v| v.to_string()));
+    set(
+        "camera.resolution",
+        args.res.map(|[w, h]| format!("[{w}, {h}]")),
+    );
+    let is_vdb = args.input.extension().is_some_and(|e| e == "vdb");
+    let scene = if is_vdb {
+        let file = nulltrack::scene::scene_for_vdb(&args.input, args.grid.as_deref(), args.up)?;
+        let cwd = std::env::current_dir()?.join("auto.toml");
+        Scene::parse(&toml::to_string(&file)?, &cwd, &overrides)?
+    } else {
+        Scene::load_with(&args.input, &overrides)?
+    };
+    let exr = match (&args.output, is_vdb) {
+        (Some(o), _) => o.clone(),
+        (None, true) => args.input.with_extension("exr"),
+        (None, false) => scene.output_path(),
+    };
+    if let Some(out) = &args.scene_out {
+        nulltrack::output::write_atomic(out, |tmp| Ok(std::fs::write(tmp, scene.to_toml()?)?))?;
+        println!("wrote the scene to {}", out.display());
+    }
+    check_writable(&exr)?;
+    let png = (!args.no_png).then(|| exr.with_extension("png"));
+    let renderer = Renderer::new(&scene)?;
+    let r = &scene.file.render;
+    let opts = RenderOptions {
+        spp: r.spp,
+        pass_spp: r.pass_spp,
+        exr: exr.clone(),
+        png: png.clone(),
+        exposure: args.exposure,
+        write_every: args.write_every.filter(|n| *n > 0),
+        attributes: vec![
+            ("nulltrack.scene".into(), scene.to_toml()?),
+            ("nulltrack.majorant".into(), renderer.majorant.describe()),
+        ],
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()?;
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+    eprintln!(
+        "rendering {} at {}x{}, {} spp in passes of {}, majorant {}, {} threads",
+        args.input.display(),
+        renderer.camera.width,
+        renderer.camera.height,
+        r.spp,
+        r.pass_spp,
+        renderer.majorant.describe(),
+        pool.current_num_threads()
+    );
+    let bar = indicatif::ProgressBar::new(r.spp.div_ceil(r.pass_spp.max(1)) as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template(
+        "{bar:30} pass {pos}/{len} {msg} ETA {eta}",
+    )?);
+    let outcome = pool.install(|| {
+        run(&renderer, &opts, |report, passes| {
+            let line = report.summary(passes);
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+                bar.set_message(format!(
+                    "{:.0} samples/s",
+                    report.stats.paths as f64 / report.seconds.max(1e-9)
+                ));
+                bar.inc(1);
+            }
+        })
+    })?;
+    bar.finish_and_clear();
+    let total: f64 = outcome.passes.iter().map(|p| p.seconds).sum();
+    let pngs = png
+        .map(|p| format!(" and {}", p.display()))
+        .unwrap_or_default();
+    println!(
+        "wrote {}{pngs}: {} spp in {:.2} s",
+        exr.display(),
+        outcome.film.samples_per_pixel(),
+        total
+    );
+    if outcome.interrupted {
+        bail!(
+            "interrupted after {} passes; the image holds the finished passes",
+            outcome.passes.len()
+        );
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { file, json } => {
@@ -117,6 +297,7 @@ fn run(cli: Cli) -> Result<()> {
             output,
             storage,
         } => bake(scene, voxel_size, output, storage)?,
+        Command::Render(args) => render(args)?,
         Command::Bench {
             what:
                 BenchWhat::Lookups {

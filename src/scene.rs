@@ -1,28 +1,191 @@
 //! The scene file (TOML), parsed in one place. Paths inside it are relative to the file.
+//!
+//! ```toml
+//! [camera]
+//! eye = [4.0, -6.0, 3.0]
+//! target = [1.2, 1.2, 1.6]
+//! up = [0.0, 0.0, 1.0]        # Blender files are Z-up
+//! fov = 35.0                  # vertical field of view, degrees
+//! resolution = [640, 480]
+//!
+//! [sun]                       # optional
+//! direction = [-0.4, 0.6, -0.7]   # where the light travels
+//! irradiance = [3.0, 2.9, 2.7]
+//! angular_radius = 0.27       # degrees [0]
+//!
+//! [environment]               # optional: constant radiance from every direction
+//! radiance = [0.3, 0.4, 0.6]
+//!
+//! [medium]
+//! density_scale = 8.0         # sigma_t = density_scale * density(x)
+//! albedo = [0.9, 0.9, 0.9]
+//! g = 0.3                     # Henyey-Greenstein anisotropy, |g| < 1
+//!
+//! [render]
+//! spp = 64                    # samples per pixel in all
+//! pass_spp = 4                # samples per pixel per pass
+//! max_depth = 64              # scattering events per path
+//! seed = 0
+//! output = "plume.exr"        # relative to the scene file [scene name + .exr]
+//!
+//! [render.majorant]
+//! kind = "global"
+//! value = 10.0                # optional: the majorant of sigma_t
+//!
+//! [density]                   # the density graph: see field::spec
+//! ```
+//! Every value can be overridden on the command line with `--set key.path=value`.
 
 use crate::field::spec::{GraphSpec, NodeSpec};
-use anyhow::{Context, Result, anyhow};
-use serde::Deserialize;
+use anyhow::{Context, Result, anyhow, bail};
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+fn default_fov() -> f32 {
+    40.0
+}
+fn default_resolution() -> [u32; 2] {
+    [512, 512]
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub eye: [f32; 3],
+    pub target: [f32; 3],
+    #[serde(default = "default_up")]
+    pub up: [f32; 3],
+    /// Vertical field of view in degrees.
+    #[serde(default = "default_fov")]
+    pub fov: f32,
+    #[serde(default = "default_resolution")]
+    pub resolution: [u32; 2],
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunSpec {
+    /// The direction the light travels (from the sun towards the scene).
+    pub direction: [f32; 3],
+    pub irradiance: [f32; 3],
+    /// Angular radius of the sun's disc in degrees (0: a directional light).
+    #[serde(default)]
+    pub angular_radius: f32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvironmentSpec {
+    pub radiance: [f32; 3],
+}
+
+fn default_albedo() -> [f32; 3] {
+    [0.9; 3]
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MediumSpec {
+    pub density_scale: f32,
+    #[serde(default = "default_albedo")]
+    pub albedo: [f32; 3],
+    #[serde(default)]
+    pub g: f32,
+}
+
+/// How the majorant is built (the majorant issue adds grids and learning).
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MajorantSpec {
+    #[serde(default = "global")]
+    pub kind: String,
+    /// A fixed majorant of sigma_t; without it, the conservative bound of the graph (exact
+    /// for a pure VDB medium).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f32>,
+}
+
+fn global() -> String {
+    "global".into()
+}
+
+impl Default for MajorantSpec {
+    fn default() -> Self {
+        MajorantSpec {
+            kind: global(),
+            value: None,
+        }
+    }
+}
+fn default_spp() -> u32 {
+    16
+}
+fn default_pass_spp() -> u32 {
+    1
+}
+fn default_max_depth() -> u32 {
+    64
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSpec {
+    #[serde(default = "default_spp")]
+    pub spp: u32,
+    #[serde(default = "default_pass_spp")]
+    pub pass_spp: u32,
+    #[serde(default = "default_max_depth")]
+    pub max_depth: u32,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output: Option<PathBuf>,
+    #[serde(default)]
+    pub majorant: MajorantSpec,
+}
+
+impl Default for RenderSpec {
+    fn default() -> Self {
+        RenderSpec {
+            spp: default_spp(),
+            pass_spp: default_pass_spp(),
+            max_depth: default_max_depth(),
+            seed: 0,
+            output: None,
+            majorant: MajorantSpec::default(),
+        }
+    }
+}
+
 /// A scene as written in its file.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
+    pub camera: CameraSpec,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sun: Option<SunSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub environment: Option<EnvironmentSpec>,
+    pub medium: MediumSpec,
+    #[serde(default)]
+    pub render: RenderSpec,
     pub density: GraphSpec,
 }
 
-/// A parsed scene and the directory its relative paths start from.
+/// A parsed scene and where it came from.
 #[derive(Clone, Debug)]
 pub struct Scene {
     pub file: SceneFile,
     pub path: PathBuf,
+    /// The directory relative paths start from.
     pub base: PathBuf,
 }
 
 /// Finds the density node a parse error belongs to, to name it in the message.
-fn failing_node(text: &str) -> Option<String> {
-    let doc: toml::Table = toml::from_str(text).ok()?;
+fn failing_node(doc: &toml::Table) -> Option<String> {
     let nodes = doc.get("density")?.get("nodes")?.as_table()?;
     nodes.iter().find_map(|(name, v)| {
         NodeSpec::deserialize(v.clone())
@@ -31,13 +194,49 @@ fn failing_node(text: &str) -> Option<String> {
     })
 }
 
+/// Sets `key.path = value` in a TOML document; the value is read as TOML (a number, an
+/// array, a boolean), or as a string if it is not valid TOML.
+fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<()> {
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| anyhow!("--set {assignment}: expected key.path=value"))?;
+    let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|t| t.get("v").cloned())
+        .unwrap_or_else(|| toml::Value::String(value.trim().to_string()));
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    let mut table = doc;
+    for part in &parts[..parts.len() - 1] {
+        let entry = table
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry
+            .as_table_mut()
+            .ok_or_else(|| anyhow!("--set {assignment}: '{part}' is not a table"))?;
+    }
+    table.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
 impl Scene {
-    pub fn parse(text: &str, path: &Path) -> Result<Scene> {
-        let file: SceneFile = toml::from_str(text).map_err(|e| {
-            let node = failing_node(text)
+    /// Parses a scene's text, with `--set` overrides applied first.
+    pub fn parse(text: &str, path: &Path, overrides: &[String]) -> Result<Scene> {
+        let where_ = path.display();
+        let mut doc: toml::Table = text.parse().map_err(|e| anyhow!("{where_}: {e}"))?;
+        for o in overrides {
+            apply_override(&mut doc, o)?;
+        }
+        let file = if overrides.is_empty() {
+            // Parsed from the text itself so that errors carry line numbers.
+            toml::from_str::<SceneFile>(text)
+        } else {
+            SceneFile::deserialize(toml::Value::Table(doc.clone()))
+        };
+        let file = file.map_err(|e: toml::de::Error| {
+            let node = failing_node(&doc)
                 .map(|n| format!("{n}\n"))
                 .unwrap_or_default();
-            anyhow!("{}: {node}{e}", path.display())
+            anyhow!("{where_}: {node}{e}")
         })?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Scene {
@@ -48,15 +247,136 @@ impl Scene {
     }
 
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scene {}", path.display()))?;
-        Scene::parse(&text, path)
+        Scene::load_with(path, &[])
     }
 
+    pub fn load_with(path: &Path, overrides: &[String]) -> Result<Scene> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read scene {}", path.display()))?;
+        Scene::parse(&text, path, overrides)
+    }
+
+    /// The compiled density graph; fails unless the medium is bounded.
     pub fn field(&self) -> Result<crate::field::Field> {
         let field = crate::field::Field::compile(&self.file.density, &self.base)
             .and_then(|f| f.check_bounded().map(|_| f))
             .with_context(|| format!("scene {}", self.path.display()))?;
         Ok(field)
     }
+
+    /// Where the render's image goes: `render.output`, or the scene's name with `.exr`.
+    pub fn output_path(&self) -> PathBuf {
+        match &self.file.render.output {
+            Some(o) => self.base.join(o),
+            None => self.path.with_extension("exr"),
+        }
+    }
+
+    /// The scene as TOML (for `--scene-out`).
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string(&self.file)?)
+    }
+}
+
+/// Checks a value, naming its scene key.
+pub fn check(ok: bool, key: &str, expected: &str, got: impl std::fmt::Debug) -> Result<()> {
+    if !ok {
+        bail!("scene key '{key}' must be {expected} (got {got:?})");
+    }
+    Ok(())
+}
+
+/// Which axis is up in an auto-framed scene (Blender's files are Z-up).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Up {
+    Y,
+    Z,
+}
+
+/// A scene made for a bare `.vdb` file: its density grid (`grid`, else `density`, else the
+/// first float fog volume), framed by the camera, lit by a default sun and sky.
+pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFile> {
+    let info = crate::vdb::VdbFile::open(path)?.info()?;
+    let chosen = match grid {
+        Some(name) => info.grids.iter().find(|g| g.name == name),
+        None => info
+            .grids
+            .iter()
+            .find(|g| g.name == "density" && g.is_scalar())
+            .or_else(|| {
+                info.grids
+                    .iter()
+                    .find(|g| g.is_scalar() && g.grid_class != "level set" && !g.empty)
+            }),
+    };
+    let Some(g) = chosen else {
+        let names: Vec<&str> = info.grids.iter().map(|g| g.name.as_str()).collect();
+        match grid {
+            Some(name) => bail!(
+                "{}: no grid named '{name}'; the file has: {}",
+                path.display(),
+                names.join(", ")
+            ),
+            None => bail!(
+                "{}: no float or double fog volume to render (grids: {}); choose one with --grid",
+                path.display(),
+                names.join(", ")
+            ),
+        }
+    };
+    if g.empty {
+        bail!("{}: grid '{}' is empty", path.display(), g.name);
+    }
+    let (lo, hi) = g.world_bounds();
+    let (center, extent) = ((lo + hi) * 0.5, hi - lo);
+    let fov: f32 = 35.0;
+    let distance = 0.5 * extent.length() / (fov.to_radians() * 0.5).sin() * 1.05;
+    let (view, up_v, sun) = match up {
+        Up::Z => (
+            glam::Vec3::new(0.35, -1.0, 0.3),
+            [0.0, 0.0, 1.0],
+            [-0.5, 0.3, -1.0],
+        ),
+        Up::Y => (
+            glam::Vec3::new(0.35, 0.3, 1.0),
+            [0.0, 1.0, 0.0],
+            [-0.5, -1.0, 0.3],
+        ),
+    };
+    let eye = center + view.normalize() * distance;
+    let max_value = if g.has_range && g.range.max > 0.0 {
+        g.range.max as f32
+    } else {
+        1.0
+    };
+    let file = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let density = toml::from_str::<GraphSpec>(&format!(
+        "output = \"density\"\n[nodes.density]\nkind = \"vdb\"\nfile = {}\ngrid = {}\n",
+        toml::Value::String(file.to_string_lossy().into_owned()),
+        toml::Value::String(g.name.clone())
+    ))?;
+    Ok(SceneFile {
+        camera: CameraSpec {
+            eye: eye.to_array(),
+            target: center.to_array(),
+            up: up_v,
+            fov,
+            resolution: default_resolution(),
+        },
+        sun: Some(SunSpec {
+            direction: sun,
+            irradiance: [3.0, 2.85, 2.6],
+            angular_radius: 0.0,
+        }),
+        environment: Some(EnvironmentSpec {
+            radiance: [0.25, 0.3, 0.4],
+        }),
+        medium: MediumSpec {
+            density_scale: 60.0 / (max_value * extent.max_element()),
+            albedo: default_albedo(),
+            g: 0.3,
+        },
+        render: RenderSpec::default(),
+        density,
+    })
 }

@@ -40,11 +40,11 @@
 //!   `v` a vector of three fbm noises.
 //! - `transform`: `input`, `translate`, `rotate`, `scale` as for `vdb`: moves `input`.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphSpec {
     pub output: String,
@@ -52,7 +52,7 @@ pub struct GraphSpec {
 }
 
 /// A uniform scale or one per axis.
-#[derive(Clone, Copy, Debug, Deserialize)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum ScaleSpec {
     Uniform(f32),
@@ -90,7 +90,7 @@ fn unit() -> [f32; 2] {
     [0.0, 1.0]
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
     #[serde(default = "one")]
@@ -109,7 +109,7 @@ pub struct NoiseSpec {
     pub seed: u64,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum NodeSpec {
     Vdb {

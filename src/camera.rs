@@ -1,0 +1,92 @@
+//! A pinhole camera looking from `eye` at `target`, with a vertical field of view and a box
+//! pixel filter (uniform jitter inside each pixel).
+
+use crate::scene::{CameraSpec, check};
+use anyhow::Result;
+use glam::Vec3;
+
+#[derive(Clone, Debug)]
+pub struct Camera {
+    pub eye: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    /// tan(fov / 2) scaled per axis.
+    half_w: f32,
+    half_h: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// Resolutions above this are refused as absurd.
+const MAX_RESOLUTION: u32 = 32768;
+
+impl Camera {
+    pub fn new(spec: &CameraSpec) -> Result<Camera> {
+        let (eye, target, up) = (
+            Vec3::from(spec.eye),
+            Vec3::from(spec.target),
+            Vec3::from(spec.up),
+        );
+        for (key, v) in [
+            ("camera.eye", eye),
+            ("camera.target", target),
+            ("camera.up", up),
+        ] {
+            check(v.is_finite(), key, "finite", v)?;
+        }
+        let view = target - eye;
+        check(
+            view.length() > 1e-6,
+            "camera.target",
+            "different from camera.eye",
+            spec.target,
+        )?;
+        let forward = view.normalize();
+        check(
+            up.length() > 1e-6 && up.normalize().cross(forward).length() > 1e-4,
+            "camera.up",
+            "not parallel to the view direction",
+            spec.up,
+        )?;
+        check(
+            spec.fov > 0.0 && spec.fov < 180.0,
+            "camera.fov",
+            "between 0 and 180 degrees",
+            spec.fov,
+        )?;
+        let [w, h] = spec.resolution;
+        check(
+            w > 0 && h > 0,
+            "camera.resolution",
+            "at least 1x1",
+            spec.resolution,
+        )?;
+        check(
+            w <= MAX_RESOLUTION && h <= MAX_RESOLUTION,
+            "camera.resolution",
+            "at most 32768 on each axis",
+            spec.resolution,
+        )?;
+        let right = forward.cross(up).normalize();
+        let up = right.cross(forward);
+        let half_h = (spec.fov.to_radians() * 0.5).tan();
+        Ok(Camera {
+            eye,
+            forward,
+            right,
+            up,
+            half_w: half_h * w as f32 / h as f32,
+            half_h,
+            width: w,
+            height: h,
+        })
+    }
+
+    /// The unit direction through the film position (x + u, y + v), y growing downwards.
+    pub fn ray_dir(&self, x: u32, y: u32, u: f32, v: f32) -> Vec3 {
+        let sx = (2.0 * (x as f32 + u) / self.width as f32 - 1.0) * self.half_w;
+        let sy = (1.0 - 2.0 * (y as f32 + v) / self.height as f32) * self.half_h;
+        (self.forward + sx * self.right + sy * self.up).normalize()
+    }
+}

@@ -1,0 +1,84 @@
+//! The medium: `sigma_t(x) = density_scale * density(x)` over the density graph's support,
+//! grey extinction with an RGB albedo and a Henyey-Greenstein phase function.
+
+use crate::bbox::Aabb;
+use crate::field::{Field, FieldEval};
+use crate::phase::HenyeyGreenstein;
+use crate::scene::{MediumSpec, check};
+use anyhow::Result;
+use glam::Vec3;
+
+pub struct Medium {
+    pub field: Field,
+    pub density_scale: f32,
+    pub albedo: Vec3,
+    pub phase: HenyeyGreenstein,
+    /// Where sigma_t can be non-zero: the graph's support.
+    pub bounds: Aabb,
+}
+
+impl Medium {
+    pub fn new(spec: &MediumSpec, field: Field) -> Result<Medium> {
+        let s = spec.density_scale;
+        check(
+            s.is_finite() && s >= 0.0,
+            "medium.density_scale",
+            "finite and non-negative",
+            s,
+        )?;
+        let a = Vec3::from(spec.albedo);
+        check(
+            a.cmpge(Vec3::ZERO).all() && a.cmple(Vec3::ONE).all(),
+            "medium.albedo",
+            "within [0, 1] on every channel",
+            spec.albedo,
+        )?;
+        check(
+            spec.g.abs() < 1.0,
+            "medium.g",
+            "strictly between -1 and 1",
+            spec.g,
+        )?;
+        let bounds = if s == 0.0 {
+            Aabb::EMPTY
+        } else {
+            field.support()
+        };
+        Ok(Medium {
+            density_scale: s,
+            albedo: a,
+            phase: HenyeyGreenstein { g: spec.g },
+            bounds,
+            field,
+        })
+    }
+
+    pub fn sampler(&self) -> MediumSampler<'_> {
+        MediumSampler {
+            eval: self.field.evaluator(),
+            scale: self.density_scale,
+            bad_values: 0,
+        }
+    }
+}
+
+/// One thread's density lookups.
+pub struct MediumSampler<'a> {
+    eval: FieldEval<'a>,
+    scale: f32,
+    /// Lookups whose density was negative, NaN or infinite (treated as zero).
+    pub bad_values: u64,
+}
+
+impl MediumSampler<'_> {
+    #[inline]
+    pub fn sigma_t(&mut self, p: Vec3) -> f32 {
+        let v = self.eval.eval(p);
+        if v >= 0.0 && v.is_finite() {
+            self.scale * v
+        } else {
+            self.bad_values += 1;
+            0.0
+        }
+    }
+}
