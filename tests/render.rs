@@ -1,0 +1,488 @@
+//! The path tracer against closed forms and quadrature, determinism, images on disk, and
+//! bad scenes.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use nulltrack::camera::Camera;
+use nulltrack::film::Film;
+use nulltrack::image::RgbImage;
+use nulltrack::phase::HenyeyGreenstein;
+use nulltrack::render::Renderer;
+use nulltrack::rng::Rng;
+use nulltrack::scene::Scene;
+
+fn scene_from(text: &str) -> Scene {
+    Scene::parse(text, &scene("test.toml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+/// A homogeneous cube [-1, 1]^3 of extinction `sigma`, seen by a one-pixel camera with a
+/// tiny field of view (every ray runs within 1e-4 rad of the +y axis through `offset`).
+fn cube_scene(sigma: f32, extra: &str, offset: [f32; 2]) -> String {
+    format!(
+        r#"
+[camera]
+eye = [{x}, -5.0, {z}]
+target = [{x}, 0.0, {z}]
+up = [0.0, 0.0, 1.0]
+fov = 0.01
+resolution = [1, 1]
+
+[medium]
+density_scale = {sigma}
+albedo = [0.0, 0.0, 0.0]
+
+{extra}
+
+[density]
+output = "cube"
+[density.nodes.cube]
+kind = "box"
+size = [2.0, 2.0, 2.0]
+"#,
+        x = offset[0],
+        z = offset[1]
+    )
+}
+
+fn render(scene: &Scene, spp: u32) -> Film {
+    let r = Renderer::new(scene).unwrap_or_else(|e| panic!("{e:#}"));
+    let mut film = Film::new(r.camera.width, r.camera.height);
+    r.render_pass(&mut film, 0, spp);
+    film
+}
+
+/// |observed - expected| in units of the film's own standard error of the mean.
+fn z(observed: f64, expected: f64, variance_of_mean: f64) -> f64 {
+    (observed - expected) / variance_of_mean.sqrt().max(1e-12)
+}
+
+#[test]
+fn white_furnace_every_pixel_equals_the_environment() {
+    // Albedo 1 in any medium under a constant environment: every escaping path carries the
+    // environment radiance, so every sample (not just the mean) equals it.
+    let text = format!(
+        r#"
+[camera]
+eye = [1.2, -5.0, 1.7]
+target = [1.2, 1.2, 1.7]
+up = [0.0, 0.0, 1.0]
+fov = 40.0
+resolution = [12, 12]
+[environment]
+radiance = [0.5, 0.8, 1.1]
+[medium]
+density_scale = 30.0
+albedo = [1.0, 1.0, 1.0]
+g = 0.6
+[render]
+max_depth = 100000
+[density]
+output = "smoke"
+[density.nodes.smoke]
+kind = "vdb"
+file = "assets/{SMOKE}"
+"#
+    );
+    let film = render(&scene_from(&text), 8);
+    let env = Vec3::new(0.5, 0.8, 1.1);
+    for p in &film.pixels {
+        let (m, v) = (p.mean(), p.variance_of_mean());
+        for c in 0..3 {
+            assert!(
+                (m[c] - env[c] as f64).abs() <= 4.0 * v[c].sqrt() + 1e-5,
+                "pixel {m} var {v}"
+            );
+        }
+    }
+}
+
+#[test]
+fn transmittance_through_a_homogeneous_cube_is_exp_minus_sigma_t_d() {
+    for (sigma, offset) in [(0.3, [0.0, 0.0]), (1.0, [0.5, -0.2]), (2.5, [-0.9, 0.7])] {
+        let env = "[environment]\nradiance = [1.0, 1.0, 1.0]";
+        let film = render(&scene_from(&cube_scene(sigma, env, offset)), 40000);
+        let p = film.pixels[0];
+        let expected = (-2.0 * sigma as f64).exp();
+        let zs = z(p.mean().x, expected, p.variance_of_mean().x);
+        assert!(
+            zs.abs() < 4.0,
+            "sigma {sigma}: {} vs {expected} (z = {zs})",
+            p.mean().x
+        );
+    }
+}
+
+/// Single scattering in the cube by quadrature: along the camera ray (entering at y = -1),
+/// sigma e^{-sigma t} * albedo * E * phase * e^{-sigma s(t)}, s(t) the distance to the sun
+/// through the cube.
+fn single_scattering(sigma: f64, albedo: f64, g: f32, e: f64, to_sun: Vec3, x0: Vec3) -> f64 {
+    let d = Vec3::Y;
+    let hg = HenyeyGreenstein { g };
+    let phase = hg.eval(d, to_sun) as f64;
+    let n = 200_000;
+    let dt = 2.0 / n as f64;
+    (0..n)
+        .map(|i| {
+            let t = (i as f64 + 0.5) * dt;
+            let p = x0 + d * t as f32;
+            // Exit distance from p along to_sun out of [-1, 1]^3.
+            let s = (0..3)
+                .map(|a| {
+                    let w = to_sun[a] as f64;
+                    if w.abs() < 1e-12 {
+                        f64::INFINITY
+                    } else if w > 0.0 {
+                        (1.0 - p[a] as f64) / w
+                    } else {
+                        (-1.0 - p[a] as f64) / w
+                    }
+                })
+                .fold(f64::INFINITY, f64::min);
+            sigma * (-sigma * t).exp() * albedo * e * phase * (-sigma * s).exp() * dt
+        })
+        .sum()
+}
+
+#[test]
+fn single_scattering_matches_quadrature() {
+    let to_sun = Vec3::new(0.4, -0.5, 0.77).normalize();
+    let d = -to_sun;
+    for (sigma, g) in [(0.8f32, 0.0f32), (2.0, 0.5), (1.2, -0.3)] {
+        let extra = format!(
+            "[sun]\ndirection = [{}, {}, {}]\nirradiance = [2.0, 2.0, 2.0]\n[render]\nmax_depth = 1",
+            d.x, d.y, d.z
+        );
+        let text = cube_scene(sigma, &extra, [0.2, -0.1]).replace(
+            "albedo = [0.0, 0.0, 0.0]",
+            &format!("albedo = [0.7, 0.7, 0.7]\ng = {g}"),
+        );
+        let film = render(&scene_from(&text), 40000);
+        let p = film.pixels[0];
+        let expected = single_scattering(
+            sigma as f64,
+            0.7,
+            g,
+            2.0,
+            to_sun,
+            Vec3::new(0.2, -1.0, -0.1),
+        );
+        let zs = z(p.mean().x, expected, p.variance_of_mean().x);
+        assert!(
+            zs.abs() < 4.0,
+            "sigma {sigma} g {g}: {} vs {expected} (z = {zs})",
+            p.mean().x
+        );
+    }
+}
+
+#[test]
+fn henyey_greenstein_is_normalised_and_samples_have_mean_cosine_g() {
+    let mut rng = Rng::new(20, 0);
+    let d = Vec3::new(0.3, -0.2, 0.9).normalize();
+    for g in [-0.7f32, 0.0, 0.3, 0.9] {
+        let hg = HenyeyGreenstein { g };
+        // Integral of the density over the sphere, by quadrature in cos(theta).
+        let n = 100_000;
+        let integral: f64 = (0..n)
+            .map(|i| {
+                let c = -1.0 + 2.0 * (i as f32 + 0.5) / n as f32;
+                let w = (c * d + (1.0 - c * c).sqrt() * nulltrack::phase::basis(d).0).normalize();
+                hg.eval(d, w) as f64 * 2.0 * std::f64::consts::PI * 2.0 / n as f64
+            })
+            .sum();
+        assert!((integral - 1.0).abs() < 1e-3, "g {g}: integral {integral}");
+        let m = 200_000;
+        let cosines: Vec<f64> = (0..m)
+            .map(|_| hg.sample(d, rng.next_f32(), rng.next_f32()).dot(d) as f64)
+            .collect();
+        let mean = cosines.iter().sum::<f64>() / m as f64;
+        let var = cosines.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
+        let zs = z(mean, g as f64, var / m as f64);
+        assert!(zs.abs() < 4.0, "g {g}: mean cosine {mean} (z = {zs})");
+    }
+}
+
+#[test]
+fn camera_rays_span_the_field_of_view() {
+    let spec: nulltrack::scene::CameraSpec = toml::from_str(
+        "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nfov = 60.0\nresolution = [200, 100]",
+    )
+    .unwrap();
+    let cam = Camera::new(&spec).unwrap();
+    let forward = Vec3::NEG_Z;
+    let centre = cam.ray_dir(100, 50, 0.0, 0.0);
+    assert!(centre.abs_diff_eq(forward, 1e-6));
+    // Top edge: half the vertical field of view; right edge: by the aspect ratio.
+    let top = cam.ray_dir(100, 0, 0.0, 0.0);
+    assert!((top.angle_between(forward).to_degrees() - 30.0).abs() < 1e-3 && top.y > 0.0);
+    let right = cam.ray_dir(200, 50, 0.0, 0.0);
+    let expected = (2.0 * 30f32.to_radians().tan()).atan().to_degrees();
+    assert!((right.angle_between(forward).to_degrees() - expected).abs() < 1e-3 && right.x > 0.0);
+}
+
+fn small_plume(spp: u32) -> String {
+    let mut s = std::fs::read_to_string(scene("plume_detail.toml")).unwrap();
+    s = s.replace("resolution = [480, 540]", "resolution = [24, 20]");
+    s.replace("spp = 64", &format!("spp = {spp}"))
+}
+
+#[test]
+fn the_same_seed_gives_the_same_image_for_any_number_of_threads() {
+    let scene = scene_from(&small_plume(4));
+    let renderer = Renderer::new(&scene).unwrap();
+    let films: Vec<Vec<Vec3>> = [1, 2, 3]
+        .iter()
+        .map(|n| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(*n)
+                .build()
+                .unwrap();
+            let mut film = Film::new(24, 20);
+            pool.install(|| {
+                renderer.render_pass(&mut film, 0, 2);
+                renderer.render_pass(&mut film, 1, 2);
+            });
+            film.mean()
+        })
+        .collect();
+    assert_eq!(films[0], films[1]);
+    assert_eq!(films[0], films[2]);
+    assert!(
+        films[0].iter().any(|p| *p != films[0][0]),
+        "a flat image proves nothing"
+    );
+}
+
+#[test]
+fn exr_round_trips_with_variance_samples_and_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("img.exr");
+    let mut rng = Rng::new(21, 0);
+    let mut v3 = || Vec3::new(rng.next_f32(), rng.next_f32() * 10.0, rng.next_f32() * 1e-3);
+    let image = RgbImage {
+        width: 7,
+        height: 5,
+        rgb: (0..35).map(|_| v3()).collect(),
+        variance: Some((0..35).map(|_| v3()).collect()),
+        samples: Some((0..35).map(|i| i as f32).collect()),
+        attributes: vec![("nulltrack.spp".into(), "64".into())],
+    };
+    image.write_exr(&path).unwrap();
+    let back = RgbImage::read_exr(&path).unwrap();
+    assert_eq!((back.width, back.height), (7, 5));
+    assert_eq!(back.rgb, image.rgb);
+    assert_eq!(back.variance, image.variance);
+    assert_eq!(back.samples, image.samples);
+    assert!(
+        back.attributes
+            .contains(&("nulltrack.spp".into(), "64".into()))
+    );
+}
+
+#[test]
+fn render_writes_exr_and_png_with_its_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_path = dir.path().join("plume.toml");
+    std::fs::write(
+        &scene_path,
+        small_plume(4).replace("assets/", &format!("{}/", asset("").display())),
+    )
+    .unwrap();
+    let exr = dir.path().join("out.exr");
+    let out = nulltrack(&[
+        "render",
+        scene_path.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+        "--spp",
+        "3",
+        "--pass-spp",
+        "2",
+        "--seed",
+        "5",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = RgbImage::read_exr(&exr).unwrap();
+    assert_eq!((img.width, img.height), (24, 20));
+    assert!(img.samples.as_ref().unwrap().iter().all(|n| *n == 3.0));
+    let attr = |k: &str| {
+        img.attributes
+            .iter()
+            .find(|(a, _)| a == k)
+            .map(|(_, v)| v.clone())
+            .unwrap()
+    };
+    assert_eq!(attr("nulltrack.passes"), "2");
+    assert!(attr("nulltrack.scene").contains("seed = 5"));
+    assert!(dir.path().join("out.png").exists());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pass 2/2") && err.contains("lookups"), "{err}");
+}
+
+#[test]
+fn render_of_a_bare_vdb_frames_it_and_writes_its_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let vdb = dir.path().join("plume.vdb");
+    std::fs::copy(asset(SMOKE), &vdb).unwrap();
+    let scene_out = dir.path().join("made.toml");
+    let out = nulltrack(&[
+        "render",
+        vdb.to_str().unwrap(),
+        "--up",
+        "z",
+        "--res",
+        "16x12",
+        "--spp",
+        "1",
+        "--scene-out",
+        scene_out.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.path().join("plume.exr").exists() && dir.path().join("plume.png").exists());
+    let made = Scene::load(&scene_out).unwrap();
+    assert_eq!(made.file.camera.up, [0.0, 0.0, 1.0]);
+    assert_eq!(made.file.camera.resolution, [16, 12]);
+    let img = RgbImage::read_exr(&dir.path().join("plume.exr")).unwrap();
+    // Framed: the plume covers the centre, the sky the corners.
+    let centre = img.rgb[6 * 16 + 8];
+    assert_ne!(centre, img.rgb[0]);
+    let out = nulltrack(&["render", vdb.to_str().unwrap(), "--grid", "velocity"]);
+    assert_clean_failure(&out, &["velocity", "vec3s"]);
+}
+
+#[test]
+fn an_interrupted_render_keeps_its_finished_passes() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_path = dir.path().join("plume.toml");
+    std::fs::write(
+        &scene_path,
+        small_plume(100000).replace("assets/", &format!("{}/", asset("").display())),
+    )
+    .unwrap();
+    let exr = dir.path().join("out.exr");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_nulltrack"))
+        .args([
+            "render",
+            scene_path.to_str().unwrap(),
+            "-o",
+            exr.to_str().unwrap(),
+            "--pass-spp",
+            "1",
+            "--write-every",
+            "1",
+        ])
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while !exr.exists() {
+        assert!(start.elapsed().as_secs() < 60, "no pass finished");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("interrupted after"), "{err}");
+    let img = RgbImage::read_exr(&exr).unwrap();
+    let passes: f32 = img
+        .attributes
+        .iter()
+        .find(|(k, _)| k == "nulltrack.passes")
+        .unwrap()
+        .1
+        .parse()
+        .unwrap();
+    assert!(passes >= 1.0 && passes < 100000.0);
+    assert!(
+        img.samples.unwrap().iter().all(|n| *n == passes),
+        "every finished pass is in the image"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn bad_scenes_are_clear_errors_and_write_nothing() {
+    let base = small_plume(1).replace("assets/", &format!("{}/", asset("").display()));
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        ("[camera\n".to_string(), vec!["line 1"]),
+        (
+            base.replace("fov = 34.0", "fov = 34.0\nzoom = 2"),
+            vec!["zoom"],
+        ),
+        (
+            base.replace("eye = [4.2, -6.4, 3.2]", "eye = [1.22, 1.22, 1.6]"),
+            vec!["camera.target", "different from camera.eye"],
+        ),
+        (
+            base.replace("up = [0.0, 0.0, 1.0]", "up = [2.98, -7.62, 1.6]"),
+            vec!["camera.up", "parallel"],
+        ),
+        (
+            base.replace("resolution = [24, 20]", "resolution = [0, 20]"),
+            vec!["camera.resolution"],
+        ),
+        (
+            base.replace("density_scale = 14.0", "density_scale = -1.0"),
+            vec!["medium.density_scale", "non-negative"],
+        ),
+        (
+            base.replace("albedo = [0.92, 0.92, 0.92]", "albedo = [1.2, 0.5, 0.5]"),
+            vec!["medium.albedo", "[0, 1]"],
+        ),
+        (base.replace("g = 0.35", "g = 1.0"), vec!["medium.g"]),
+        (
+            base.replace("pass_spp = 4", "pass_spp = 0"),
+            vec!["render.pass_spp"],
+        ),
+        (
+            base.replace("max_depth = 64", "max_depth = 0"),
+            vec!["render.max_depth"],
+        ),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (text, needles) in cases {
+        let path = dir.path().join("bad.toml");
+        std::fs::write(&path, &text).unwrap();
+        let exr = dir.path().join("bad.exr");
+        let out = nulltrack(&[
+            "render",
+            path.to_str().unwrap(),
+            "-o",
+            exr.to_str().unwrap(),
+        ]);
+        assert_clean_failure(&out, &needles);
+        assert!(!exr.exists(), "an image was written for a bad scene");
+    }
+    let good = dir.path().join("good.toml");
+    std::fs::write(&good, &base).unwrap();
+    let out = nulltrack(&[
+        "render",
+        good.to_str().unwrap(),
+        "-o",
+        "/nonexistent-dir/x.exr",
+    ]);
+    assert_clean_failure(&out, &["/nonexistent-dir/x.exr"]);
+    let out = nulltrack(&["render", good.to_str().unwrap(), "--set", "medium.g=-3"]);
+    assert_clean_failure(&out, &["medium.g"]);
+}
