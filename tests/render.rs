@@ -408,7 +408,7 @@ fn an_interrupted_render_keeps_its_finished_passes() {
         .1
         .parse()
         .unwrap();
-    assert!(passes >= 1.0 && passes < 100000.0);
+    assert!((1.0..100000.0).contains(&passes));
     assert!(
         img.samples.unwrap().iter().all(|n| *n == passes),
         "every finished pass is in the image"
