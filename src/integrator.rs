@@ -50,7 +50,8 @@ pub struct Integrator<'a> {
     pub majorant: &'a Majorant,
     pub sun: Option<&'a Sun>,
     pub environment: Option<&'a Environment>,
-    /// Scattering events per path; 1 is single scattering.
+    /// Scattering events per path; 1 is single scattering (the path after its last event
+    /// still sees the environment if it escapes).
     pub max_depth: u32,
 }
 
@@ -116,6 +117,13 @@ impl<'a> Integrator<'a> {
                 l += throughput * sun.irradiance * (self.medium.phase.eval(d, wi) * tr);
             }
             if depth == self.max_depth {
+                // The last scattering event: the path may still escape to the environment
+                // (Mitsuba's max_depth counts that last segment too). Ratio tracking
+                // estimates its transmittance.
+                if let Some(env) = self.environment {
+                    let w = self.medium.phase.sample(d, rng.next_f32(), rng.next_f32());
+                    l += throughput * env.radiance * self.transmittance(ctx, rng, p, w);
+                }
                 break;
             }
             if depth >= RR_DEPTH {

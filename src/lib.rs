@@ -4,6 +4,8 @@
 pub mod bbox;
 pub mod bench;
 pub mod camera;
+pub mod compare;
+pub mod export;
 pub mod field;
 pub mod film;
 pub mod image;

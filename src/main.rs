@@ -42,6 +42,25 @@ enum Command {
     },
     /// Render a scene (.toml), or a .vdb file framed and lit automatically.
     Render(RenderArgs),
+    /// Compare an image with a reference: MSE, relMSE, mean squared z-score; an error map.
+    Compare {
+        image: PathBuf,
+        reference: PathBuf,
+        /// Write a heat map of the relative squared error here (PNG).
+        #[arg(long)]
+        heat_map: Option<PathBuf>,
+        /// The relative squared error drawn white in the heat map.
+        #[arg(long, default_value_t = 0.1)]
+        heat_scale: f32,
+    },
+    /// Export a VDB grid as a dense Mitsuba 3 .vol grid (for cross-checks with Mitsuba).
+    ExportVol {
+        file: PathBuf,
+        #[arg(long, default_value = "density")]
+        grid: String,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Benchmarks, printed with their baselines from the same run.
     Bench {
         #[command(subcommand)]
@@ -298,6 +317,41 @@ fn run(cli: Cli) -> Result<()> {
             storage,
         } => bake(scene, voxel_size, output, storage)?,
         Command::Render(args) => render(args)?,
+        Command::Compare {
+            image,
+            reference,
+            heat_map,
+            heat_scale,
+        } => {
+            let (a, b) = (
+                nulltrack::image::RgbImage::read_exr(&image)?,
+                nulltrack::image::RgbImage::read_exr(&reference)?,
+            );
+            let e = nulltrack::compare::image_error(&a, &b)?;
+            print!("MSE {:.6e}  relMSE {:.6e}", e.mse, e.rel_mse);
+            match e.mean_z2 {
+                Some(z2) => println!(
+                    "  mean z^2 {z2:.3} (about 1 when the images agree within their noise)"
+                ),
+                None => println!("  (no variance channels: no z-score)"),
+            }
+            if let Some(path) = heat_map {
+                nulltrack::compare::heat_map(&a, &b, heat_scale).write_png(&path, 0.0)?;
+                println!("wrote {}", path.display());
+            }
+        }
+        Command::ExportVol { file, grid, output } => {
+            let e = nulltrack::export::export_vol(&file, &grid, &output)?;
+            println!(
+                "{}: {}x{}x{} voxels filling the box {} .. {}",
+                output.display(),
+                e.resolution.x,
+                e.resolution.y,
+                e.resolution.z,
+                e.world_min,
+                e.world_max
+            );
+        }
         Command::Bench {
             what:
                 BenchWhat::Lookups {

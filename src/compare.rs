@@ -1,0 +1,84 @@
+//! `nulltrack compare`: the error of one image against another (MSE, relMSE, and where
+//! variance channels exist, the mean squared z-score), and an error heat map.
+
+use crate::image::RgbImage;
+use anyhow::{Result, bail};
+use glam::Vec3;
+
+/// Errors of `a` against reference `b`, averaged over pixels and channels.
+#[derive(Clone, Copy, Debug)]
+pub struct ImageError {
+    pub mse: f64,
+    /// Mean of (a - b)^2 / (b^2 + 1e-2), the relative MSE of the rendering literature.
+    pub rel_mse: f64,
+    /// Mean of (a - b)^2 / (var_a + var_b) where variances are known; a value near 1 means
+    /// the images agree within their noise.
+    pub mean_z2: Option<f64>,
+}
+
+/// The denominator offset of relMSE, so that black pixels do not dominate.
+pub const REL_EPS: f64 = 1e-2;
+
+pub fn image_error(a: &RgbImage, b: &RgbImage) -> Result<ImageError> {
+    if (a.width, a.height) != (b.width, b.height) {
+        bail!(
+            "images differ in size: {}x{} and {}x{}",
+            a.width,
+            a.height,
+            b.width,
+            b.height
+        );
+    }
+    let n = (a.rgb.len() * 3) as f64;
+    let (mut mse, mut rel, mut z2) = (0.0, 0.0, 0.0);
+    // A missing variance is taken equal to the other image's (same estimator and spp).
+    let var = |i: usize| -> Option<Vec3> {
+        match (&a.variance, &b.variance) {
+            (Some(va), Some(vb)) => Some(va[i] + vb[i]),
+            (Some(v), None) | (None, Some(v)) => Some(v[i] * 2.0),
+            (None, None) => None,
+        }
+    };
+    let mut z_count = 0usize;
+    for i in 0..a.rgb.len() {
+        for c in 0..3 {
+            let d = (a.rgb[i][c] - b.rgb[i][c]) as f64;
+            mse += d * d;
+            rel += d * d / ((b.rgb[i][c] as f64).powi(2) + REL_EPS);
+            if let Some(v) = var(i).map(|v| v[c] as f64).filter(|v| *v > 0.0) {
+                z2 += d * d / v;
+                z_count += 1;
+            }
+        }
+    }
+    Ok(ImageError {
+        mse: mse / n,
+        rel_mse: rel / n,
+        mean_z2: (z_count > 0).then(|| z2 / z_count as f64),
+    })
+}
+
+/// A heat map of the per-pixel relative squared error (black 0, through red, to white at
+/// `scale` and above).
+pub fn heat_map(a: &RgbImage, b: &RgbImage, scale: f32) -> RgbImage {
+    let rgb = a
+        .rgb
+        .iter()
+        .zip(&b.rgb)
+        .map(|(x, y)| {
+            let d = (*x - *y) * (*x - *y) / (*y * *y + Vec3::splat(REL_EPS as f32));
+            let e = (d.element_sum() / 3.0 / scale).clamp(0.0, 1.0);
+            Vec3::new(
+                (3.0 * e).min(1.0),
+                (3.0 * e - 1.0).clamp(0.0, 1.0),
+                (3.0 * e - 2.0).clamp(0.0, 1.0),
+            )
+        })
+        .collect();
+    RgbImage {
+        width: a.width,
+        height: a.height,
+        rgb,
+        ..Default::default()
+    }
+}
