@@ -6,7 +6,7 @@ use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, Segment};
 use crate::medium::{Medium, MediumSampler};
 use crate::rng::Rng;
-use crate::tracking::{free_flight, ratio_tracking};
+use crate::tracking::{Extinction, free_flight, ratio_tracking};
 use glam::Vec3;
 
 /// Counters of one pass (or one thread's share of it).
@@ -16,6 +16,10 @@ pub struct PathStats {
     pub lookups: u64,
     pub real: u64,
     pub null: u64,
+    /// Of `lookups`, those made only to learn the majorant (not tentative collisions).
+    pub learning: u64,
+    /// Lookups whose true sigma_t exceeded the majorant of their cell.
+    pub above: u64,
     /// Lookups that found a negative, NaN or infinite density (treated as zero).
     pub bad_values: u64,
 }
@@ -26,6 +30,8 @@ impl std::ops::AddAssign for PathStats {
         self.lookups += o.lookups;
         self.real += o.real;
         self.null += o.null;
+        self.above += o.above;
+        self.learning += o.learning;
         self.bad_values += o.bad_values;
     }
 }
@@ -50,6 +56,8 @@ pub struct Integrator<'a> {
     pub majorant: &'a Majorant,
     pub sun: Option<&'a Sun>,
     pub environment: Option<&'a Environment>,
+    /// Clamp sigma_t to the majorant (else the unclamped, unbiased, unbounded estimators).
+    pub clamp: bool,
     /// Scattering events per path; 1 is single scattering (the path after its last event
     /// still sees the environment if it escapes).
     pub max_depth: u32,
@@ -66,21 +74,26 @@ impl<'a> Integrator<'a> {
         }
     }
 
-    /// The extinction tracking sees at a tentative collision: the true value clamped to the
-    /// segment's majorant (a no-op where the majorant bounds).
-    #[inline]
-    fn sigma(ctx: &mut PathContext, p: Vec3, seg: &Segment) -> f32 {
-        ctx.stats.lookups += 1;
-        ctx.sampler.sigma_t(p).min(seg.maj)
-    }
-
-    fn transmittance(&self, ctx: &mut PathContext, rng: &mut Rng, o: Vec3, d: Vec3) -> f32 {
+    fn transmittance(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, o: Vec3, d: Vec3) -> f32 {
         let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
             return 1.0;
         };
-        ratio_tracking(self.majorant.segments(t0, t1), rng, |t, seg| {
-            Self::sigma(ctx, o + t * d, seg)
-        })
+        ratio_tracking(
+            self.majorant.segments(o, d, t0, t1),
+            rng,
+            &mut self.along(ctx, o, d),
+        )
+    }
+
+    fn along<'c>(&self, ctx: &'c mut PathContext<'a>, o: Vec3, d: Vec3) -> Along<'c, 'a> {
+        Along {
+            ctx,
+            majorant: self.majorant,
+            o,
+            d,
+            clamp: self.clamp,
+            learn_rate: self.majorant.learn_rate(),
+        }
     }
 
     fn escaped(&self, throughput: Vec3) -> Vec3 {
@@ -89,7 +102,13 @@ impl<'a> Integrator<'a> {
     }
 
     /// Radiance arriving at `o` from direction `-d`.
-    pub fn radiance(&self, ctx: &mut PathContext, rng: &mut Rng, mut o: Vec3, mut d: Vec3) -> Vec3 {
+    pub fn radiance(
+        &self,
+        ctx: &mut PathContext<'a>,
+        rng: &mut Rng,
+        mut o: Vec3,
+        mut d: Vec3,
+    ) -> Vec3 {
         ctx.stats.paths += 1;
         let mut throughput = Vec3::ONE;
         let mut l = Vec3::ZERO;
@@ -97,11 +116,17 @@ impl<'a> Integrator<'a> {
             let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
                 return l + self.escaped(throughput);
             };
-            let lookups_before = ctx.stats.lookups;
-            let hit = free_flight(self.majorant.segments(t0, t1), rng, |t, seg| {
-                Self::sigma(ctx, o + t * d, seg)
-            });
-            let flights = ctx.stats.lookups - lookups_before;
+            let collisions = |s: &PathStats| s.lookups - s.learning;
+            let before = collisions(&ctx.stats);
+            let mut weight = 1.0;
+            let hit = free_flight(
+                self.majorant.segments(o, d, t0, t1),
+                rng,
+                &mut self.along(ctx, o, d),
+                &mut weight,
+            );
+            throughput *= weight;
+            let flights = collisions(&ctx.stats) - before;
             let Some(t) = hit else {
                 ctx.stats.null += flights;
                 return l + self.escaped(throughput);
@@ -127,7 +152,8 @@ impl<'a> Integrator<'a> {
                 break;
             }
             if depth >= RR_DEPTH {
-                let q = throughput.max_element().min(1.0);
+                // abs: unclamped weights can be negative.
+                let q = throughput.abs().max_element().min(1.0);
                 if q <= 0.0 || rng.next_f32() >= q {
                     break;
                 }
@@ -137,5 +163,49 @@ impl<'a> Integrator<'a> {
             o = p;
         }
         l
+    }
+}
+
+/// What tracking sees along one ray: each lookup counted and recorded into the majorant's
+/// learner, then clamped to the segment's majorant (unless unclamped); learning lookups as
+/// the walk enters each cell.
+struct Along<'c, 'a> {
+    ctx: &'c mut PathContext<'a>,
+    majorant: &'a Majorant,
+    o: Vec3,
+    d: Vec3,
+    clamp: bool,
+    learn_rate: f32,
+}
+
+impl Along<'_, '_> {
+    #[inline]
+    fn lookup(&mut self, t: f32, seg: &Segment) -> f32 {
+        let stats = &mut self.ctx.stats;
+        stats.lookups += 1;
+        let sigma = self.ctx.sampler.sigma_t(self.o + t * self.d);
+        stats.above += (sigma > seg.maj) as u64;
+        self.majorant.record(seg.cell, sigma);
+        sigma
+    }
+}
+
+impl Extinction for Along<'_, '_> {
+    #[inline]
+    fn sigma(&mut self, t: f32, seg: &Segment) -> f32 {
+        let sigma = self.lookup(t, seg);
+        if self.clamp {
+            sigma.min(seg.maj)
+        } else {
+            sigma
+        }
+    }
+
+    #[inline]
+    fn enter(&mut self, seg: &Segment, rng: &mut Rng) {
+        if self.learn_rate > 0.0 && rng.next_f32() < self.learn_rate {
+            self.ctx.stats.learning += 1;
+            self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
+        }
     }
 }

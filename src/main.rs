@@ -111,6 +111,9 @@ struct RenderArgs {
     /// For a .vdb input: the up axis (Blender's files are Z-up).
     #[arg(long, value_enum, default_value_t = nulltrack::scene::Up::Y)]
     up: nulltrack::scene::Up,
+    /// Write per-pass statistics (lookups, collisions, majorant learning) as CSV.
+    #[arg(long)]
+    stats: Option<PathBuf>,
     /// Write the effective scene as TOML (a starting point for a real scene).
     #[arg(long)]
     scene_out: Option<PathBuf>,
@@ -230,7 +233,7 @@ fn render(args: RenderArgs) -> Result<()> {
     }
     check_writable(&exr)?;
     let png = (!args.no_png).then(|| exr.with_extension("png"));
-    let renderer = Renderer::new(&scene)?;
+    let mut renderer = Renderer::new(&scene)?;
     let r = &scene.file.render;
     let opts = RenderOptions {
         spp: r.spp,
@@ -241,8 +244,9 @@ fn render(args: RenderArgs) -> Result<()> {
         write_every: args.write_every.filter(|n| *n > 0),
         attributes: vec![
             ("nulltrack.scene".into(), scene.to_toml()?),
-            ("nulltrack.majorant".into(), renderer.majorant.describe()),
+            ("nulltrack.majorant".into(), renderer.majorant.label.clone()),
         ],
+        stats_csv: args.stats.clone(),
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
@@ -255,7 +259,7 @@ fn render(args: RenderArgs) -> Result<()> {
         renderer.camera.height,
         r.spp,
         r.pass_spp,
-        renderer.majorant.describe(),
+        renderer.majorant.label,
         pool.current_num_threads()
     );
     let bar = indicatif::ProgressBar::new(r.spp.div_ceil(r.pass_spp.max(1)) as u64);
@@ -263,7 +267,7 @@ fn render(args: RenderArgs) -> Result<()> {
         "{bar:30} pass {pos}/{len} {msg} ETA {eta}",
     )?);
     let outcome = pool.install(|| {
-        run(&renderer, &opts, |report, passes| {
+        run(&mut renderer, &opts, |report, passes| {
             let line = report.summary(passes);
             if bar.is_hidden() {
                 eprintln!("{line}");
@@ -288,6 +292,11 @@ fn render(args: RenderArgs) -> Result<()> {
         outcome.film.samples_per_pixel(),
         total
     );
+    if let Some(path) = &scene.file.render.majorant.save {
+        let path = scene.base.join(path);
+        renderer.majorant.save(&path)?;
+        println!("wrote the majorant grid to {}", path.display());
+    }
     if outcome.interrupted {
         bail!(
             "interrupted after {} passes; the image holds the finished passes",

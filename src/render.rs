@@ -8,7 +8,7 @@ use crate::film::Film;
 use crate::image::RgbImage;
 use crate::integrator::{Integrator, PathStats};
 use crate::light::{Environment, Sun};
-use crate::majorant::Majorant;
+use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::rng::Rng;
 use crate::scene::{Scene, check};
@@ -26,6 +26,7 @@ pub struct Renderer {
     pub sun: Option<Sun>,
     pub environment: Option<Environment>,
     pub max_depth: u32,
+    pub clamp: bool,
     pub seed: u64,
 }
 
@@ -36,6 +37,7 @@ pub struct PassReport {
     pub spp_total: u32,
     pub seconds: f64,
     pub stats: PathStats,
+    pub update: PassUpdate,
 }
 
 impl PassReport {
@@ -51,6 +53,15 @@ impl PassReport {
             self.stats.real as f64 / paths,
             self.stats.null as f64 / paths
         );
+        if self.stats.above > 0 || self.update.raised > 0 {
+            s += &format!(
+                ", {} lookups above the majorant, {} cells raised",
+                self.stats.above, self.update.raised
+            );
+        }
+        if let Some(b) = self.update.bounding {
+            s += &format!(", {:.1}% of visited cells bounding", 100.0 * b);
+        }
         if self.stats.bad_values > 0 {
             s += &format!(
                 ", {} negative/NaN/inf densities read as 0",
@@ -66,13 +77,15 @@ impl Renderer {
         let f = &scene.file;
         let camera = Camera::new(&f.camera)?;
         let medium = Medium::new(&f.medium, scene.field()?)?;
-        let bound = if medium.bounds.is_empty() {
-            0.0
-        } else {
-            medium.field.range(&medium.bounds)?.hi.max(0.0) * medium.density_scale
-        };
-        let majorant = Majorant::new(&f.render.majorant, bound)?;
+        let majorant = Majorant::new(&f.render.majorant, &medium)?;
         let r = &f.render;
+        let clamp = match r.estimator.as_str() {
+            "clamped" => true,
+            "unclamped" => false,
+            other => anyhow::bail!(
+                "scene key 'render.estimator' must be \"clamped\" or \"unclamped\" (got {other:?})"
+            ),
+        };
         check(
             r.max_depth >= 1 && r.max_depth <= 100_000,
             "render.max_depth",
@@ -86,6 +99,7 @@ impl Renderer {
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
             environment: f.environment.as_ref().map(Environment::new).transpose()?,
             max_depth: r.max_depth,
+            clamp,
             seed: r.seed,
         })
     }
@@ -97,6 +111,7 @@ impl Renderer {
             sun: self.sun.as_ref(),
             environment: self.environment.as_ref(),
             max_depth: self.max_depth,
+            clamp: self.clamp,
         }
     }
 
@@ -141,6 +156,8 @@ pub struct RenderOptions {
     pub write_every: Option<u32>,
     /// The effective settings, stored in the EXR header.
     pub attributes: Vec<(String, String)>,
+    /// Per-pass statistics as CSV.
+    pub stats_csv: Option<PathBuf>,
 }
 
 /// Set by Ctrl-C: the pass in flight finishes, the image is written, the render stops.
@@ -173,7 +190,7 @@ fn write_images(film: &Film, opts: &RenderOptions, passes_done: u32) -> Result<(
 
 /// Renders pass after pass, reporting each through `on_pass`, writing images as asked.
 pub fn run(
-    renderer: &Renderer,
+    renderer: &mut Renderer,
     opts: &RenderOptions,
     mut on_pass: impl FnMut(&PassReport, u32),
 ) -> Result<RenderOutcome> {
@@ -192,11 +209,14 @@ pub fn run(
         let spp = opts.pass_spp.min(opts.spp - pass * opts.pass_spp);
         let start = Instant::now();
         let stats = renderer.render_pass(&mut film, pass, spp);
+        // Between passes: the learned majorant changes here only.
+        let update = renderer.majorant.end_pass();
         let report = PassReport {
             pass,
             spp_total: film.samples_per_pixel(),
             seconds: start.elapsed().as_secs_f64(),
             stats,
+            update,
         };
         on_pass(&report, passes);
         reports.push(report);
@@ -204,6 +224,9 @@ pub fn run(
         let last = pass + 1 == passes || interrupted;
         if last || opts.write_every.is_some_and(|n| (pass + 1) % n == 0) {
             write_images(&film, opts, pass + 1)?;
+        }
+        if let Some(csv) = &opts.stats_csv {
+            write_stats_csv(csv, &reports)?;
         }
         if interrupted {
             break;
@@ -214,4 +237,36 @@ pub fn run(
         passes: reports,
         interrupted,
     })
+}
+
+/// One CSV row per pass: time, cost per path, how much the majorant still had to learn.
+pub fn write_stats_csv(path: &std::path::Path, reports: &[PassReport]) -> Result<()> {
+    let mut text = String::from(
+        "pass,spp,seconds,paths,lookups_per_path,learning_lookups_per_path,real_per_path,null_per_path,null_fraction,lookups_above_majorant,cells_visited,cells_raised,visited_cells_bounding\n",
+    );
+    for r in reports {
+        let s = &r.stats;
+        let paths = s.paths.max(1) as f64;
+        let bounding = r
+            .update
+            .bounding
+            .map(|b| format!("{b:.6}"))
+            .unwrap_or_default();
+        text += &format!(
+            "{},{},{:.6},{},{:.4},{:.4},{:.4},{:.4},{:.6},{},{},{},{bounding}\n",
+            r.pass + 1,
+            r.spp_total,
+            r.seconds,
+            s.paths,
+            s.lookups as f64 / paths,
+            s.learning as f64 / paths,
+            s.real as f64 / paths,
+            s.null as f64 / paths,
+            s.null as f64 / (s.real + s.null).max(1) as f64,
+            s.above,
+            r.update.visited,
+            r.update.raised
+        );
+    }
+    crate::output::write_atomic(path, |tmp| Ok(std::fs::write(tmp, text)?))
 }

@@ -96,16 +96,90 @@ pub struct MediumSpec {
     pub g: f32,
 }
 
-/// How the majorant is built (the majorant issue adds grids and learning).
+/// A grid resolution: cells along the longest axis, or per axis.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum ResolutionSpec {
+    Longest(u32),
+    Axes([u32; 3]),
+}
+
+/// How the majorant is built (see `majorant`). Keys:
+/// - `kind`: "global" (one value) or "grid" (cells over the medium's bounds) ["global"];
+/// - `value`: global only: a fixed majorant of sigma_t [the graph's bound: exact for VDBs];
+/// - `source`: grid only: "bound" (interval bound per cell), "bake" (per-cell maxima of
+///   the density baked at `voxel_size`, widened by one voxel), "progressive" (learned)
+///   ["bound"]; "fixed" fills every cell with `initial` and never learns (a baseline);
+/// - `resolution`: cells along the longest axis, or [x, y, z] [4 voxels of the finest VDB
+///   input per cell, at most 128; 64 without VDB inputs];
+/// - `voxel_size`: for "bake" [the finest VDB input's voxel size, else 1/256 of the medium];
+/// - `initial`: "progressive" and "fixed": every cell's starting sigma_t (> 0) [0.01];
+/// - `rule`: "relative" (`observed * (1 + eps)`) or "margin" (`observed + margin`)
+///   ["relative"]; `eps` [0.1]; `margin` [0.2];
+/// - `learn_rate`: probability of a learning lookup per traversed cell [0.25];
+/// - `grow`: raised cells raise their neighbours [true];
+/// - `cap`: learning never exceeds the bound [true];
+/// - `reference`: the exact majorant the statistics compare with: "auto" ("bound" for a
+///   pure VDB medium, else none), "bound", "bake" or "none" ["auto"];
+/// - `load`, `save`: a learned grid to start from / to write after the render.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct MajorantSpec {
     #[serde(default = "global")]
     pub kind: String,
-    /// A fixed majorant of sigma_t; without it, the conservative bound of the graph (exact
-    /// for a pure VDB medium).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value: Option<f32>,
+    #[serde(default = "bound")]
+    pub source: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resolution: Option<ResolutionSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub voxel_size: Option<f32>,
+    #[serde(default = "initial")]
+    pub initial: f32,
+    #[serde(default = "relative")]
+    pub rule: String,
+    #[serde(default = "eps")]
+    pub eps: f32,
+    #[serde(default = "margin")]
+    pub margin: f32,
+    #[serde(default = "learn_rate")]
+    pub learn_rate: f32,
+    #[serde(default = "yes")]
+    pub grow: bool,
+    #[serde(default = "yes")]
+    pub cap: bool,
+    #[serde(default = "auto")]
+    pub reference: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub save: Option<PathBuf>,
+}
+
+fn bound() -> String {
+    "bound".into()
+}
+fn initial() -> f32 {
+    0.01
+}
+fn relative() -> String {
+    "relative".into()
+}
+fn eps() -> f32 {
+    0.1
+}
+fn margin() -> f32 {
+    0.2
+}
+fn learn_rate() -> f32 {
+    0.25
+}
+fn yes() -> bool {
+    true
+}
+fn auto() -> String {
+    "auto".into()
 }
 
 fn global() -> String {
@@ -114,12 +188,10 @@ fn global() -> String {
 
 impl Default for MajorantSpec {
     fn default() -> Self {
-        MajorantSpec {
-            kind: global(),
-            value: None,
-        }
+        toml::from_str("").expect("every key has a default")
     }
 }
+
 fn default_spp() -> u32 {
     16
 }
@@ -145,6 +217,15 @@ pub struct RenderSpec {
     pub output: Option<PathBuf>,
     #[serde(default)]
     pub majorant: MajorantSpec,
+    /// "clamped" (density clamped to the majorant: delta and ratio tracking) or "unclamped"
+    /// (weighted delta tracking and ratio tracking with the true density: unbiased for any
+    /// majorant, with variance that explodes where it does not bound) ["clamped"].
+    #[serde(default = "clamped")]
+    pub estimator: String,
+}
+
+fn clamped() -> String {
+    "clamped".into()
 }
 
 impl Default for RenderSpec {
@@ -156,6 +237,7 @@ impl Default for RenderSpec {
             seed: 0,
             output: None,
             majorant: MajorantSpec::default(),
+            estimator: clamped(),
         }
     }
 }

@@ -1,8 +1,28 @@
-//! Majorants: what tracking may assume is an upper bound of sigma_t, as segments along a ray
-//! `(t0, t1, majorant)`. Tracking walks the segments; it never sees how they were built.
+//! Majorants: what tracking may assume bounds sigma_t, as segments along a ray
+//! `(t0, t1, majorant, cell)`. Tracking walks the segments; it never sees how they were built.
+//!
+//! Kinds (scene `[render.majorant]`, keys documented on `scene::MajorantSpec`):
+//! - `global`: one value, given, or the graph's bound over the medium (exact for a pure VDB
+//!   medium: the tree's own maximum);
+//! - `grid`: a uniform grid of cells over the medium's bounds, walked by DDA, from a source:
+//!   `bound` (interval arithmetic per cell, down to the VDB trees' maxima), `bake` (the
+//!   density baked at a voxel size, per-cell maxima widened by one voxel: the baked-grid exact
+//!   majorant), `progressive` (learned while rendering, see `learn`), or `fixed` (one value
+//!   everywhere, never learned: the clamped baseline).
 
-use crate::scene::{MajorantSpec, check};
-use anyhow::{Result, bail};
+pub mod grid;
+pub mod learn;
+
+use crate::bbox::Aabb;
+use crate::field::bake::{sanitize, voxel_center};
+use crate::medium::Medium;
+use crate::scene::{MajorantSpec, ResolutionSpec, check};
+use anyhow::{Context, Result, bail};
+use glam::{IVec3, UVec3, Vec3};
+use grid::{Dda, MajorantGrid};
+use learn::{Learner, Rule};
+use std::path::Path;
+use std::time::Instant;
 
 /// One stretch of a ray with a constant majorant; `cell` names the majorant cell it lies in.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -13,62 +33,382 @@ pub struct Segment {
     pub cell: u32,
 }
 
-#[derive(Clone, Debug)]
-pub enum Majorant {
-    /// One value for the whole medium.
-    Global(f32),
-}
-
 /// The segments of one ray (an enum, so the tracking loop stays monomorphic).
-pub enum Segments {
+pub enum Segments<'a> {
     Single(Option<Segment>),
+    Dda(Dda<'a>),
 }
 
-impl Iterator for Segments {
+impl Iterator for Segments<'_> {
     type Item = Segment;
     #[inline]
     fn next(&mut self) -> Option<Segment> {
         match self {
             Segments::Single(s) => s.take(),
+            Segments::Dda(d) => d.next(),
         }
     }
 }
 
+pub struct Majorant {
+    /// A global majorant is a grid of one cell.
+    pub grid: MajorantGrid,
+    pub learner: Option<Learner>,
+    /// The exact majorant per cell, for the statistics (where one is known).
+    pub reference: Option<Vec<f32>>,
+    pub label: String,
+    /// Time spent building it (bakes included).
+    pub build_seconds: f64,
+}
+
+/// What one pass taught the majorant.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PassUpdate {
+    pub visited: u64,
+    pub raised: u64,
+    /// Of the cells visited this pass, the fraction whose majorant bounded the reference.
+    pub bounding: Option<f64>,
+}
+
+fn resolution(spec: &MajorantSpec, medium: &Medium) -> Result<UVec3> {
+    let extent = medium.bounds.max - medium.bounds.min;
+    let longest = |n: u32| {
+        let cell = extent.max_element() / n as f32;
+        (extent / cell).ceil().max(Vec3::ONE).as_uvec3()
+    };
+    let res = match spec.resolution {
+        Some(ResolutionSpec::Longest(n)) => longest(n),
+        Some(ResolutionSpec::Axes(a)) => UVec3::from(a),
+        None => match medium.field.finest_voxel() {
+            Some(v) => (extent / (4.0 * v).max(extent.max_element() / 128.0))
+                .ceil()
+                .max(Vec3::ONE)
+                .as_uvec3(),
+            None => longest(64),
+        },
+    };
+    check(
+        res.min_element() >= 1 && res.max_element() <= 1024,
+        "render.majorant.resolution",
+        "between 1 and 1024 cells per axis",
+        res,
+    )?;
+    Ok(res)
+}
+
+/// Per-cell conservative bounds of sigma_t by interval arithmetic.
+fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
+    let failed = std::sync::Mutex::new(None);
+    let g = MajorantGrid::from_fn(
+        medium.bounds,
+        res,
+        || (),
+        |_, b| match medium.field.range(&b) {
+            Ok(r) => r.hi.max(0.0) * medium.density_scale,
+            Err(e) => {
+                failed.lock().expect("not poisoned").get_or_insert(e);
+                f32::INFINITY
+            }
+        },
+    );
+    match failed.into_inner().expect("not poisoned") {
+        Some(e) => Err(e),
+        None => Ok(g),
+    }
+}
+
+/// Per-cell maxima of the density baked at voxel size `h`, over the voxels whose trilinear
+/// stencil reaches the cell (the cell widened by one voxel).
+fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
+    MajorantGrid::from_fn(
+        medium.bounds,
+        res,
+        || medium.field.evaluator(),
+        |eval, b| {
+            let (lo, hi) = (
+                (b.min / h).floor().as_ivec3() - 1,
+                (b.max / h).ceil().as_ivec3() + 1,
+            );
+            let mut m = 0.0f32;
+            for x in lo.x..=hi.x {
+                for y in lo.y..=hi.y {
+                    for z in lo.z..=hi.z {
+                        m = m.max(sanitize(eval.eval(voxel_center(IVec3::new(x, y, z), h))));
+                    }
+                }
+            }
+            m * medium.density_scale
+        },
+    )
+}
+
 impl Majorant {
-    /// Builds the majorant a scene asks for; `bound` is the conservative bound of sigma_t
-    /// over the medium (exact for a pure VDB medium).
-    pub fn new(spec: &MajorantSpec, bound: f32) -> Result<Majorant> {
-        match spec.kind.as_str() {
+    pub fn new(spec: &MajorantSpec, medium: &Medium) -> Result<Majorant> {
+        let start = Instant::now();
+        let empty = medium.bounds.is_empty();
+        let bounds = if empty {
+            Aabb::new(Vec3::ZERO, Vec3::ONE)
+        } else {
+            medium.bounds
+        };
+        let finest = medium.field.finest_voxel();
+        let (grid, label, learner) = match spec.kind.as_str() {
             "global" => {
-                let v = spec.value.unwrap_or(bound);
+                let v = match spec.value {
+                    Some(v) => v,
+                    None if empty => 0.0,
+                    None => medium.field.range(&medium.bounds)?.hi.max(0.0) * medium.density_scale,
+                };
                 check(
                     v.is_finite() && v >= 0.0,
                     "render.majorant.value",
                     "finite and non-negative",
                     v,
                 )?;
-                Ok(Majorant::Global(v))
+                (
+                    MajorantGrid::constant(bounds, UVec3::ONE, v),
+                    format!("global {v}"),
+                    None,
+                )
             }
-            other => bail!("scene key 'render.majorant.kind' must be \"global\" (got {other:?})"),
+            "grid" if empty => (
+                MajorantGrid::constant(bounds, UVec3::ONE, 0.0),
+                "grid (empty medium)".into(),
+                None,
+            ),
+            "grid" => {
+                let res = resolution(spec, medium)?;
+                let label = |what: &str| format!("grid {}x{}x{} {what}", res.x, res.y, res.z);
+                match spec.source.as_str() {
+                    "bound" => (bound_grid(medium, res)?, label("bound"), None),
+                    "bake" => {
+                        let extent = (medium.bounds.max - medium.bounds.min).max_element();
+                        let h = spec.voxel_size.or(finest).unwrap_or(extent / 256.0);
+                        check(
+                            h > 0.0 && h.is_finite() && extent / h < 4096.0,
+                            "render.majorant.voxel_size",
+                            "positive, and at most 4096 voxels across the medium",
+                            h,
+                        )?;
+                        (
+                            bake_grid(medium, res, h),
+                            label(&format!("bake at voxel size {h}")),
+                            None,
+                        )
+                    }
+                    "progressive" | "fixed" => {
+                        check(
+                            spec.initial > 0.0 && spec.initial.is_finite(),
+                            "render.majorant.initial",
+                            "positive (a cell at 0 is never sampled and never learns)",
+                            spec.initial,
+                        )?;
+                        let cap = if spec.cap {
+                            bound_grid(medium, res)?.values
+                        } else {
+                            vec![f32::INFINITY; (res.x * res.y * res.z) as usize]
+                        };
+                        // A cell whose bound is 0 is provably empty: it stays at 0, skipped.
+                        let mut g = MajorantGrid::constant(bounds, res, spec.initial);
+                        for (v, c) in g.values.iter_mut().zip(&cap) {
+                            *v = v.min(*c);
+                        }
+                        if spec.source == "fixed" {
+                            (g, label(&format!("fixed {}", spec.initial)), None)
+                        } else {
+                            let rule = match spec.rule.as_str() {
+                                "relative" => Rule::Relative(spec.eps),
+                                "margin" => Rule::Margin(spec.margin),
+                                other => bail!(
+                                    "scene key 'render.majorant.rule' must be \"relative\" or \"margin\" (got {other:?})"
+                                ),
+                            };
+                            check(
+                                spec.eps >= 0.0 && spec.margin >= 0.0,
+                                "render.majorant.eps",
+                                "non-negative (and margin too)",
+                                (spec.eps, spec.margin),
+                            )?;
+                            check(
+                                (0.0..=1.0).contains(&spec.learn_rate),
+                                "render.majorant.learn_rate",
+                                "within [0, 1]",
+                                spec.learn_rate,
+                            )?;
+                            let what = format!(
+                                "progressive from {} ({rule:?}, learn rate {}, grow {})",
+                                spec.initial, spec.learn_rate, spec.grow
+                            );
+                            (
+                                g,
+                                label(&what),
+                                Some(Learner::new(rule, spec.learn_rate, spec.grow, cap)),
+                            )
+                        }
+                    }
+                    other => bail!(
+                        "scene key 'render.majorant.source' must be \"bound\", \"bake\", \"progressive\" or \"fixed\" (got {other:?})"
+                    ),
+                }
+            }
+            other => bail!(
+                "scene key 'render.majorant.kind' must be \"global\" or \"grid\" (got {other:?})"
+            ),
+        };
+        let mut m = Majorant {
+            grid,
+            learner,
+            reference: None,
+            label,
+            build_seconds: 0.0,
+        };
+        if let Some(path) = &spec.load {
+            m.load(path)?;
         }
+        m.reference = match (spec.reference.as_str(), medium.field.is_pure_vdb()) {
+            _ if empty => None,
+            ("auto", true) | ("bound", _) => Some(bound_grid(medium, m.grid.res)?.values),
+            ("bake", _) => Some(
+                bake_grid(
+                    medium,
+                    m.grid.res,
+                    finest.unwrap_or((medium.bounds.max - medium.bounds.min).max_element() / 256.0),
+                )
+                .values,
+            ),
+            ("auto", false) | ("none", _) => None,
+            (other, _) => bail!(
+                "scene key 'render.majorant.reference' must be \"auto\", \"bound\", \"bake\" or \"none\" (got {other:?})"
+            ),
+        };
+        m.build_seconds = start.elapsed().as_secs_f64();
+        Ok(m)
     }
 
-    /// The segments of the ray between `t0` and `t1` (the medium's bounds).
+    /// The segments of the ray `o + t d` between `t0` and `t1` (inside the medium's bounds).
     #[inline]
-    pub fn segments(&self, t0: f32, t1: f32) -> Segments {
-        match self {
-            Majorant::Global(maj) => Segments::Single(Some(Segment {
+    pub fn segments(&self, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Segments<'_> {
+        if self.grid.len() == 1 {
+            let maj = self.grid.values[0];
+            return Segments::Single((maj > 0.0).then_some(Segment {
                 t0,
                 t1,
-                maj: *maj,
+                maj,
                 cell: 0,
-            })),
+            }));
+        }
+        Segments::Dda(self.grid.walk(o, d, t0, t1))
+    }
+
+    /// Records a true sigma_t looked up in `cell` (learning majorants only).
+    #[inline]
+    pub fn record(&self, cell: u32, sigma: f32) {
+        if let Some(l) = &self.learner {
+            l.record(cell, sigma);
         }
     }
 
-    pub fn describe(&self) -> String {
-        match self {
-            Majorant::Global(v) => format!("global {v}"),
+    /// Probability of a learning lookup per traversed cell (0 unless learning).
+    pub fn learn_rate(&self) -> f32 {
+        self.learner.as_ref().map_or(0.0, |l| l.learn_rate)
+    }
+
+    /// Between passes: compares with the reference and raises exceeded cells.
+    pub fn end_pass(&mut self) -> PassUpdate {
+        let Some(learner) = &mut self.learner else {
+            return PassUpdate::default();
+        };
+        let observed = learner.observed();
+        let bounding = self.reference.as_ref().map(|r| {
+            let visited: Vec<usize> = (0..observed.len())
+                .filter(|c| observed[*c].is_some())
+                .collect();
+            let ok = visited
+                .iter()
+                .filter(|c| self.grid.values[**c] >= r[**c])
+                .count();
+            ok as f64 / visited.len().max(1) as f64
+        });
+        let u = learner.update(&mut self.grid.values, self.grid.res);
+        PassUpdate {
+            visited: u.visited,
+            raised: u.raised,
+            bounding,
         }
+    }
+
+    /// Of all cells with a non-zero reference, the fraction the majorant bounds now.
+    pub fn bounding_fraction(&self) -> Option<f64> {
+        let r = self.reference.as_ref()?;
+        let cells: Vec<usize> = (0..r.len()).filter(|c| r[*c] > 0.0).collect();
+        Some(
+            cells
+                .iter()
+                .filter(|c| self.grid.values[**c] >= r[**c])
+                .count() as f64
+                / cells.len().max(1) as f64,
+        )
+    }
+
+    /// Writes the grid (to resume a render, or to start another one warm).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let g = &self.grid;
+        let mut bytes = b"NTMAJ001".to_vec();
+        for v in g.res.to_array() {
+            bytes.extend(v.to_le_bytes());
+        }
+        for v in g
+            .bounds
+            .min
+            .to_array()
+            .into_iter()
+            .chain(g.bounds.max.to_array())
+        {
+            bytes.extend(v.to_le_bytes());
+        }
+        for v in &g.values {
+            bytes.extend(v.to_le_bytes());
+        }
+        crate::output::write_atomic(path, |tmp| Ok(std::fs::write(tmp, &bytes)?))
+    }
+
+    /// Replaces the values with a saved grid's (same resolution and bounds).
+    pub fn load(&mut self, path: &Path) -> Result<()> {
+        let bytes = std::fs::read(path)
+            .with_context(|| format!("cannot read majorant grid {}", path.display()))?;
+        let n = self.grid.len();
+        if bytes.len() != 8 + 12 + 24 + 4 * n || &bytes[..8] != b"NTMAJ001" {
+            bail!(
+                "{}: not a majorant grid of {} cells for this scene (resolution {})",
+                path.display(),
+                n,
+                self.grid.res
+            );
+        }
+        let words: Vec<[u8; 4]> = bytes[8..]
+            .chunks(4)
+            .map(|c| c.try_into().expect("4 bytes"))
+            .collect();
+        let res = UVec3::new(
+            u32::from_le_bytes(words[0]),
+            u32::from_le_bytes(words[1]),
+            u32::from_le_bytes(words[2]),
+        );
+        let f: Vec<f32> = words[3..].iter().map(|w| f32::from_le_bytes(*w)).collect();
+        let (min, max) = (Vec3::from_slice(&f[0..3]), Vec3::from_slice(&f[3..6]));
+        if res != self.grid.res
+            || !min.abs_diff_eq(self.grid.bounds.min, 1e-5)
+            || !max.abs_diff_eq(self.grid.bounds.max, 1e-5)
+        {
+            bail!(
+                "{}: majorant grid of resolution {res} over {min}..{max} does not match this scene's {} over {:?}",
+                path.display(),
+                self.grid.res,
+                self.grid.bounds
+            );
+        }
+        self.grid.values = f[6..].to_vec();
+        self.label += &format!(", loaded from {}", path.display());
+        Ok(())
     }
 }

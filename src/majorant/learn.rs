@@ -1,0 +1,117 @@
+//! Progressive learning of a majorant grid (after Misso et al. 2023): every density lookup
+//! records the true sigma_t into its cell's observed maximum (an atomic max, race-free);
+//! between passes, cells whose observations exceeded their majorant are raised, so each pass
+//! renders one fixed clamped medium and the render stays deterministic.
+//!
+//! Beyond the prototype (which left 7.8% of a cloud's cells non-bounding after 1 spp):
+//! - learning lookups: each traversed cell is probed at a random point with probability
+//!   `learn_rate`, whatever its majorant, so cells with a tiny guess (hardly any tentative
+//!   collisions) still learn in the first pass;
+//! - growth: a raised cell raises its 26 neighbours to at least its observed value, since
+//!   density is continuous across a cell face and neighbours are likely just as dense;
+//! - a cap: no cell is raised above the graph's conservative bound, which is exact for
+//!   VDB inputs.
+
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// How an exceeded cell is raised from its observed maximum.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rule {
+    /// `observed + margin` (the prototype's rule, margin 0.2).
+    Margin(f32),
+    /// `observed * (1 + eps)`.
+    Relative(f32),
+}
+
+impl Rule {
+    pub fn raise(self, observed: f32) -> f32 {
+        match self {
+            Rule::Margin(m) => observed + m,
+            Rule::Relative(eps) => observed * (1.0 + eps),
+        }
+    }
+}
+
+pub struct Learner {
+    pub rule: Rule,
+    pub learn_rate: f32,
+    pub grow: bool,
+    /// Per cell: 0 if no lookup landed there this pass, else `1 + max sigma_t bits` (the bit
+    /// patterns of non-negative floats order like the floats).
+    observed: Vec<AtomicU32>,
+    /// Per cell: the highest value learning may set.
+    cap: Vec<f32>,
+}
+
+/// What one update did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Update {
+    pub visited: u64,
+    pub raised: u64,
+}
+
+impl Learner {
+    pub fn new(rule: Rule, learn_rate: f32, grow: bool, cap: Vec<f32>) -> Learner {
+        Learner {
+            rule,
+            learn_rate,
+            grow,
+            observed: (0..cap.len()).map(|_| AtomicU32::new(0)).collect(),
+            cap,
+        }
+    }
+
+    #[inline]
+    pub fn record(&self, cell: u32, sigma: f32) {
+        let slot = &self.observed[cell as usize];
+        let bits = sigma.max(0.0).to_bits() + 1;
+        // Most lookups are below the maximum so far: read before the atomic write.
+        if bits > slot.load(Ordering::Relaxed) {
+            slot.fetch_max(bits, Ordering::Relaxed);
+        }
+    }
+
+    /// The observed maximum of each cell this pass (`None`: not visited).
+    pub fn observed(&self) -> Vec<Option<f32>> {
+        self.observed
+            .iter()
+            .map(|o| o.load(Ordering::Relaxed).checked_sub(1).map(f32::from_bits))
+            .collect()
+    }
+
+    /// Raises the cells of `values` (a grid of resolution `res`) that were exceeded, and
+    /// clears the observations for the next pass.
+    pub fn update(&mut self, values: &mut [f32], res: glam::UVec3) -> Update {
+        let observed = self.observed();
+        let mut u = Update::default();
+        let raised: Vec<(usize, f32)> = observed
+            .iter()
+            .enumerate()
+            .filter_map(|(c, o)| o.filter(|o| *o > values[c]).map(|o| (c, o)))
+            .collect();
+        u.visited = observed.iter().filter(|o| o.is_some()).count() as u64;
+        for &(c, o) in &raised {
+            let v = self.rule.raise(o).min(self.cap[c]).max(values[c]);
+            u.raised += (v > values[c]) as u64;
+            values[c] = v;
+        }
+        if self.grow {
+            let r = res.as_ivec3();
+            for &(c, o) in &raised {
+                let c = c as i32;
+                let p = glam::IVec3::new(c % r.x, (c / r.x) % r.y, c / (r.x * r.y));
+                for n in 0..27 {
+                    let q = p + glam::IVec3::new(n % 3 - 1, (n / 3) % 3 - 1, n / 9 - 1);
+                    if q.cmpge(glam::IVec3::ZERO).all() && q.cmplt(r).all() {
+                        let i = ((q.z * r.y + q.y) * r.x + q.x) as usize;
+                        values[i] = values[i].max(o.min(self.cap[i]));
+                    }
+                }
+            }
+        }
+        for o in &self.observed {
+            o.store(0, Ordering::Relaxed);
+        }
+        u
+    }
+}
