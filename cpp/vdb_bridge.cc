@@ -106,12 +106,23 @@ struct RangeOverBox {
                     add(data[leaf.coordToOffset(Coord(x, y, z))]);
     }
 
+    // Only the child slots that overlap the box: iterating every tile of a 32^3 node
+    // would cost tens of microseconds per query.
     template <typename NodeT> void visit(const NodeT& node) {
-        for (auto it = node.cbeginChildOn(); it; ++it)
-            if (it->getNodeBoundingBox().hasOverlap(box)) visit(*it);
-        for (auto it = node.cbeginValueAll(); it; ++it)
-            if (CoordBBox::createCube(it.getCoord(), NodeT::ChildNodeType::DIM).hasOverlap(box))
-                add(*it);
+        using Child = typename NodeT::ChildNodeType;
+        CoordBBox b = node.getNodeBoundingBox();
+        b.intersect(box);
+        if (b.empty()) return;
+        const Coord lo = (b.min() - node.origin()) >> Child::TOTAL;
+        const Coord hi = (b.max() - node.origin()) >> Child::TOTAL;
+        for (int x = lo.x(); x <= hi.x(); ++x)
+            for (int y = lo.y(); y <= hi.y(); ++y)
+                for (int z = lo.z(); z <= hi.z(); ++z) {
+                    const openvdb::Index n =
+                        (x << (2 * NodeT::LOG2DIM)) | (y << NodeT::LOG2DIM) | z;
+                    if (node.isChildMaskOn(n)) visit(*node.getTable()[n].getChild());
+                    else add(node.getTable()[n].getValue());
+                }
     }
 
     // The root's entries are disjoint; where they do not cover the box, lookups read the

@@ -153,3 +153,143 @@ pub fn bake(field: &crate::field::Field, voxel_sizes: &[f32]) -> Result<()> {
     std::fs::remove_dir_all(&dir)?;
     Ok(())
 }
+
+/// One method's timings in the majorant benchmark.
+struct MethodRun {
+    name: String,
+    build: f64,
+    first_image: f64,
+    pass_first: f64,
+    pass_converged: f64,
+    lookups_per_path: f64,
+}
+
+fn time_method(
+    name: &str,
+    scene: &crate::scene::Scene,
+    passes: u32,
+    pass_spp: u32,
+    extra_build: f64,
+) -> Result<MethodRun> {
+    let start = Instant::now();
+    let mut r = crate::render::Renderer::new(scene)?;
+    let build = start.elapsed().as_secs_f64() + extra_build;
+    let mut film = crate::film::Film::new(r.camera.width, r.camera.height);
+    let mut times = Vec::new();
+    let mut lookups = 0.0;
+    for pass in 0..passes {
+        let t = Instant::now();
+        let stats = r.render_pass(&mut film, pass, pass_spp);
+        r.majorant.end_pass();
+        times.push(t.elapsed().as_secs_f64());
+        lookups = stats.lookups as f64 / stats.paths.max(1) as f64;
+    }
+    let tail = &times[times.len() / 2..];
+    Ok(MethodRun {
+        name: name.to_string(),
+        build,
+        first_image: build + times[0],
+        pass_first: times[0],
+        pass_converged: tail.iter().sum::<f64>() / tail.len() as f64,
+        lookups_per_path: lookups,
+    })
+}
+
+/// Each majorant on one scene, in this process: build time (bakes included), time to the
+/// first image, time per pass (first, and averaged over the second half of the passes), and
+/// density lookups per path in the last pass; then the ratios the targets are stated in.
+pub fn majorants(
+    path: &std::path::Path,
+    overrides: &[String],
+    passes: u32,
+    pass_spp: u32,
+) -> Result<()> {
+    use crate::scene::Scene;
+    let with = |extra: &[&str]| -> Result<Scene> {
+        let mut o = overrides.to_vec();
+        o.extend(extra.iter().map(|s| s.to_string()));
+        Scene::load_with(path, &o)
+    };
+    let mut runs = Vec::new();
+    let methods: [(&str, &[&str]); 4] = [
+        ("global (bound)", &["render.majorant.kind=\"global\""]),
+        (
+            "grid/bake",
+            &[
+                "render.majorant.kind=\"grid\"",
+                "render.majorant.source=\"bake\"",
+            ],
+        ),
+        (
+            "grid/bound",
+            &[
+                "render.majorant.kind=\"grid\"",
+                "render.majorant.source=\"bound\"",
+            ],
+        ),
+        (
+            "progressive",
+            &[
+                "render.majorant.kind=\"grid\"",
+                "render.majorant.source=\"progressive\"",
+            ],
+        ),
+    ];
+    for (name, extra) in methods {
+        runs.push(time_method(name, &with(extra)?, passes, pass_spp, 0.0)?);
+    }
+    // Bake-then-render: the production baseline, baked at the finest input voxel size and
+    // rendered with its exact (tree) majorant grid.
+    let scene = with(&[
+        "render.majorant.kind=\"grid\"",
+        "render.majorant.source=\"bound\"",
+    ])?;
+    let field = scene.field()?;
+    let h = field
+        .finest_voxel()
+        .unwrap_or((field.support().max - field.support().min).max_element() / 256.0);
+    let dir = std::env::temp_dir().join(format!("nulltrack-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let baked = dir.join("baked.vdb");
+    let t = Instant::now();
+    let report = crate::field::bake::bake(&field, h, &baked, crate::vdb::Storage::Float)?;
+    let bake_seconds = t.elapsed().as_secs_f64();
+    let mut twin = scene.clone();
+    twin.file.density = crate::scene::single_vdb_graph(&baked, "density")?;
+    runs.push(time_method(
+        &format!("bake-then-render (h={h})"),
+        &twin,
+        passes,
+        pass_spp,
+        bake_seconds,
+    )?);
+    std::fs::remove_dir_all(&dir)?;
+    println!(
+        "{} passes of {pass_spp} spp; bake of the twin: {bake_seconds:.3} s, {} active voxels",
+        passes, report.active_voxels
+    );
+    println!(
+        "{:<34} {:>9} {:>12} {:>11} {:>14} {:>13}",
+        "method", "build s", "1st image s", "1st pass s", "later pass s", "lookups/path"
+    );
+    for r in &runs {
+        println!(
+            "{:<34} {:>9.3} {:>12.3} {:>11.3} {:>14.3} {:>13.2}",
+            r.name, r.build, r.first_image, r.pass_first, r.pass_converged, r.lookups_per_path
+        );
+    }
+    let (prog, bound, baked) = (&runs[3], &runs[2], &runs[4]);
+    println!(
+        "converged progressive pass / grid/bound pass: {:.3}",
+        prog.pass_converged / bound.pass_converged
+    );
+    println!(
+        "converged progressive pass / grid/bake pass: {:.3}",
+        prog.pass_converged / runs[1].pass_converged
+    );
+    println!(
+        "bake-then-render first image / progressive first image: {:.1}x",
+        baked.first_image / prog.first_image
+    );
+    Ok(())
+}

@@ -140,6 +140,19 @@ enum BenchWhat {
         #[arg(long, default_value_t = 4_000_000)]
         lookups: usize,
     },
+    /// Each majorant kind on one scene: build time, time to first image, time per pass,
+    /// lookups per path; against bake-then-render.
+    Majorants {
+        /// A scene (default: scenes/plume_detail.toml).
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 8)]
+        passes: u32,
+        #[arg(long, default_value_t = 1)]
+        pass_spp: u32,
+        /// Override scene values (e.g. camera.resolution=[240,270]).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// ns per density-graph evaluation, and bake time and memory at two voxel sizes.
     Graph {
         /// A scene (default: scenes/plume_detail.toml, two VDB grids and a 5-octave fbm).
@@ -381,6 +394,18 @@ fn run(cli: Cli) -> Result<()> {
                 .expect("scalar_grid found it");
             let (lo, hi) = info.world_bounds();
             nulltrack::bench::lookups(&scalar, lo, hi, info.voxel_size.x as f32, lookups)?;
+        }
+        Command::Bench {
+            what:
+                BenchWhat::Majorants {
+                    scene,
+                    passes,
+                    pass_spp,
+                    overrides,
+                },
+        } => {
+            let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
+            nulltrack::bench::majorants(&scene, &overrides, passes, pass_spp)?;
         }
         Command::Bench {
             what: BenchWhat::Graph { scene, evals },

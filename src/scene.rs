@@ -116,11 +116,16 @@ pub enum ResolutionSpec {
 /// - `initial`: "progressive" and "fixed": every cell's starting sigma_t (> 0) [0.01];
 /// - `rule`: "relative" (`observed * (1 + eps)`) or "margin" (`observed + margin`)
 ///   ["relative"]; `eps` [0.1]; `margin` [0.2];
-/// - `learn_rate`: probability of a learning lookup per traversed cell [0.25];
-/// - `grow`: raised cells raise their neighbours [true];
-/// - `cap`: learning never exceeds the bound [true];
-/// - `reference`: the exact majorant the statistics compare with: "auto" ("bound" for a
-///   pure VDB medium, else none), "bound", "bake" or "none" ["auto"];
+/// - `learn_rate`: probability of a learning lookup per traversed cell, decaying once the
+///   grid stops changing [0.25];
+/// - `grow`: raised cells raise their neighbours [false];
+/// - `cap`: learning never exceeds the bound [true]; `snap`: a raised value within this
+///   factor of the cap goes to the cap (1: never) [0.25 for a pure VDB medium, whose bound
+///   is tight; 1 otherwise, where a loose bound would cost null collisions];
+/// - `reference`: the majorant the statistics compare with: "exact" (the supremum per
+///   cell of the density sampled at the finest VDB voxel size: exact for VDB inputs on that
+///   lattice, the baked twin's for graphs), "bound", "none", or "auto" ("exact" for a pure
+///   VDB medium, else none) ["auto"];
 /// - `load`, `save`: a learned grid to start from / to write after the render.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -145,10 +150,12 @@ pub struct MajorantSpec {
     pub margin: f32,
     #[serde(default = "learn_rate")]
     pub learn_rate: f32,
-    #[serde(default = "yes")]
+    #[serde(default)]
     pub grow: bool,
     #[serde(default = "yes")]
     pub cap: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snap: Option<f32>,
     #[serde(default = "auto")]
     pub reference: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -432,11 +439,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         1.0
     };
     let file = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    let density = toml::from_str::<GraphSpec>(&format!(
-        "output = \"density\"\n[nodes.density]\nkind = \"vdb\"\nfile = {}\ngrid = {}\n",
-        toml::Value::String(file.to_string_lossy().into_owned()),
-        toml::Value::String(g.name.clone())
-    ))?;
+    let density = single_vdb_graph(&file, &g.name)?;
     Ok(SceneFile {
         camera: CameraSpec {
             eye: eye.to_array(),
@@ -461,4 +464,13 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         render: RenderSpec::default(),
         density,
     })
+}
+
+/// A density graph of one VDB grid, read as is.
+pub fn single_vdb_graph(file: &Path, grid: &str) -> Result<GraphSpec> {
+    Ok(toml::from_str::<GraphSpec>(&format!(
+        "output = \"density\"\n[nodes.density]\nkind = \"vdb\"\nfile = {}\ngrid = {}\n",
+        toml::Value::String(file.to_string_lossy().into_owned()),
+        toml::Value::String(grid.to_string())
+    ))?)
 }

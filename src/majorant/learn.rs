@@ -6,11 +6,17 @@
 //! Beyond the prototype (which left 7.8% of a cloud's cells non-bounding after 1 spp):
 //! - learning lookups: each traversed cell is probed at a random point with probability
 //!   `learn_rate`, whatever its majorant, so cells with a tiny guess (hardly any tentative
-//!   collisions) still learn in the first pass;
-//! - growth: a raised cell raises its 26 neighbours to at least its observed value, since
-//!   density is continuous across a cell face and neighbours are likely just as dense;
+//!   collisions) still learn in the first pass; the rate halves after each pass that raised
+//!   fewer than 1% of the visited cells (down to 1/32 of it) and returns when cells are
+//!   raised again, so a converged render pays little for it;
+//! - growth (optional): a raised cell raises its 26 neighbours to at least its observed
+//!   value. It spreads a dense region's majorant in one pass, but leaves sparse neighbours
+//!   loose for good (measured: 1.8x the null collisions on the plume scene), so it is off
+//!   by default;
 //! - a cap: no cell is raised above the graph's conservative bound, which is exact for
-//!   VDB inputs.
+//!   VDB inputs; and a snap: a cell whose raised value comes within a factor `snap` of its
+//!   cap goes straight to the cap, since a bound that close to what lookups see is nearly
+//!   tight, and the peaks that lookups rarely reach are then bounded too.
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
@@ -34,8 +40,11 @@ impl Rule {
 
 pub struct Learner {
     pub rule: Rule,
+    /// The learning-lookup probability of the coming pass, and the configured one.
     pub learn_rate: f32,
+    base_rate: f32,
     pub grow: bool,
+    pub snap: f32,
     /// Per cell: 0 if no lookup landed there this pass, else `1 + max sigma_t bits` (the bit
     /// patterns of non-negative floats order like the floats).
     observed: Vec<AtomicU32>,
@@ -51,11 +60,13 @@ pub struct Update {
 }
 
 impl Learner {
-    pub fn new(rule: Rule, learn_rate: f32, grow: bool, cap: Vec<f32>) -> Learner {
+    pub fn new(rule: Rule, learn_rate: f32, grow: bool, snap: f32, cap: Vec<f32>) -> Learner {
         Learner {
             rule,
             learn_rate,
+            base_rate: learn_rate,
             grow,
+            snap,
             observed: (0..cap.len()).map(|_| AtomicU32::new(0)).collect(),
             cap,
         }
@@ -91,7 +102,11 @@ impl Learner {
             .collect();
         u.visited = observed.iter().filter(|o| o.is_some()).count() as u64;
         for &(c, o) in &raised {
-            let v = self.rule.raise(o).min(self.cap[c]).max(values[c]);
+            let mut v = self.rule.raise(o).min(self.cap[c]);
+            if v >= self.snap * self.cap[c] {
+                v = self.cap[c];
+            }
+            let v = v.max(values[c]);
             u.raised += (v > values[c]) as u64;
             values[c] = v;
         }
@@ -112,6 +127,11 @@ impl Learner {
         for o in &self.observed {
             o.store(0, Ordering::Relaxed);
         }
+        self.learn_rate = if u.raised * 100 < u.visited {
+            (self.learn_rate * 0.5).max(self.base_rate / 32.0)
+        } else {
+            self.base_rate
+        };
         u
     }
 }

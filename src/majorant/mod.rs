@@ -142,6 +142,72 @@ fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
     )
 }
 
+/// Per cell, the supremum of the trilinear field through the density sampled on the lattice
+/// `i * h`: the piecewise-trilinear field peaks on the tensor grid of the lattice planes
+/// inside the cell and the cell's faces, so it is evaluated exactly there. This is the exact
+/// majorant of the baked twin, and of a VDB input whose voxels lie on the lattice.
+fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
+    MajorantGrid::from_fn(
+        medium.bounds,
+        res,
+        || medium.field.evaluator(),
+        |eval, b| {
+            let (lo, hi) = (
+                (b.min / h).floor().as_ivec3(),
+                (b.max / h).floor().as_ivec3() + 1,
+            );
+            let n = hi - lo + 1;
+            let mut lattice = Vec::with_capacity((n.x * n.y * n.z) as usize);
+            for x in lo.x..=hi.x {
+                for y in lo.y..=hi.y {
+                    for z in lo.z..=hi.z {
+                        lattice.push(sanitize(eval.eval(voxel_center(IVec3::new(x, y, z), h))));
+                    }
+                }
+            }
+            let at = |i: IVec3| {
+                lattice[(((i.x - lo.x) * n.y + (i.y - lo.y)) * n.z + (i.z - lo.z)) as usize]
+            };
+            // Per axis: the cell's faces and the lattice planes between them, in lattice units.
+            let planes = |a: usize| -> Vec<f32> {
+                let (p0, p1) = (b.min[a] / h, b.max[a] / h);
+                std::iter::once(p0)
+                    .chain((p0.floor() as i32 + 1..=p1.ceil() as i32 - 1).map(|i| i as f32))
+                    .chain(std::iter::once(p1))
+                    .collect()
+            };
+            let (px, py, pz) = (planes(0), planes(1), planes(2));
+            let mut m = 0.0f32;
+            for &x in &px {
+                for &y in &py {
+                    for &z in &pz {
+                        let p = Vec3::new(x, y, z);
+                        let i = p.floor().as_ivec3().clamp(lo, hi - 1);
+                        let t = (p - i.as_vec3()).clamp(Vec3::ZERO, Vec3::ONE);
+                        let c = |dx: i32, dy: i32, dz: i32| at(i + IVec3::new(dx, dy, dz));
+                        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+                        let v = lerp(
+                            lerp(
+                                lerp(c(0, 0, 0), c(0, 0, 1), t.z),
+                                lerp(c(0, 1, 0), c(0, 1, 1), t.z),
+                                t.y,
+                            ),
+                            lerp(
+                                lerp(c(1, 0, 0), c(1, 0, 1), t.z),
+                                lerp(c(1, 1, 0), c(1, 1, 1), t.z),
+                                t.y,
+                            ),
+                            t.x,
+                        );
+                        m = m.max(v);
+                    }
+                }
+            }
+            m * medium.density_scale
+        },
+    )
+}
+
 impl Majorant {
     pub fn new(spec: &MajorantSpec, medium: &Medium) -> Result<Majorant> {
         let start = Instant::now();
@@ -235,14 +301,25 @@ impl Majorant {
                                 "within [0, 1]",
                                 spec.learn_rate,
                             )?;
+                            let snap = spec.snap.unwrap_or(if medium.field.is_pure_vdb() {
+                                0.25
+                            } else {
+                                1.0
+                            });
+                            check(
+                                snap > 0.0 && snap <= 1.0,
+                                "render.majorant.snap",
+                                "within (0, 1]",
+                                snap,
+                            )?;
                             let what = format!(
-                                "progressive from {} ({rule:?}, learn rate {}, grow {})",
+                                "progressive from {} ({rule:?}, learn rate {}, grow {}, snap {snap})",
                                 spec.initial, spec.learn_rate, spec.grow
                             );
                             (
                                 g,
                                 label(&what),
-                                Some(Learner::new(rule, spec.learn_rate, spec.grow, cap)),
+                                Some(Learner::new(rule, spec.learn_rate, spec.grow, snap, cap)),
                             )
                         }
                     }
@@ -265,20 +342,14 @@ impl Majorant {
         if let Some(path) = &spec.load {
             m.load(path)?;
         }
+        let lattice = finest.unwrap_or((bounds.max - bounds.min).max_element() / 256.0);
         m.reference = match (spec.reference.as_str(), medium.field.is_pure_vdb()) {
             _ if empty => None,
-            ("auto", true) | ("bound", _) => Some(bound_grid(medium, m.grid.res)?.values),
-            ("bake", _) => Some(
-                bake_grid(
-                    medium,
-                    m.grid.res,
-                    finest.unwrap_or((medium.bounds.max - medium.bounds.min).max_element() / 256.0),
-                )
-                .values,
-            ),
+            ("auto", true) | ("exact", _) => Some(sup_grid(medium, m.grid.res, lattice).values),
+            ("bound", _) => Some(bound_grid(medium, m.grid.res)?.values),
             ("auto", false) | ("none", _) => None,
             (other, _) => bail!(
-                "scene key 'render.majorant.reference' must be \"auto\", \"bound\", \"bake\" or \"none\" (got {other:?})"
+                "scene key 'render.majorant.reference' must be \"auto\", \"exact\", \"bound\" or \"none\" (got {other:?})"
             ),
         };
         m.build_seconds = start.elapsed().as_secs_f64();
