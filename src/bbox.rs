@@ -67,11 +67,19 @@ impl Aabb {
 
     /// The parametric range `[t0, t1]` (with `t0 >= 0`) where the ray `o + t d` is inside.
     pub fn intersect_ray(&self, o: Vec3, d: Vec3) -> Option<(f32, f32)> {
-        let inv = d.recip();
-        let (a, b) = ((self.min - o) * inv, (self.max - o) * inv);
-        // NaN (0 * inf on a face) compares false: max/min ignore it.
-        let t0 = a.min(b).max_element().max(0.0);
-        let t1 = a.max(b).min_element();
+        let (mut t0, mut t1) = (0.0f32, f32::INFINITY);
+        for a in 0..3 {
+            if d[a] == 0.0 {
+                // Parallel to the slab: inside it (faces included) or never.
+                if o[a] < self.min[a] || o[a] > self.max[a] {
+                    return None;
+                }
+                continue;
+            }
+            let (ta, tb) = ((self.min[a] - o[a]) / d[a], (self.max[a] - o[a]) / d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
         (t0 <= t1 && !self.is_empty()).then_some((t0, t1))
     }
 

@@ -450,7 +450,7 @@ impl Majorant {
         let n = self.grid.len();
         if bytes.len() != 8 + 12 + 24 + 4 * n || &bytes[..8] != b"NTMAJ001" {
             bail!(
-                "{}: not a majorant grid of {} cells for this scene (resolution {})",
+                "{}: does not match this scene's majorant grid of {} cells (resolution {}), or is not a majorant grid",
                 path.display(),
                 n,
                 self.grid.res

@@ -1,0 +1,426 @@
+//! Majorants: DDA traversal, bounding grids, progressive learning, and convergence of the
+//! learned render to the render with an exact majorant.
+
+mod common;
+
+use common::*;
+use glam::{UVec3, Vec3};
+use nulltrack::bbox::Aabb;
+use nulltrack::film::Film;
+use nulltrack::majorant::grid::MajorantGrid;
+use nulltrack::render::Renderer;
+use nulltrack::rng::Rng;
+use nulltrack::scene::Scene;
+
+fn load(name: &str, res: [u32; 2], sets: &[&str]) -> Scene {
+    let mut o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    o.push(format!("camera.resolution=[{}, {}]", res[0], res[1]));
+    Scene::load_with(&scene(name), &o).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+const GRID: &str = "render.majorant.kind=\"grid\"";
+
+/// Brute force: every cell's own ray-box interval, sorted by entry.
+fn brute_force(g: &MajorantGrid, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Vec<(u32, f32, f32)> {
+    let mut cells: Vec<(u32, f32, f32)> = (0..g.len() as u32)
+        .filter_map(|c| {
+            let b = g.cell_box(c);
+            let (mut lo, mut hi) = (t0, t1);
+            for a in 0..3 {
+                if d[a] == 0.0 {
+                    // Parallel to this axis: inside the slab, lower face included (a ray on
+                    // a cell face belongs to the cell above it, as floor() decides; on the
+                    // grid's upper face, to the last cell).
+                    if o[a] < b.min[a] || (o[a] >= b.max[a] && b.max[a] < g.bounds.max[a]) {
+                        return None;
+                    }
+                } else {
+                    let (ta, tb) = ((b.min[a] - o[a]) / d[a], (b.max[a] - o[a]) / d[a]);
+                    lo = lo.max(ta.min(tb));
+                    hi = hi.min(ta.max(tb));
+                }
+            }
+            (hi - lo > 1e-4).then_some((c, lo, hi))
+        })
+        .collect();
+    cells.sort_by(|a, b| a.1.total_cmp(&b.1));
+    cells
+}
+
+#[test]
+fn dda_visits_exactly_the_cells_a_brute_force_walk_finds_in_order() {
+    let bounds = Aabb::new(Vec3::new(-1.0, 0.0, -0.5), Vec3::new(2.0, 1.0, 0.5));
+    let g = MajorantGrid::constant(bounds, UVec3::new(7, 5, 3), 1.0);
+    let mut rng = Rng::new(30, 0);
+    let axes = [
+        Vec3::X,
+        Vec3::Y,
+        Vec3::Z,
+        Vec3::NEG_X,
+        Vec3::NEG_Y,
+        Vec3::NEG_Z,
+    ];
+    for n in 0..3000 {
+        let o = match n % 3 {
+            0 => rng.in_box(bounds.min, bounds.max), // starts inside
+            1 => rng.in_box(bounds.min - 2.0, bounds.max + 2.0), // anywhere
+            _ => {
+                bounds.min
+                    + (bounds.max - bounds.min) / UVec3::new(7, 5, 3).as_vec3()
+                        * UVec3::new(rng.next_u32() % 8, rng.next_u32() % 6, rng.next_u32() % 4)
+                            .as_vec3()
+            } // on a cell corner
+        };
+        let d = if n % 5 == 0 {
+            axes[(rng.next_u32() % 6) as usize]
+        } else {
+            (rng.in_box(Vec3::splat(-1.0), Vec3::splat(1.0)) + Vec3::splat(1e-3)).normalize()
+        };
+        let Some((t0, t1)) = bounds.intersect_ray(o, d) else {
+            continue;
+        };
+        let dda: Vec<_> = g
+            .walk(o, d, t0, t1)
+            .filter(|s| s.t1 - s.t0 > 1e-4)
+            .collect();
+        let brute = brute_force(&g, o, d, t0, t1);
+        let cells: Vec<u32> = dda.iter().map(|s| s.cell).collect();
+        let expected: Vec<u32> = brute.iter().map(|c| c.0).collect();
+        assert_eq!(cells, expected, "ray {o} + t {d}");
+        for (s, b) in dda.iter().zip(&brute) {
+            assert!(
+                (s.t0 - b.1).abs() < 1e-4 && (s.t1 - b.2).abs() < 1e-4,
+                "{s:?} vs {b:?}"
+            );
+        }
+        let all: Vec<_> = g.walk(o, d, t0, t1).collect();
+        for w in all.windows(2) {
+            assert!((w[0].t1 - w[1].t0).abs() < 1e-5, "segments are contiguous");
+        }
+        if let (Some(first), Some(last)) = (all.first(), all.last()) {
+            assert!(
+                (first.t0 - t0).abs() < 1e-5 && (last.t1 - t1).abs() < 1e-4,
+                "segments cover the ray {o} + t {d}: {first:?} .. {last:?} vs {t0}..{t1}"
+            );
+        }
+    }
+}
+
+#[test]
+fn dda_skips_cells_whose_majorant_is_zero() {
+    let bounds = Aabb::new(Vec3::ZERO, Vec3::ONE);
+    let mut g = MajorantGrid::constant(bounds, UVec3::new(4, 1, 1), 1.0);
+    g.values[1] = 0.0;
+    let segs: Vec<_> = g
+        .walk(Vec3::new(-1.0, 0.5, 0.5), Vec3::X, 1.0, 2.0)
+        .collect();
+    assert_eq!(
+        segs.iter().map(|s| s.cell).collect::<Vec<_>>(),
+        vec![0, 2, 3]
+    );
+}
+
+/// Checks sigma_t <= majorant at every cell's corners and at random points inside it.
+fn assert_bounds(renderer: &Renderer, values: &[f32], what: &str) {
+    let grid = &renderer.majorant.grid;
+    let mut s = renderer.medium.sampler();
+    let mut rng = Rng::new(31, 0);
+    for c in 0..grid.len() as u32 {
+        let b = grid.cell_box(c);
+        let corners = (0..8).map(|n| {
+            Vec3::new(
+                [b.min.x, b.max.x][n & 1],
+                [b.min.y, b.max.y][(n >> 1) & 1],
+                [b.min.z, b.max.z][n >> 2],
+            )
+        });
+        let inside: Vec<Vec3> = (0..64).map(|_| rng.in_box(b.min, b.max)).collect();
+        for p in corners.chain(inside) {
+            let sigma = s.sigma_t(p);
+            assert!(
+                sigma <= values[c as usize] * (1.0 + 1e-5) + 1e-6,
+                "{what}: sigma {sigma} above {} in cell {c}",
+                values[c as usize]
+            );
+        }
+    }
+}
+
+#[test]
+fn bound_and_bake_majorants_bound_the_density_in_every_cell() {
+    for name in [
+        "plume_detail.toml",
+        "procedural_cloud.toml",
+        "plume_vdb.toml",
+    ] {
+        let r = Renderer::new(&load(
+            name,
+            [8, 8],
+            &[GRID, "render.majorant.source=\"bound\""],
+        ))
+        .unwrap();
+        assert!(r.majorant.grid.len() > 100);
+        assert_bounds(&r, &r.majorant.grid.values, &format!("{name} bound"));
+    }
+    // A baked majorant is exact for a VDB whose voxels lie on its lattice, and so is the
+    // exact reference (the supremum of the trilinear field per cell).
+    let r = Renderer::new(&load(
+        "plume_vdb.toml",
+        [8, 8],
+        &[
+            GRID,
+            "render.majorant.source=\"bake\"",
+            "render.majorant.reference=\"exact\"",
+        ],
+    ))
+    .unwrap();
+    assert_bounds(&r, &r.majorant.grid.values, "plume_vdb bake");
+    let exact = r.majorant.reference.clone().unwrap();
+    assert_bounds(&r, &exact, "plume_vdb exact");
+    assert!(
+        exact
+            .iter()
+            .zip(&r.majorant.grid.values)
+            .all(|(e, b)| e <= b),
+        "the exact majorant is the tightest"
+    );
+}
+
+/// Renders `passes` passes of 1 spp, returning the film and each pass's majorant values.
+fn progressive(renderer: &mut Renderer, passes: u32) -> (Film, Vec<Vec<f32>>, Vec<Option<f64>>) {
+    let mut film = Film::new(renderer.camera.width, renderer.camera.height);
+    let mut history = vec![renderer.majorant.grid.values.clone()];
+    let mut bounding = Vec::new();
+    for pass in 0..passes {
+        renderer.render_pass(&mut film, pass, 1);
+        bounding.push(renderer.majorant.end_pass().bounding);
+        history.push(renderer.majorant.grid.values.clone());
+    }
+    (film, history, bounding)
+}
+
+#[test]
+fn the_learned_majorant_never_decreases_and_bounds_a_vdb_within_a_few_passes() {
+    let mut r = Renderer::new(&load(
+        "plume_vdb.toml",
+        [96, 108],
+        &[GRID, "render.majorant.source=\"progressive\""],
+    ))
+    .unwrap();
+    let (_, history, bounding) = progressive(&mut r, 8);
+    for w in history.windows(2) {
+        assert!(
+            w[0].iter().zip(&w[1]).all(|(a, b)| b >= a),
+            "a cell decreased"
+        );
+    }
+    assert!(
+        history[1]
+            .iter()
+            .zip(&history[0])
+            .filter(|(a, b)| a > b)
+            .count()
+            > 100,
+        "the first pass learned"
+    );
+    let b: Vec<f64> = bounding
+        .iter()
+        .map(|b| b.expect("a pure VDB has an exact reference"))
+        .collect();
+    assert!(
+        b[7] >= 0.85,
+        "visited cells bounding the tree's maxima per pass: {b:?}"
+    );
+    assert!(b[0] < b[7], "{b:?}");
+}
+
+/// Mean over pixels of z^2 (green channel) between two films, and its tolerance: each z is
+/// t-distributed with about spp - 1 degrees of freedom (mean (spp-1)/(spp-3)), and the mean of
+/// N of them has a standard deviation below sqrt(2 / N) times that.
+fn mean_z2(a: &Film, b: &Film) -> (f64, f64, f64) {
+    // Pixels that see only the environment carry no noise (and no information).
+    let z2s: Vec<f64> = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .filter_map(|(p, q)| {
+            let var = p.variance_of_mean().y + q.variance_of_mean().y;
+            let d = p.mean().y - q.mean().y;
+            (var > 0.0).then(|| d * d / var)
+        })
+        .collect();
+    let n = z2s.len() as f64;
+    assert!(n > 100.0, "too few pixels see the medium");
+    let z2 = z2s.iter().sum::<f64>() / n;
+    let spp = a.samples_per_pixel() as f64;
+    let expected = (spp - 1.0) / (spp - 3.0);
+    (z2, expected, 4.0 * expected * (2.0 / n).sqrt())
+}
+
+fn exact_render(name: &str, res: [u32; 2], spp: u32) -> Film {
+    let r = Renderer::new(&load(
+        name,
+        res,
+        &[GRID, "render.majorant.source=\"bound\"", "render.seed=99"],
+    ))
+    .unwrap();
+    let mut film = Film::new(res[0], res[1]);
+    for pass in 0..spp / 8 {
+        r.render_pass(&mut film, pass, 8);
+    }
+    film
+}
+
+/// How far an image is from the empty medium (the environment alone): transparency bias
+/// pulls it closer.
+fn distance_from_background(film: &Film, env: Vec3) -> f64 {
+    film.pixels
+        .iter()
+        .map(|p| (p.mean().as_vec3() - env).length_squared() as f64)
+        .sum::<f64>()
+        / film.pixels.len() as f64
+}
+
+#[test]
+fn progressive_renders_converge_to_the_exact_majorant_render() {
+    let res = [32, 36];
+    for (name, initial) in [
+        ("plume_detail.toml", "0.01"),
+        ("plume_vdb.toml", "0.01"),
+        ("plume_vdb.toml", "1e-6"),
+    ] {
+        let exact = exact_render(name, res, 64);
+        let mut r = Renderer::new(&load(
+            name,
+            res,
+            &[
+                GRID,
+                "render.majorant.source=\"progressive\"",
+                &format!("render.majorant.initial={initial}"),
+            ],
+        ))
+        .unwrap();
+        let env = r.environment.as_ref().unwrap().radiance;
+        let mut first = Film::new(res[0], res[1]);
+        r.render_pass(&mut first, 0, 1);
+        r.majorant.end_pass();
+        let (rest, _, _) = progressive(&mut r, 63);
+        // Early passes: biased towards transparency (closer to the empty medium).
+        let (d_first, d_exact) = (
+            distance_from_background(&first, env),
+            distance_from_background(&exact, env),
+        );
+        assert!(
+            d_first < 0.5 * d_exact,
+            "{name}: first pass {d_first} not more transparent than {d_exact}"
+        );
+        let mut all = rest.clone();
+        for (p, q) in all.pixels.iter_mut().zip(&first.pixels) {
+            p.sum += q.sum;
+            p.sum_sq += q.sum_sq;
+            p.count += q.count;
+        }
+        let (z2, expected, tol) = mean_z2(&all, &exact);
+        assert!(
+            (z2 - expected).abs() < tol,
+            "{name} from {initial}: mean z^2 {z2}, expected {expected} +- {tol}"
+        );
+    }
+}
+
+#[test]
+fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
+    let err = match Renderer::new(&load(
+        "plume_vdb.toml",
+        [8, 8],
+        &[
+            GRID,
+            "render.majorant.source=\"progressive\"",
+            "render.majorant.initial=0.0",
+        ],
+    )) {
+        Ok(_) => panic!("initial = 0 accepted"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(
+        err.contains("render.majorant.initial") && err.contains("never sampled"),
+        "{err}"
+    );
+    // Far above the maximum, uncapped: it bounds from the start, so nothing is ever raised,
+    // no lookup exceeds it, and the render agrees with the exact one, at a higher cost.
+    let res = [32, 36];
+    let mut r = Renderer::new(&load(
+        "plume_vdb.toml",
+        res,
+        &[
+            GRID,
+            "render.majorant.source=\"progressive\"",
+            "render.majorant.initial=1000.0",
+            "render.majorant.cap=false",
+        ],
+    ))
+    .unwrap();
+    let mut film = Film::new(res[0], res[1]);
+    let mut lookups = 0;
+    for pass in 0..8 {
+        let stats = r.render_pass(&mut film, pass, 8);
+        assert_eq!(stats.above, 0);
+        assert_eq!(r.majorant.end_pass().raised, 0);
+        lookups += stats.lookups - stats.learning;
+    }
+    assert!(
+        r.majorant
+            .grid
+            .values
+            .iter()
+            .all(|v| *v == 1000.0 || *v == 0.0)
+    );
+    let exact_scene = load(
+        "plume_vdb.toml",
+        res,
+        &[GRID, "render.majorant.source=\"bound\"", "render.seed=99"],
+    );
+    let e = Renderer::new(&exact_scene).unwrap();
+    let mut exact = Film::new(res[0], res[1]);
+    let mut exact_lookups = 0;
+    for pass in 0..8 {
+        exact_lookups += e.render_pass(&mut exact, pass, 8).lookups;
+    }
+    let (z2, expected, tol) = mean_z2(&film, &exact);
+    assert!(
+        (z2 - expected).abs() < tol,
+        "mean z^2 {z2}, expected {expected} +- {tol}"
+    );
+    assert!(
+        lookups > 10 * exact_lookups,
+        "a loose majorant costs lookups: {lookups} vs {exact_lookups}"
+    );
+}
+
+#[test]
+fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("learned.maj");
+    let sets = [GRID, "render.majorant.source=\"progressive\""];
+    let mut r = Renderer::new(&load("plume_vdb.toml", [24, 24], &sets)).unwrap();
+    progressive(&mut r, 2);
+    r.majorant.save(&path).unwrap();
+    let load_set = format!("render.majorant.load={:?}", path.to_str().unwrap());
+    let warm = Renderer::new(&load(
+        "plume_vdb.toml",
+        [24, 24],
+        &[sets[0], sets[1], &load_set],
+    ))
+    .unwrap();
+    assert_eq!(warm.majorant.grid.values, r.majorant.grid.values);
+    let other = Renderer::new(&load(
+        "plume_vdb.toml",
+        [24, 24],
+        &[sets[0], sets[1], &load_set, "render.majorant.resolution=5"],
+    ));
+    let err = format!("{:#}", other.err().expect("a mismatched grid is refused"));
+    assert!(
+        err.contains("learned.maj") && err.contains("does not match"),
+        "{err}"
+    );
+}
