@@ -19,12 +19,7 @@ pub struct VolExport {
 pub fn export_vol(file: &Path, grid: &str, out: &Path) -> Result<VolExport> {
     let vdb = VdbFile::open(file)?;
     let scalar = vdb.scalar_grid(grid)?;
-    let info = vdb
-        .info()?
-        .grids
-        .into_iter()
-        .find(|g| g.name == grid)
-        .expect("scalar_grid found it");
+    let info = vdb.grid_info(grid)?;
     let m = info.index_to_world();
     let axis_aligned = m.x_axis.y == 0.0
         && m.x_axis.z == 0.0

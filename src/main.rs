@@ -386,12 +386,7 @@ fn run(cli: Cli) -> Result<()> {
                 file.unwrap_or_else(|| shipped("scenes/assets/smoke_plume_res64_f60_full.vdb"));
             let vdb = VdbFile::open(&file)?;
             let scalar = vdb.scalar_grid(&grid)?;
-            let info = vdb
-                .info()?
-                .grids
-                .into_iter()
-                .find(|g| g.name == grid)
-                .expect("scalar_grid found it");
+            let info = vdb.grid_info(&grid)?;
             let (lo, hi) = info.world_bounds();
             nulltrack::bench::lookups(&scalar, lo, hi, info.voxel_size.x as f32, lookups)?;
         }

@@ -260,6 +260,16 @@ fn check_scale(node: &str, scale: ScaleSpec) -> Result<()> {
     Ok(())
 }
 
+fn check_edge(node: &str, edge: f32) -> Result<()> {
+    check(
+        edge >= 0.0 && edge.is_finite(),
+        node,
+        "edge",
+        "zero or positive",
+        edge,
+    )
+}
+
 fn check_noise(node: &str, n: &NoiseSpec) -> Result<()> {
     check(
         n.frequency > 0.0 && n.frequency.is_finite(),
@@ -463,12 +473,7 @@ impl Field {
                 let scalar = vdb
                     .scalar_grid(grid)
                     .with_context(|| format!("density node '{name}', key 'grid'"))?;
-                let info = vdb
-                    .info()?
-                    .grids
-                    .into_iter()
-                    .find(|g| &g.name == grid)
-                    .expect("the grid was found above");
+                let info = vdb.grid_info(grid)?;
                 let to_scene = placement(*translate, *rotate, *scale);
                 let voxel = info
                     .voxel_size
@@ -587,13 +592,7 @@ impl Field {
                     "positive",
                     radius,
                 )?;
-                check(
-                    *edge >= 0.0 && edge.is_finite(),
-                    name,
-                    "edge",
-                    "zero or positive",
-                    edge,
-                )?;
+                check_edge(name, *edge)?;
                 Op::Shape {
                     shape: Shape::Sphere {
                         center: Vec3::from(*center),
@@ -613,13 +612,7 @@ impl Field {
                         s,
                     )?;
                 }
-                check(
-                    *edge >= 0.0 && edge.is_finite(),
-                    name,
-                    "edge",
-                    "zero or positive",
-                    edge,
-                )?;
+                check_edge(name, *edge)?;
                 Op::Shape {
                     shape: Shape::Box {
                         center: Vec3::from(*center),

@@ -117,6 +117,19 @@ fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     }
 }
 
+/// The sanitized density at the lattice points `i * h` for i in lo..=hi (z fastest).
+fn lattice(eval: &mut crate::field::FieldEval, lo: IVec3, hi: IVec3, h: f32) -> Vec<f32> {
+    let mut values = Vec::new();
+    for x in lo.x..=hi.x {
+        for y in lo.y..=hi.y {
+            for z in lo.z..=hi.z {
+                values.push(sanitize(eval.eval(voxel_center(IVec3::new(x, y, z), h))));
+            }
+        }
+    }
+    values
+}
+
 /// Per-cell maxima of the density baked at voxel size `h`, over the voxels whose trilinear
 /// stencil reaches the cell (the cell widened by one voxel).
 fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
@@ -125,18 +138,9 @@ fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
         res,
         || medium.field.evaluator(),
         |eval, b| {
-            let (lo, hi) = (
-                (b.min / h).floor().as_ivec3() - 1,
-                (b.max / h).ceil().as_ivec3() + 1,
-            );
-            let mut m = 0.0f32;
-            for x in lo.x..=hi.x {
-                for y in lo.y..=hi.y {
-                    for z in lo.z..=hi.z {
-                        m = m.max(sanitize(eval.eval(voxel_center(IVec3::new(x, y, z), h))));
-                    }
-                }
-            }
+            let lo = (b.min / h).floor().as_ivec3() - 1;
+            let values = lattice(eval, lo, (b.max / h).ceil().as_ivec3() + 1, h);
+            let m = values.into_iter().fold(0.0f32, f32::max);
             m * medium.density_scale
         },
     )
@@ -157,14 +161,7 @@ fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
                 (b.max / h).floor().as_ivec3() + 1,
             );
             let n = hi - lo + 1;
-            let mut lattice = Vec::with_capacity((n.x * n.y * n.z) as usize);
-            for x in lo.x..=hi.x {
-                for y in lo.y..=hi.y {
-                    for z in lo.z..=hi.z {
-                        lattice.push(sanitize(eval.eval(voxel_center(IVec3::new(x, y, z), h))));
-                    }
-                }
-            }
+            let lattice = lattice(eval, lo, hi, h);
             let at = |i: IVec3| {
                 lattice[(((i.x - lo.x) * n.y + (i.y - lo.y)) * n.z + (i.z - lo.z)) as usize]
             };

@@ -89,6 +89,15 @@ impl VdbFile {
             .map_err(|e| anyhow::anyhow!("{}", e.what()))
     }
 
+    /// The listing of one grid, by name.
+    pub fn grid_info(&self, name: &str) -> Result<GridInfo> {
+        self.info()?
+            .grids
+            .into_iter()
+            .find(|g| g.name == name)
+            .with_context(|| format!("{}: no grid named '{name}'", self.path.display()))
+    }
+
     /// A float or double grid to sample as a density. Names the grids that do exist when
     /// `name` is not one of them, and says why a vec3, bool or level-set grid is refused.
     pub fn scalar_grid(&self, name: &str) -> Result<ScalarGrid> {
