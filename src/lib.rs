@@ -4,7 +4,9 @@
 pub mod bbox;
 pub mod bench;
 pub mod camera;
+pub mod chart;
 pub mod compare;
+pub mod converge;
 pub mod export;
 pub mod field;
 pub mod film;

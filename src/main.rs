@@ -42,6 +42,36 @@ enum Command {
     },
     /// Render a scene (.toml), or a .vdb file framed and lit automatically.
     Render(RenderArgs),
+    /// Render with several methods until a time budget runs out; chart error against time
+    /// and against density lookups.
+    Converge {
+        scene: PathBuf,
+        /// Comma-separated: progressive, prototype, baked, exact, bound, global, fixed, unclamped.
+        #[arg(
+            long,
+            default_value = "progressive,prototype,baked,exact,bound,global,fixed,unclamped"
+        )]
+        methods: String,
+        /// Seconds per method.
+        #[arg(long, default_value_t = 20.0)]
+        budget: f64,
+        /// A reference image (default: rendered with an exact majorant and cached beside the scene).
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Samples per pixel of a rendered reference.
+        #[arg(long, default_value_t = 1024)]
+        reference_spp: u32,
+        #[arg(long, default_value_t = 1)]
+        pass_spp: u32,
+        /// Directory for the CSV and charts.
+        #[arg(short, long, default_value = "converge")]
+        output: PathBuf,
+        /// Resolution as WxH (camera.resolution).
+        #[arg(long, value_parser = parse_res)]
+        res: Option<[u32; 2]>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Compare an image with a reference: MSE, relMSE, mean squared z-score; an error map.
     Compare {
         image: PathBuf,
@@ -319,6 +349,77 @@ fn render(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
+fn converge(
+    scene: PathBuf,
+    methods: String,
+    budget: f64,
+    reference: Option<PathBuf>,
+    reference_spp: u32,
+    pass_spp: u32,
+    output: PathBuf,
+    res: Option<[u32; 2]>,
+    mut overrides: Vec<String>,
+) -> Result<()> {
+    use nulltrack::converge::{ConvergeOptions, reference as make_reference, run, time_to, write};
+    if let Some([w, h]) = res {
+        overrides.push(format!("camera.resolution=[{w}, {h}]"));
+    }
+    std::fs::create_dir_all(&output)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", output.display()))?;
+    let methods: Vec<String> = methods
+        .split(',')
+        .map(|m| m.trim().to_string())
+        .filter(|m| !m.is_empty())
+        .collect();
+    let reference = make_reference(&scene, &overrides, reference.as_deref(), reference_spp)?;
+    let opts = ConvergeOptions {
+        methods: methods.clone(),
+        budget,
+        pass_spp,
+        out: output.clone(),
+        overrides,
+    };
+    let (rows, error_seconds) = run(&scene, &reference, &opts)?;
+    let title = scene
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    write(&output, &title, &rows, &methods, &reference)?;
+    println!(
+        "{:<12} {:>16} {:>10} {:>8} {:>12} {:>16}",
+        "method", "first image s", "passes", "spp", "final relMSE", "s to relMSE 1%"
+    );
+    for m in &methods {
+        let mine: Vec<_> = rows.iter().filter(|r| &r.method == m).collect();
+        let (first, last) = (mine[0], mine[mine.len() - 1]);
+        let t = time_to(&rows, m, 0.01).map_or("-".to_string(), |t| format!("{t:.2}"));
+        println!(
+            "{m:<12} {:>16.3} {:>10} {:>8} {:>12.3e} {t:>16}",
+            first.seconds, last.pass, last.spp, last.rel_mse
+        );
+    }
+    let wall: f64 = methods
+        .iter()
+        .map(|m| {
+            rows.iter()
+                .filter(|r| &r.method == m)
+                .last()
+                .map_or(0.0, |r| r.seconds)
+        })
+        .sum();
+    println!(
+        "error computation: {:.3} s in all, {:.2}% of the timed {wall:.1} s (excluded from the times)",
+        error_seconds,
+        100.0 * error_seconds / wall.max(1e-9)
+    );
+    println!(
+        "wrote {}/converge.csv, converge_time.png/svg, converge_lookups.png/svg",
+        output.display()
+    );
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { file, json } => {
@@ -339,6 +440,27 @@ fn run(cli: Cli) -> Result<()> {
             storage,
         } => bake(scene, voxel_size, output, storage)?,
         Command::Render(args) => render(args)?,
+        Command::Converge {
+            scene,
+            methods,
+            budget,
+            reference,
+            reference_spp,
+            pass_spp,
+            output,
+            res,
+            overrides,
+        } => converge(
+            scene,
+            methods,
+            budget,
+            reference,
+            reference_spp,
+            pass_spp,
+            output,
+            res,
+            overrides,
+        )?,
         Command::Compare {
             image,
             reference,
