@@ -403,8 +403,7 @@ fn converge(
         .iter()
         .map(|m| {
             rows.iter()
-                .filter(|r| &r.method == m)
-                .last()
+                .rfind(|r| &r.method == m)
                 .map_or(0.0, |r| r.seconds)
         })
         .sum();
