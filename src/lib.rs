@@ -18,6 +18,7 @@ pub mod majorant;
 pub mod medium;
 pub mod output;
 pub mod phase;
+pub mod quadrature;
 pub mod render;
 pub mod rng;
 pub mod scene;
