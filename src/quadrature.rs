@@ -3,50 +3,56 @@
 
 use glam::Vec3;
 
-/// Integrates `f` over [a, b] to about `tol` (absolute), refining where Simpson's rule on
-/// halves disagrees with the whole (Richardson-corrected).
-pub fn adaptive_simpson(f: &mut impl FnMut(f64) -> f64, a: f64, b: f64, tol: f64) -> f64 {
-    fn step(
-        f: &mut impl FnMut(f64) -> f64,
-        a: f64,
-        b: f64,
-        fa: f64,
-        fm: f64,
-        fb: f64,
-        whole: f64,
-        tol: f64,
-        depth: u32,
-    ) -> f64 {
-        let m = 0.5 * (a + b);
-        let (lm, rm) = (0.5 * (a + m), 0.5 * (m + b));
-        let (flm, frm) = (f(lm), f(rm));
-        let left = (m - a) / 6.0 * (fa + 4.0 * flm + fm);
-        let right = (b - m) / 6.0 * (fm + 4.0 * frm + fb);
-        let err = left + right - whole;
-        if depth == 0 || err.abs() <= 15.0 * tol {
-            return left + right + err / 15.0;
+/// An interval with its end and middle values and its Simpson estimate.
+#[derive(Clone, Copy)]
+struct Panel {
+    a: f64,
+    b: f64,
+    fa: f64,
+    fm: f64,
+    fb: f64,
+}
+
+impl Panel {
+    fn new(f: &mut impl FnMut(f64) -> f64, a: f64, b: f64, fa: f64, fb: f64) -> Panel {
+        Panel {
+            a,
+            b,
+            fa,
+            fm: f(0.5 * (a + b)),
+            fb,
         }
-        step(f, a, m, fa, flm, fm, left, tol / 2.0, depth - 1)
-            + step(f, m, b, fm, frm, fb, right, tol / 2.0, depth - 1)
     }
+
+    fn simpson(&self) -> f64 {
+        (self.b - self.a) / 6.0 * (self.fa + 4.0 * self.fm + self.fb)
+    }
+
+    /// Refines where Simpson's rule on the halves disagrees with the whole
+    /// (Richardson-corrected).
+    fn integrate(self, f: &mut impl FnMut(f64) -> f64, tol: f64, depth: u32) -> f64 {
+        let m = 0.5 * (self.a + self.b);
+        let left = Panel::new(f, self.a, m, self.fa, self.fm);
+        let right = Panel::new(f, m, self.b, self.fm, self.fb);
+        let (l, r) = (left.simpson(), right.simpson());
+        let err = l + r - self.simpson();
+        if depth == 0 || err.abs() <= 15.0 * tol {
+            return l + r + err / 15.0;
+        }
+        left.integrate(f, tol / 2.0, depth - 1) + right.integrate(f, tol / 2.0, depth - 1)
+    }
+}
+
+/// Integrates `f` over [a, b] to about `tol` (absolute).
+pub fn adaptive_simpson(f: &mut impl FnMut(f64) -> f64, a: f64, b: f64, tol: f64) -> f64 {
     // Start from many panels so that narrow features are not skipped.
     let panels = 64;
     let h = (b - a) / panels as f64;
     (0..panels)
         .map(|i| {
             let (x0, x1) = (a + i as f64 * h, a + (i + 1) as f64 * h);
-            let (f0, fm, f1) = (f(x0), f(0.5 * (x0 + x1)), f(x1));
-            step(
-                f,
-                x0,
-                x1,
-                f0,
-                fm,
-                f1,
-                h / 6.0 * (f0 + 4.0 * fm + f1),
-                tol / panels as f64,
-                24,
-            )
+            let (f0, f1) = (f(x0), f(x1));
+            Panel::new(f, x0, x1, f0, f1).integrate(f, tol / panels as f64, 24)
         })
         .sum()
 }
