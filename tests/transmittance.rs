@@ -97,14 +97,14 @@ fn tau(field: &Field, scale: f32, c: &Case, clamp_to: Option<f32>) -> f64 {
     )
 }
 
+/// `runs` is (sample count, seed).
 fn estimates(
     field: &Field,
     scale: f32,
     c: &Case,
     maj: f32,
     clamp: bool,
-    n: usize,
-    seed: u64,
+    (n, seed): (usize, u64),
     estimator: &str,
 ) -> Vec<f64> {
     let mut ray = Ray {
@@ -213,7 +213,7 @@ fn clamped_tracking_with_a_non_bounding_majorant_keeps_the_clamped_mediums_bias(
         (-tau(&f, scale, c, Some(maj))).exp(),
     );
     for est in ["delta", "ratio"] {
-        let (m, se) = mean_se(&estimates(&f, scale, c, maj, true, 60_000, 60, est));
+        let (m, se) = mean_se(&estimates(&f, scale, c, maj, true, (60_000, 60), est));
         assert!(
             (m - t_clamped).abs() < Z * se,
             "{est}: {m} +- {se} vs clamped T = {t_clamped}"
@@ -243,7 +243,7 @@ fn unclamped_estimators_are_unbiased_and_ratio_tracking_variance_follows_theory(
     );
     let maj = (sq / 2.5) as f32;
     assert!(maj < max_sigma(&f, scale), "the majorant does not bound");
-    let (m, se) = mean_se(&estimates(&f, scale, c, maj, false, 400_000, 70, "ratio"));
+    let (m, se) = mean_se(&estimates(&f, scale, c, maj, false, (400_000, 70), "ratio"));
     assert!(
         (m - t).abs() < Z * se,
         "unclamped ratio: {m} +- {se} vs T = {t}"
@@ -253,7 +253,7 @@ fn unclamped_estimators_are_unbiased_and_ratio_tracking_variance_follows_theory(
         (rel - predicted).abs() < Z * rel_se + 0.01 * predicted,
         "relative variance {rel} +- {rel_se} vs exp(int sigma^2/maj) - 1 = {predicted}"
     );
-    let (m, se) = mean_se(&estimates(&f, scale, c, maj, false, 200_000, 71, "delta"));
+    let (m, se) = mean_se(&estimates(&f, scale, c, maj, false, (200_000, 71), "delta"));
     assert!(
         (m - t).abs() < Z * se,
         "weighted delta tracking: {m} +- {se} vs T = {t}"
