@@ -162,8 +162,7 @@ fn delta_and_ratio_tracking_with_a_bounding_majorant_estimate_exp_minus_tau() {
                 c,
                 maj,
                 true,
-                60_000,
-                40 + i as u64,
+                (60_000, 40 + i as u64),
                 est,
             ));
             assert!(
@@ -280,7 +279,7 @@ fn relative_variance(
         c.t1,
         1e-7,
     );
-    let xs = estimates(f, scale, c, maj, false, n, seed, "ratio");
+    let xs = estimates(f, scale, c, maj, false, (n, seed), "ratio");
     let n = xs.len() as f64;
     let m = xs.iter().sum::<f64>() / n;
     let var = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
