@@ -91,7 +91,9 @@ struct RangeOverBox {
     float lo = std::numeric_limits<float>::infinity();
     float hi = -std::numeric_limits<float>::infinity();
 
+    // Non-finite values are skipped: the renderer reads them as zero (and counts them).
     void add(float v) {
+        if (!std::isfinite(v)) return;
         lo = std::min(lo, v);
         hi = std::max(hi, v);
     }

@@ -40,4 +40,17 @@ lin.transform = vdb.createLinearTransform(
 )
 grids.append(lin)
 
+# A fog volume with values a renderer must not propagate: NaN, inf and negative voxels in
+# a block of 0.5.
+bad = vdb.FloatGrid()
+bad.name = "bad_values"
+bad.gridClass = vdb.GridClass.FOG_VOLUME
+bad.fill((0, 0, 0), (15, 15, 15), 0.5)
+acc = bad.getAccessor()
+acc.setValueOn((3, 3, 3), float("nan"))
+acc.setValueOn((8, 8, 8), float("inf"))
+acc.setValueOn((5, 9, 5), -2.0)
+bad.transform = vdb.createLinearTransform(voxelSize=0.1)
+grids.append(bad)
+
 vdb.write("pyopenvdb_fixtures.vdb", grids=grids, metadata={"creator": "make_fixtures.py"})
