@@ -1,0 +1,114 @@
+//! The stability suite (scenes/stress): assets and parameters that break other methods.
+//! For each, the progressive method stays finite, and what it has not learned yet (lookups
+//! above the majorant, bias against an exact-majorant render) falls with the passes.
+
+mod common;
+
+use common::*;
+use nulltrack::compare::REL_EPS;
+use nulltrack::film::Film;
+use nulltrack::render::Renderer;
+use nulltrack::scene::Scene;
+
+fn stress(name: &str, sets: &[&str]) -> Renderer {
+    let o: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Renderer::new(
+        &Scene::load_with(&scene(&format!("stress/{name}.toml")), &o)
+            .unwrap_or_else(|e| panic!("{name}: {e:#}")),
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e:#}"))
+}
+
+/// The relative difference of the two images' mean radiance: a bias measure (averaging over
+/// the image leaves little of either image's noise).
+fn bias(a: &Film, b: &Film) -> f64 {
+    let mean = |f: &Film| {
+        f.pixels.iter().map(|p| p.mean().element_sum()).sum::<f64>() / f.pixels.len() as f64
+    };
+    ((mean(a) - mean(b)) / (mean(b) + REL_EPS)).abs()
+}
+
+struct Progress {
+    first_above: u64,
+    last_above: u64,
+    bad_values: u64,
+    error_after_1: f64,
+    error_after_all: f64,
+}
+
+fn run(name: &str, passes: u32) -> Progress {
+    let exact = stress(name, &["render.majorant.source=\"bound\"", "render.seed=5"]);
+    let mut reference = Film::new(exact.camera.width, exact.camera.height);
+    for pass in 0..4 {
+        exact.render_pass(&mut reference, pass, 8);
+    }
+    let mut r = stress(name, &[]);
+    let mut film = Film::new(r.camera.width, r.camera.height);
+    let (mut above, mut bad, mut error_after_1) = (Vec::new(), 0, 0.0);
+    for pass in 0..passes {
+        let stats = r.render_pass(&mut film, pass, 1);
+        r.majorant.end_pass();
+        assert!(
+            film.pixels
+                .iter()
+                .all(|p| p.mean().is_finite() && p.variance_of_mean().is_finite()),
+            "{name}: non-finite pixel after pass {pass}"
+        );
+        above.push(stats.above);
+        bad += stats.bad_values;
+        if pass == 0 {
+            error_after_1 = bias(&film, &reference);
+        }
+    }
+    Progress {
+        first_above: above[0],
+        last_above: *above.last().unwrap(),
+        bad_values: bad,
+        error_after_1,
+        error_after_all: bias(&film, &reference),
+    }
+}
+
+#[test]
+fn progressive_stays_finite_and_learns_on_every_stress_scene() {
+    for name in [
+        "tiny_initial",
+        "spike",
+        "thin_sheet",
+        "high_frequency",
+        "huge_scale",
+        "far_away",
+        "inside",
+        "bad_values",
+    ] {
+        let p = run(name, 16);
+        assert!(
+            p.last_above < p.first_above,
+            "{name}: lookups above the majorant {} -> {}",
+            p.first_above,
+            p.last_above
+        );
+        assert!(
+            p.error_after_all < p.error_after_1,
+            "{name}: bias {} -> {}",
+            p.error_after_1,
+            p.error_after_all
+        );
+    }
+}
+
+#[test]
+fn bad_voxels_are_counted_and_never_reach_the_image() {
+    let p = run("bad_values", 4);
+    assert!(p.bad_values > 0, "NaN, inf and negative voxels were read");
+}
+
+#[test]
+fn an_empty_medium_renders_the_environment_exactly() {
+    let r = stress("empty", &[]);
+    let mut film = Film::new(r.camera.width, r.camera.height);
+    let stats = r.render_pass(&mut film, 0, 4);
+    assert_eq!(stats.lookups, 0);
+    let env = r.environment.as_ref().unwrap().radiance.as_dvec3();
+    assert!(film.pixels.iter().all(|p| p.mean() == env));
+}
