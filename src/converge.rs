@@ -306,7 +306,8 @@ pub fn run(
 fn tempdir_for(out: &Path) -> Result<PathBuf> {
     let d = out.join(format!(".converge-tmp-{}", std::process::id()));
     std::fs::create_dir_all(&d)?;
-    Ok(d)
+    // Absolute: the baked twin's path is read relative to the scene's directory.
+    Ok(std::fs::canonicalize(&d)?)
 }
 
 /// The first time a method's relMSE reached `target`, if it did.

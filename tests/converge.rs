@@ -91,16 +91,20 @@ fn converge_records_every_pass_charts_them_and_caches_its_reference() {
     };
     let run = |methods: &str| {
         let a = args(methods);
-        nulltrack(&a.iter().map(String::as_str).collect::<Vec<_>>())
+        // A relative output directory, as a user would give it.
+        nulltrack_in(
+            dir.path(),
+            &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        )
     };
-    let first = run("progressive,global,unclamped");
+    let first = run("progressive,baked,global,unclamped");
     assert!(
         first.status.success(),
         "{}",
         String::from_utf8_lossy(&first.stderr)
     );
     let csv = std::fs::read_to_string(out.join("converge.csv")).unwrap();
-    for method in ["progressive", "global", "unclamped"] {
+    for method in ["progressive", "baked", "global", "unclamped"] {
         let rows: Vec<Vec<f64>> = csv
             .lines()
             .filter(|l| l.starts_with(&format!("{method},")))

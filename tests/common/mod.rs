@@ -27,7 +27,13 @@ pub const CLOUD: &str = "cloud_geonodes_vox0.02.vdb";
 
 /// Runs the nulltrack binary with `args`.
 pub fn nulltrack(args: &[&str]) -> Output {
+    nulltrack_in(std::path::Path::new("."), args)
+}
+
+/// Runs the nulltrack binary with `args` in the directory `dir`.
+pub fn nulltrack_in(dir: &std::path::Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_nulltrack"))
+        .current_dir(dir)
         .args(args)
         .output()
         .expect("run nulltrack")
