@@ -239,11 +239,12 @@ pub fn majorants(
         runs.push(time_method(name, &with(extra)?, passes, pass_spp, 0.0)?);
     }
     // Bake-then-render: the production baseline, baked at the finest input voxel size and
-    // rendered with its exact (tree) majorant grid.
+    // rendered with its exact (tree) majorant grid; loading its inputs is timed too.
     let scene = with(&[
         "render.majorant.kind=\"grid\"",
         "render.majorant.source=\"bound\"",
     ])?;
+    let t = Instant::now();
     let field = scene.field()?;
     let h = field
         .finest_voxel()
@@ -251,7 +252,6 @@ pub fn majorants(
     let dir = std::env::temp_dir().join(format!("nulltrack-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let baked = dir.join("baked.vdb");
-    let t = Instant::now();
     let report = crate::field::bake::bake(&field, h, &baked, crate::vdb::Storage::Float)?;
     let bake_seconds = t.elapsed().as_secs_f64();
     let mut twin = scene.clone();

@@ -387,16 +387,21 @@ fn converge(
         .unwrap_or_default();
     write(&output, &title, &rows, &methods, &reference)?;
     println!(
-        "{:<12} {:>16} {:>10} {:>8} {:>12} {:>16}",
-        "method", "first image s", "passes", "spp", "final relMSE", "s to relMSE 1%"
+        "{:<12} {:>14} {:>8} {:>6} {:>13} {:>14} {:>16}",
+        "method", "first image s", "passes", "spp", "final relMSE", "s to relMSE 1%", "s to relMSE 0.2%"
     );
     for m in &methods {
         let mine: Vec<_> = rows.iter().filter(|r| &r.method == m).collect();
         let (first, last) = (mine[0], mine[mine.len() - 1]);
-        let t = time_to(&rows, m, 0.01).map_or("-".to_string(), |t| format!("{t:.2}"));
+        let to = |target| time_to(&rows, m, target).map_or("-".to_string(), |t| format!("{t:.2}"));
         println!(
-            "{m:<12} {:>16.3} {:>10} {:>8} {:>12.3e} {t:>16}",
-            first.seconds, last.pass, last.spp, last.rel_mse
+            "{m:<12} {:>14.3} {:>8} {:>6} {:>13.3e} {:>14} {:>16}",
+            first.seconds,
+            last.pass,
+            last.spp,
+            last.rel_mse,
+            to(0.01),
+            to(0.002)
         );
     }
     let wall: f64 = methods
