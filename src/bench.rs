@@ -136,10 +136,11 @@ pub fn eval(field: &crate::field::Field, n: usize) -> Result<()> {
 
 /// Bake time and memory at each voxel size.
 pub fn bake(field: &crate::field::Field, voxel_sizes: &[f32]) -> Result<()> {
-    let dir = std::env::temp_dir().join(format!("nulltrack-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    let dir = tempfile::Builder::new()
+        .prefix("nulltrack-bench-")
+        .tempdir()?;
     for h in voxel_sizes {
-        let path = dir.join("bake.vdb");
+        let path = dir.path().join("bake.vdb");
         let r = crate::field::bake::bake(field, *h, &path, crate::vdb::Storage::Float)?;
         println!(
             "bake at voxel size {h}: {:.3} s, {} active voxels, {:.1} MiB voxel data, {:.1} MiB file, {:.0} ns per active voxel",
@@ -150,7 +151,6 @@ pub fn bake(field: &crate::field::Field, voxel_sizes: &[f32]) -> Result<()> {
             r.seconds * 1e9 / r.active_voxels.max(1) as f64
         );
     }
-    std::fs::remove_dir_all(&dir)?;
     Ok(())
 }
 
@@ -249,9 +249,10 @@ pub fn majorants(
     let h = field
         .finest_voxel()
         .unwrap_or((field.support().max - field.support().min).max_element() / 256.0);
-    let dir = std::env::temp_dir().join(format!("nulltrack-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let baked = dir.join("baked.vdb");
+    let dir = tempfile::Builder::new()
+        .prefix("nulltrack-bench-")
+        .tempdir()?;
+    let baked = dir.path().join("baked.vdb");
     let report = crate::field::bake::bake(&field, h, &baked, crate::vdb::Storage::Float)?;
     let bake_seconds = t.elapsed().as_secs_f64();
     let mut twin = scene.clone();
@@ -263,7 +264,6 @@ pub fn majorants(
         pass_spp,
         bake_seconds,
     )?);
-    std::fs::remove_dir_all(&dir)?;
     println!(
         "{} passes of {pass_spp} spp; bake of the twin: {bake_seconds:.3} s, {} active voxels",
         passes, report.active_voxels

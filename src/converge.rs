@@ -251,13 +251,16 @@ pub fn run(
         let extra = overrides_for(method, global_bound)?;
         let start = Instant::now();
         let mut scene = Scene::load_with(scene_path, &[opts.overrides.clone(), extra].concat())?;
-        let tmp = tempdir_for(&opts.out)?;
+        // Removed when dropped, on errors too.
+        let tmp = tempfile::Builder::new()
+            .prefix("nulltrack-converge-")
+            .tempdir()?;
         if method == "baked" {
             let field = base.field()?;
             let h = field
                 .finest_voxel()
                 .unwrap_or((field.support().max - field.support().min).max_element() / 256.0);
-            let baked = tmp.join("baked.vdb");
+            let baked = tmp.path().join("baked.vdb");
             crate::field::bake::bake(&field, h, &baked, crate::vdb::Storage::Float)?;
             scene.file.density = crate::scene::single_vdb_graph(&baked, "density")?;
         }
@@ -298,16 +301,8 @@ pub fn run(
                 break;
             }
         }
-        let _ = std::fs::remove_dir_all(tmp);
     }
     Ok((rows, error_seconds))
-}
-
-fn tempdir_for(out: &Path) -> Result<PathBuf> {
-    let d = out.join(format!(".converge-tmp-{}", std::process::id()));
-    std::fs::create_dir_all(&d)?;
-    // Absolute: the baked twin's path is read relative to the scene's directory.
-    Ok(std::fs::canonicalize(&d)?)
 }
 
 /// The first time a method's relMSE reached `target`, if it did.

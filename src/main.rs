@@ -388,7 +388,13 @@ fn converge(
     write(&output, &title, &rows, &methods, &reference)?;
     println!(
         "{:<12} {:>14} {:>8} {:>6} {:>13} {:>14} {:>16}",
-        "method", "first image s", "passes", "spp", "final relMSE", "s to relMSE 1%", "s to relMSE 0.2%"
+        "method",
+        "first image s",
+        "passes",
+        "spp",
+        "final relMSE",
+        "s to relMSE 1%",
+        "s to relMSE 0.2%"
     );
     for m in &methods {
         let mine: Vec<_> = rows.iter().filter(|r| &r.method == m).collect();
