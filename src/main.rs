@@ -44,34 +44,7 @@ enum Command {
     Render(RenderArgs),
     /// Render with several methods until a time budget runs out; chart error against time
     /// and against density lookups.
-    Converge {
-        scene: PathBuf,
-        /// Comma-separated: progressive, prototype, baked, exact, bound, global, fixed, unclamped.
-        #[arg(
-            long,
-            default_value = "progressive,prototype,baked,exact,bound,global,fixed,unclamped"
-        )]
-        methods: String,
-        /// Seconds per method.
-        #[arg(long, default_value_t = 20.0)]
-        budget: f64,
-        /// A reference image (default: rendered with an exact majorant and cached beside the scene).
-        #[arg(long)]
-        reference: Option<PathBuf>,
-        /// Samples per pixel of a rendered reference.
-        #[arg(long, default_value_t = 1024)]
-        reference_spp: u32,
-        #[arg(long, default_value_t = 1)]
-        pass_spp: u32,
-        /// Directory for the CSV and charts.
-        #[arg(short, long, default_value = "converge")]
-        output: PathBuf,
-        /// Resolution as WxH (camera.resolution).
-        #[arg(long, value_parser = parse_res)]
-        res: Option<[u32; 2]>,
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        overrides: Vec<String>,
-    },
+    Converge(ConvergeArgs),
     /// Compare an image with a reference: MSE, relMSE, mean squared z-score; an error map.
     Compare {
         image: PathBuf,
@@ -96,6 +69,36 @@ enum Command {
         #[command(subcommand)]
         what: BenchWhat,
     },
+}
+
+#[derive(clap::Args)]
+struct ConvergeArgs {
+    scene: PathBuf,
+    /// Comma-separated: progressive, prototype, baked, exact, bound, global, fixed, unclamped.
+    #[arg(
+        long,
+        default_value = "progressive,prototype,baked,exact,bound,global,fixed,unclamped"
+    )]
+    methods: String,
+    /// Seconds per method.
+    #[arg(long, default_value_t = 20.0)]
+    budget: f64,
+    /// A reference image (default: rendered with an exact majorant and cached beside the scene).
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// Samples per pixel of a rendered reference.
+    #[arg(long, default_value_t = 1024)]
+    reference_spp: u32,
+    #[arg(long, default_value_t = 1)]
+    pass_spp: u32,
+    /// Directory for the CSV and charts.
+    #[arg(short, long, default_value = "converge")]
+    output: PathBuf,
+    /// Resolution as WxH (camera.resolution).
+    #[arg(long, value_parser = parse_res)]
+    res: Option<[u32; 2]>,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
 }
 
 #[derive(clap::Args)]
@@ -349,18 +352,18 @@ fn render(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn converge(
-    scene: PathBuf,
-    methods: String,
-    budget: f64,
-    reference: Option<PathBuf>,
-    reference_spp: u32,
-    pass_spp: u32,
-    output: PathBuf,
-    res: Option<[u32; 2]>,
-    mut overrides: Vec<String>,
-) -> Result<()> {
+fn converge(args: ConvergeArgs) -> Result<()> {
+    let ConvergeArgs {
+        scene,
+        methods,
+        budget,
+        reference,
+        reference_spp,
+        pass_spp,
+        output,
+        res,
+        mut overrides,
+    } = args;
     use nulltrack::converge::{ConvergeOptions, reference as make_reference, run, time_to, write};
     if let Some([w, h]) = res {
         overrides.push(format!("camera.resolution=[{w}, {h}]"));
@@ -450,27 +453,7 @@ fn run(cli: Cli) -> Result<()> {
             storage,
         } => bake(scene, voxel_size, output, storage)?,
         Command::Render(args) => render(args)?,
-        Command::Converge {
-            scene,
-            methods,
-            budget,
-            reference,
-            reference_spp,
-            pass_spp,
-            output,
-            res,
-            overrides,
-        } => converge(
-            scene,
-            methods,
-            budget,
-            reference,
-            reference_spp,
-            pass_spp,
-            output,
-            res,
-            overrides,
-        )?,
+        Command::Converge(args) => converge(args)?,
         Command::Compare {
             image,
             reference,

@@ -98,6 +98,19 @@ fn tau(field: &Field, scale: f32, c: &Case, clamp_to: Option<f32>) -> f64 {
 }
 
 /// `runs` is (sample count, seed).
+/// The integral of sigma_t^2 along the case's ray (the exponent of ratio tracking's variance).
+fn sigma_squared_depth(f: &Field, scale: f32, c: &Case) -> f64 {
+    let mut e = f.evaluator();
+    optical_depth(
+        |p| (scale as f64 * e.eval(p).max(0.0) as f64).powi(2),
+        c.o,
+        c.d,
+        c.t0,
+        c.t1,
+        1e-7,
+    )
+}
+
 fn estimates(
     field: &Field,
     scale: f32,
@@ -231,15 +244,7 @@ fn unclamped_estimators_are_unbiased_and_ratio_tracking_variance_follows_theory(
     let c = &cases(&f)[0];
     let t = (-tau(&f, scale, c, None)).exp();
     // Choose the majorant so that the integral of sigma^2 / maj is 2.5.
-    let mut e = f.evaluator();
-    let sq = optical_depth(
-        |p| (scale as f64 * e.eval(p).max(0.0) as f64).powi(2),
-        c.o,
-        c.d,
-        c.t0,
-        c.t1,
-        1e-7,
-    );
+    let sq = sigma_squared_depth(&f, scale, c);
     let maj = (sq / 2.5) as f32;
     assert!(maj < max_sigma(&f, scale), "the majorant does not bound");
     let (m, se) = mean_se(&estimates(&f, scale, c, maj, false, (400_000, 70), "ratio"));
@@ -270,15 +275,7 @@ fn relative_variance(
     seed: u64,
 ) -> (f64, f64, f64) {
     let t = (-tau(f, scale, c, None)).exp();
-    let mut e = f.evaluator();
-    let sq = optical_depth(
-        |p| (scale as f64 * e.eval(p).max(0.0) as f64).powi(2),
-        c.o,
-        c.d,
-        c.t0,
-        c.t1,
-        1e-7,
-    );
+    let sq = sigma_squared_depth(f, scale, c);
     let xs = estimates(f, scale, c, maj, false, (n, seed), "ratio");
     let n = xs.len() as f64;
     let m = xs.iter().sum::<f64>() / n;
