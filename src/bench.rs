@@ -36,7 +36,7 @@ fn ns_per_lookup(
     pts: &[Vec3],
     reps: usize,
     sampler: &mut Sampler,
-    f: fn(&mut Sampler, Vec3) -> f32,
+    mut f: impl FnMut(&mut Sampler, Vec3) -> f32,
 ) -> f64 {
     let mut best = f64::INFINITY;
     for _ in 0..reps {
@@ -68,7 +68,6 @@ fn ns_all_threads(pts: &[Vec3], grid: &ScalarGrid, f: fn(&mut Sampler, Vec3) -> 
 
 pub fn lookups(grid: &ScalarGrid, lo: Vec3, hi: Vec3, voxel: f32, n: usize) -> Result<()> {
     let ours: fn(&mut Sampler, Vec3) -> f32 = |s, p| s.sample(p);
-    let openvdb: fn(&mut Sampler, Vec3) -> f32 = |s, p| s.sample_openvdb(p);
     println!(
         "trilinear lookups, {n} points, ns per lookup (best of 5 single-threaded runs; {} threads)",
         rayon::current_num_threads()
@@ -80,8 +79,8 @@ pub fn lookups(grid: &ScalarGrid, lo: Vec3, hi: Vec3, voxel: f32, n: usize) -> R
     for coherent in [true, false] {
         let pts = lookup_points(lo, hi, voxel, n, coherent, 7);
         let mut sampler = grid.sampler();
-        let base = ns_per_lookup(&pts, 5, &mut sampler, openvdb);
-        let fast = ns_per_lookup(&pts, 5, &mut sampler, ours);
+        let base = ns_per_lookup(&pts, 5, &mut sampler, |s, p| s.sample_openvdb(p));
+        let fast = ns_per_lookup(&pts, 5, &mut sampler, |s, p| s.sample(p));
         let mut out = vec![0.0; pts.len()];
         let batched = (0..5)
             .map(|_| {
