@@ -92,7 +92,7 @@ impl<'a> Integrator<'a> {
             o,
             d,
             clamp: self.clamp,
-            learn_rate: self.majorant.learn_rate(),
+            learning: self.majorant.learning(),
         }
     }
 
@@ -175,7 +175,8 @@ struct Along<'c, 'a> {
     o: Vec3,
     d: Vec3,
     clamp: bool,
-    learn_rate: f32,
+    /// (probability, majorant at or below which a cell takes learning lookups).
+    learning: (f32, f32),
 }
 
 impl Along<'_, '_> {
@@ -203,7 +204,8 @@ impl Extinction for Along<'_, '_> {
 
     #[inline]
     fn enter(&mut self, seg: &Segment, rng: &mut Rng) {
-        if self.learn_rate > 0.0 && rng.next_f32() < self.learn_rate {
+        let (rate, below) = self.learning;
+        if rate > 0.0 && seg.maj <= below && rng.next_f32() < rate {
             self.ctx.stats.learning += 1;
             self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
         }

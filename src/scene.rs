@@ -116,8 +116,8 @@ pub enum ResolutionSpec {
 /// - `initial`: "progressive" and "fixed": every cell's starting sigma_t (> 0) [0.01];
 /// - `rule`: "relative" (`observed * (1 + eps)`) or "margin" (`observed + margin`)
 ///   ["relative"]; `eps` [0.1]; `margin` [0.2];
-/// - `learn_rate`: probability of a learning lookup per traversed cell, decaying once the
-///   grid stops changing [0.25];
+/// - `learn_rate`: probability of a learning lookup per traversed cell still at its
+///   initial guess [0.25];
 /// - `grow`: raised cells raise their neighbours [false];
 /// - `cap`: learning never exceeds the bound [true]; `snap`: a raised value within this
 ///   factor of the cap goes to the cap (1: never) [0.25 for a pure VDB medium, whose bound

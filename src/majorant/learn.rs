@@ -4,11 +4,11 @@
 //! renders one fixed clamped medium and the render stays deterministic.
 //!
 //! Beyond the prototype (which left 7.8% of a cloud's cells non-bounding after 1 spp):
-//! - learning lookups: each traversed cell is probed at a random point with probability
-//!   `learn_rate`, whatever its majorant, so cells with a tiny guess (hardly any tentative
-//!   collisions) still learn in the first pass; the rate halves after each pass that raised
-//!   fewer than 1% of the visited cells (down to 1/32 of it) and returns when cells are
-//!   raised again, so a converged render pays little for it;
+//! - learning lookups: a traversed cell still at its initial guess is probed at a random
+//!   point with probability `learn_rate`, so cells with a tiny guess (hardly any tentative
+//!   collisions) still learn in the first pass; once raised, a cell's own tentative
+//!   collisions teach it, and it pays nothing more (measured on the 128-cube plume: probing
+//!   every traversed cell kept 40% of all lookups learning lookups, pass after pass);
 //! - growth (optional): a raised cell raises its 26 neighbours to at least its observed
 //!   value. It spreads a dense region's majorant in one pass, but leaves sparse neighbours
 //!   loose for good (measured: 1.8x the null collisions on the plume scene), so it is off
@@ -40,9 +40,10 @@ impl Rule {
 
 pub struct Learner {
     pub rule: Rule,
-    /// The learning-lookup probability of the coming pass, and the configured one.
+    /// The probability of a learning lookup in a traversed cell whose majorant is still at
+    /// most `initial`.
     pub learn_rate: f32,
-    base_rate: f32,
+    pub initial: f32,
     pub grow: bool,
     pub snap: f32,
     /// Per cell: 0 if no lookup landed there this pass, else `1 + max sigma_t bits` (the bit
@@ -60,11 +61,18 @@ pub struct Update {
 }
 
 impl Learner {
-    pub fn new(rule: Rule, learn_rate: f32, grow: bool, snap: f32, cap: Vec<f32>) -> Learner {
+    pub fn new(
+        rule: Rule,
+        learn_rate: f32,
+        initial: f32,
+        grow: bool,
+        snap: f32,
+        cap: Vec<f32>,
+    ) -> Learner {
         Learner {
             rule,
             learn_rate,
-            base_rate: learn_rate,
+            initial,
             grow,
             snap,
             observed: (0..cap.len()).map(|_| AtomicU32::new(0)).collect(),
@@ -127,11 +135,6 @@ impl Learner {
         for o in &self.observed {
             o.store(0, Ordering::Relaxed);
         }
-        self.learn_rate = if u.raised * 100 < u.visited {
-            (self.learn_rate * 0.5).max(self.base_rate / 32.0)
-        } else {
-            self.base_rate
-        };
         u
     }
 }

@@ -316,7 +316,14 @@ impl Majorant {
                             (
                                 g,
                                 label(&what),
-                                Some(Learner::new(rule, spec.learn_rate, spec.grow, snap, cap)),
+                                Some(Learner::new(
+                                    rule,
+                                    spec.learn_rate,
+                                    spec.initial,
+                                    spec.grow,
+                                    snap,
+                                    cap,
+                                )),
                             )
                         }
                     }
@@ -376,9 +383,12 @@ impl Majorant {
         }
     }
 
-    /// Probability of a learning lookup per traversed cell (0 unless learning).
-    pub fn learn_rate(&self) -> f32 {
-        self.learner.as_ref().map_or(0.0, |l| l.learn_rate)
+    /// The probability of a learning lookup per traversed cell (0 unless learning),
+    /// and the majorant at or below which a cell still takes learning lookups.
+    pub fn learning(&self) -> (f32, f32) {
+        self.learner
+            .as_ref()
+            .map_or((0.0, 0.0), |l| (l.learn_rate, l.initial))
     }
 
     /// Between passes: compares with the reference and raises exceeded cells.
