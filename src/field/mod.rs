@@ -29,18 +29,34 @@ enum Fold {
     Max,
 }
 
-impl Fold {
-    fn apply(self, a: f32, b: f32) -> f32 {
-        match self {
-            Fold::Add => a + b,
-            Fold::Sub => a - b,
-            Fold::Mul => a * b,
-            Fold::Min => a.min(b),
-            Fold::Max => a.max(b),
-        }
-    }
+/// What a fold combines: values at a point, or their ranges over a box.
+trait Arith:
+    Copy + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Mul<Output = Self>
+{
+    fn min(self, o: Self) -> Self;
+    fn max(self, o: Self) -> Self;
+}
 
-    fn interval(self, a: Interval, b: Interval) -> Interval {
+impl Arith for f32 {
+    fn min(self, o: f32) -> f32 {
+        f32::min(self, o)
+    }
+    fn max(self, o: f32) -> f32 {
+        f32::max(self, o)
+    }
+}
+
+impl Arith for Interval {
+    fn min(self, o: Interval) -> Interval {
+        Interval::min(self, o)
+    }
+    fn max(self, o: Interval) -> Interval {
+        Interval::max(self, o)
+    }
+}
+
+impl Fold {
+    fn apply<T: Arith>(self, a: T, b: T) -> T {
         match self {
             Fold::Add => a + b,
             Fold::Sub => a - b,
@@ -794,7 +810,7 @@ impl Field {
             Op::Fold { op, inputs } => {
                 let mut acc = self.range_of(inputs[0], b)?;
                 for i in &inputs[1..] {
-                    acc = op.interval(acc, self.range_of(*i, b)?);
+                    acc = op.apply(acc, self.range_of(*i, b)?);
                 }
                 acc
             }
