@@ -22,6 +22,8 @@ pub struct PathStats {
     pub above: u64,
     /// Lookups that found a negative, NaN or infinite density (treated as zero).
     pub bad_values: u64,
+    /// Samples whose radiance was not finite (counted as zero).
+    pub non_finite: u64,
 }
 
 impl std::ops::AddAssign for PathStats {
@@ -33,6 +35,7 @@ impl std::ops::AddAssign for PathStats {
         self.above += o.above;
         self.learning += o.learning;
         self.bad_values += o.bad_values;
+        self.non_finite += o.non_finite;
     }
 }
 

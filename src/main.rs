@@ -294,6 +294,9 @@ fn render(args: RenderArgs) -> Result<()> {
         ],
         stats_csv: args.stats.clone(),
     };
+    if let Some(n) = args.threads.filter(|n| *n > 1024) {
+        bail!("--threads {n}: at most 1024");
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()?;

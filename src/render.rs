@@ -62,6 +62,12 @@ impl PassReport {
         if let Some(b) = self.update.bounding {
             s += &format!(", {:.1}% of visited cells bounding", 100.0 * b);
         }
+        if self.stats.non_finite > 0 {
+            s += &format!(
+                ", {} non-finite samples counted as 0",
+                self.stats.non_finite
+            );
+        }
         if self.stats.bad_values > 0 {
             s += &format!(
                 ", {} negative/NaN/inf densities read as 0",
@@ -132,7 +138,14 @@ impl Renderer {
                         for _ in 0..spp {
                             let d = cam.ray_dir(x as u32, y as u32, rng.next_f32(), rng.next_f32());
                             let l = integrator.radiance(ctx, &mut rng, cam.eye, d);
-                            pixel.add(l);
+                            // An exploding estimator (unclamped weights) must not poison the
+                            // image: a non-finite sample counts as 0, and is reported.
+                            if l.is_finite() {
+                                pixel.add(l);
+                            } else {
+                                ctx.stats.non_finite += 1;
+                                pixel.add(glam::Vec3::ZERO);
+                            }
                         }
                     }
                     ctx.take_stats()

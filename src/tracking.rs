@@ -31,7 +31,8 @@ pub fn walk<E: Extinction>(
         ext.enter(&seg, rng);
         let mut t = seg.t0;
         loop {
-            t -= (1.0 - rng.next_f32()).ln() / seg.maj;
+            // At least one float further: a step below t's precision must not stall.
+            t = (t - (1.0 - rng.next_f32()).ln() / seg.maj).max(t.next_up());
             if t >= seg.t1 {
                 break;
             }

@@ -112,3 +112,40 @@ fn an_empty_medium_renders_the_environment_exactly() {
     let env = r.environment.as_ref().unwrap().radiance.as_dvec3();
     assert!(film.pixels.iter().all(|p| p.mean() == env));
 }
+
+#[test]
+fn an_exploding_unclamped_estimator_is_counted_and_the_image_stays_finite() {
+    // sigma_t up to 1e4 against a fixed majorant of 20: weighted delta tracking's weights
+    // grow by about sigma / majorant per collision and overflow.
+    let r = stress(
+        "huge_scale",
+        &[
+            "render.estimator=\"unclamped\"",
+            "render.majorant.source=\"fixed\"",
+            "render.majorant.initial=20",
+            "render.majorant.cap=false",
+        ],
+    );
+    let mut film = Film::new(r.camera.width, r.camera.height);
+    let stats = r.render_pass(&mut film, 0, 4);
+    assert!(stats.non_finite > 0, "the weights overflowed somewhere");
+    assert!(
+        film.pixels
+            .iter()
+            .all(|p| p.mean().is_finite() && p.variance_of_mean().is_finite())
+    );
+}
+
+#[test]
+fn an_absurd_density_scale_is_refused_before_it_hangs() {
+    let scene = Scene::load_with(
+        &scene("stress/huge_scale.toml"),
+        &["medium.density_scale=1e12".to_string()],
+    )
+    .unwrap();
+    let err = format!("{:#}", Renderer::new(&scene).err().expect("refused"));
+    assert!(
+        err.contains("medium.density_scale") && err.contains("absurd"),
+        "{err}"
+    );
+}

@@ -90,6 +90,11 @@ impl Learner {
         }
     }
 
+    /// The highest value each cell may learn.
+    pub fn caps(&self) -> &[f32] {
+        &self.cap
+    }
+
     /// The observed maximum of each cell this pass (`None`: not visited).
     pub fn observed(&self) -> Vec<Option<f32>> {
         self.observed

@@ -356,6 +356,24 @@ impl Majorant {
                 "scene key 'render.majorant.reference' must be \"auto\", \"exact\", \"bound\" or \"none\" (got {other:?})"
             ),
         };
+        // Tracking takes about majorant * length steps across a cell: refuse what would hang.
+        let diagonal = (m.grid.bounds.max - m.grid.bounds.min).length()
+            / m.grid.res.as_vec3().length().max(1.0);
+        let caps = m.learner.as_ref().map(|l| l.caps()).unwrap_or_default();
+        if let Some(v) = m
+            .grid
+            .values
+            .iter()
+            .chain(caps.iter().filter(|c| c.is_finite()))
+            .find(|v| !v.is_finite() || **v * diagonal > 1e7)
+        {
+            bail!(
+                "the majorant reaches {v} (sigma_t), about {:.0e} tentative collisions per cell: \
+                 medium.density_scale ({}) or render.majorant.value is absurd for this medium",
+                v * diagonal,
+                medium.density_scale
+            );
+        }
         m.build_seconds = start.elapsed().as_secs_f64();
         Ok(m)
     }
