@@ -4,16 +4,20 @@
 //! Bounds used by the density graph's interval arithmetic:
 //! - the base noise is clamped to [-1, 1] (the improved noise's true range is just inside it,
 //!   the clamp makes the bound a fact rather than an estimate);
-//! - its slope along any axis is at most 8.5: with fade `f(t) = 6t^5 - 15t^4 + 10t^3`,
-//!   `|f'| <= 15/8`, the corner weights along an axis sum to 1, and each corner's gradient
-//!   has two unit components, so `|dn/dx| <= 2 * 15/8 * 2 + 1`. The clamp keeps that bound.
+//! - its slope along any axis is at most 6.625. With fade `f(t) = 6t^5 - 15t^4 + 10t^3`
+//!   (`|f'| <= 15/8`), corner weights `W_c` and offsets `d_c = p - c`, `dn/dx` is
+//!   `sum_c dW_c/dx (g_c . d_c) + sum_c W_c g_cx`. Each gradient has two unit components,
+//!   so `|g_c . d_c| <= |d_x| + |d_y| + |d_z|`; the y and z weights average `|d_y|` to
+//!   `(1 - f(y)) y + f(y) (1 - y) <= 1/2` (likewise z), and the two x corners give `x` and
+//!   `1 - x`: the first sum is at most `f'(x) (1 + 2 (1/2 + 1/2)) <= 3 * 15/8`, the second
+//!   at most 1. The clamp keeps the bound.
 
 use crate::bbox::Interval;
 use crate::rng::Rng;
 use glam::Vec3;
 
 /// Slope bound of the base noise along one axis (see the module doc).
-const SLOPE: f32 = 8.5;
+const SLOPE: f32 = 6.625;
 
 /// Improved Perlin noise with a permutation shuffled from a seed.
 #[derive(Clone, Debug)]
