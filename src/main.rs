@@ -336,10 +336,12 @@ fn render(args: RenderArgs) -> Result<()> {
         .map(|p| format!(" and {}", p.display()))
         .unwrap_or_default();
     println!(
-        "wrote {}{pngs}: {} spp in {:.2} s",
+        "wrote {}{pngs}: {} spp in {:.2} s (majorant built in {:.3} s), peak memory {:.0} MiB",
         exr.display(),
         outcome.film.samples_per_pixel(),
-        total
+        total,
+        renderer.majorant.build_seconds,
+        nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
     );
     if let Some(path) = &scene.file.render.majorant.save {
         let path = scene.base.join(path);
