@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian packages nulltrack builds and tests with, if any is missing: a C++
-# compiler for the bridge, OpenVDB 10 (headers and library), the Boost headers it includes, and OpenVDB's tools
-# (vdb_print, used by the tests as an independent reader).
+# compiler for the bridge, OpenVDB 10 (headers and library), the Boost headers it includes,
+# and OpenVDB's tools (vdb_print, used by the tests as an independent reader).
 set -euo pipefail
 missing=()
 command -v c++ >/dev/null 2>&1 || missing+=(g++)
