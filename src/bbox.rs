@@ -136,11 +136,6 @@ impl Interval {
         Interval::new(self.lo.max(o.lo), self.hi.max(o.hi))
     }
 
-    /// The image under a non-decreasing function.
-    pub fn map_increasing(self, f: impl Fn(f32) -> f32) -> Interval {
-        Interval::new(f(self.lo), f(self.hi))
-    }
-
     /// The image under a monotonic function (either direction).
     pub fn map_monotonic(self, f: impl Fn(f32) -> f32) -> Interval {
         let (a, b) = (f(self.lo), f(self.hi));

@@ -214,8 +214,6 @@ struct Node {
 pub struct Field {
     nodes: Vec<Node>,
     grids: Vec<ScalarGrid>,
-    /// The (file, grid) of each grid slot, for reports.
-    grid_names: Vec<(PathBuf, String)>,
     /// The finest voxel size among the VDB inputs, if any.
     finest_voxel: Option<f32>,
 }
@@ -393,7 +391,6 @@ impl Field {
         let mut field = Field {
             nodes: Vec::new(),
             grids: Vec::new(),
-            grid_names: Vec::new(),
             finest_voxel: None,
         };
         let mut files: HashMap<PathBuf, VdbFile> = HashMap::new();
@@ -510,7 +507,6 @@ impl Field {
                     info.voxel_size.z as f32,
                 ) * 0.5;
                 self.grids.push(scalar);
-                self.grid_names.push((path, grid.clone()));
                 let identity = to_scene.abs_diff_eq(Affine3A::IDENTITY, 0.0);
                 Op::Vdb {
                     slot: self.grids.len() - 1,
@@ -762,11 +758,6 @@ impl Field {
     /// The finest voxel size (in scene units) among the VDB inputs, if there are any.
     pub fn finest_voxel(&self) -> Option<f32> {
         self.finest_voxel
-    }
-
-    /// The (file, grid) read by each VDB input.
-    pub fn grid_inputs(&self) -> &[(PathBuf, String)] {
-        &self.grid_names
     }
 
     /// Whether the graph is one VDB grid, read as is (its tree maxima are exact majorants).

@@ -433,19 +433,6 @@ impl Majorant {
         }
     }
 
-    /// Of all cells with a non-zero reference, the fraction the majorant bounds now.
-    pub fn bounding_fraction(&self) -> Option<f64> {
-        let r = self.reference.as_ref()?;
-        let cells: Vec<usize> = (0..r.len()).filter(|c| r[*c] > 0.0).collect();
-        Some(
-            cells
-                .iter()
-                .filter(|c| self.grid.values[**c] >= r[**c])
-                .count() as f64
-                / cells.len().max(1) as f64,
-        )
-    }
-
     /// Writes the grid (to resume a render, or to start another one warm).
     pub fn save(&self, path: &Path) -> Result<()> {
         let g = &self.grid;
