@@ -416,6 +416,15 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
     if g.empty {
         bail!("{}: grid '{}' is empty", path.display(), g.name);
     }
+    if g.has_range && g.range.max <= 0.0 {
+        bail!(
+            "{}: grid '{}' has no positive values (range {} .. {}): nothing to render as a density",
+            path.display(),
+            g.name,
+            g.range.min,
+            g.range.max
+        );
+    }
     let (lo, hi) = g.world_bounds();
     let (center, extent) = ((lo + hi) * 0.5, hi - lo);
     let fov: f32 = 35.0;

@@ -358,6 +358,8 @@ fn render_of_a_bare_vdb_frames_it_and_writes_its_scene() {
     assert_ne!(centre, img.rgb[0]);
     let out = nulltrack(&["render", vdb.to_str().unwrap(), "--grid", "velocity"]);
     assert_clean_failure(&out, &["velocity", "vec3s"]);
+    let out = nulltrack(&["render", vdb.to_str().unwrap(), "--grid", "shadow"]);
+    assert_clean_failure(&out, &["'shadow'", "no positive values"]);
 }
 
 #[test]
