@@ -297,7 +297,8 @@ pub fn run(
                 mse,
                 rel_mse,
             });
-            if seconds >= opts.budget {
+            // At least two passes, so that every method draws a line.
+            if seconds >= opts.budget && pass >= 1 {
                 break;
             }
         }
