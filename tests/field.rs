@@ -237,6 +237,14 @@ inputs = ["sum", "smoke"]
     }
 }
 
+fn baked_sampler(path: &std::path::Path) -> nulltrack::vdb::Sampler {
+    VdbFile::open(path)
+        .unwrap()
+        .scalar_grid("density")
+        .unwrap()
+        .sampler()
+}
+
 #[test]
 fn a_baked_grid_sampled_at_voxel_centres_equals_eval() {
     let scene = Scene::load(&scene("plume_detail.toml")).unwrap();
@@ -247,11 +255,7 @@ fn a_baked_grid_sampled_at_voxel_centres_equals_eval() {
         let path = dir.path().join("baked.vdb");
         let report = bake::bake(&field, h, &path, storage).unwrap();
         assert!(report.active_voxels > 10000);
-        let mut baked = VdbFile::open(&path)
-            .unwrap()
-            .scalar_grid("density")
-            .unwrap()
-            .sampler();
+        let mut baked = baked_sampler(&path);
         let mut eval = field.evaluator();
         let s = field.support();
         let (lo, hi) = (
@@ -285,11 +289,7 @@ fn the_bake_error_falls_as_the_voxel_size_shrinks() {
     for h in [0.1, 0.05, 0.025] {
         let path = dir.path().join(format!("cloud_{h}.vdb"));
         bake::bake(&field, h, &path, Storage::Float).unwrap();
-        let mut baked = VdbFile::open(&path)
-            .unwrap()
-            .scalar_grid("density")
-            .unwrap()
-            .sampler();
+        let mut baked = baked_sampler(&path);
         let mut eval = field.evaluator();
         let s = field.support();
         let mut rng = Rng::new(16, 0);

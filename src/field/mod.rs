@@ -257,6 +257,19 @@ fn finite(node: &str, key: &str, values: &[f32]) -> Result<()> {
     Ok(())
 }
 
+/// A node's placement (translate, rotate, scale), its keys checked.
+fn checked_placement(
+    node: &str,
+    translate: [f32; 3],
+    rotate: [f32; 3],
+    scale: ScaleSpec,
+) -> Result<Affine3A> {
+    finite(node, "translate", &translate)?;
+    finite(node, "rotate", &rotate)?;
+    check_scale(node, scale)?;
+    Ok(placement(translate, rotate, scale))
+}
+
 fn check_scale(node: &str, scale: ScaleSpec) -> Result<()> {
     let s = match scale {
         ScaleSpec::Uniform(s) => [s; 3],
@@ -471,9 +484,7 @@ impl Field {
                 value_scale,
                 value_offset,
             } => {
-                finite(name, "translate", translate)?;
-                finite(name, "rotate", rotate)?;
-                check_scale(name, *scale)?;
+                let to_scene = checked_placement(name, *translate, *rotate, *scale)?;
                 finite(name, "value_scale", &[*value_scale])?;
                 finite(name, "value_offset", &[*value_offset])?;
                 let path = base.join(file);
@@ -487,7 +498,6 @@ impl Field {
                     .scalar_grid(grid)
                     .with_context(|| format!("density node '{name}', key 'grid'"))?;
                 let info = vdb.grid_info(grid)?;
-                let to_scene = placement(*translate, *rotate, *scale);
                 let voxel = info
                     .voxel_size
                     .x
@@ -673,15 +683,10 @@ impl Field {
                 rotate,
                 scale,
                 ..
-            } => {
-                finite(name, "translate", translate)?;
-                finite(name, "rotate", rotate)?;
-                check_scale(name, *scale)?;
-                Op::Transform {
-                    input: inputs[0],
-                    to_input: placement(*translate, *rotate, *scale).inverse(),
-                }
-            }
+            } => Op::Transform {
+                input: inputs[0],
+                to_input: checked_placement(name, *translate, *rotate, *scale)?.inverse(),
+            },
         })
     }
 }
