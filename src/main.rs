@@ -283,7 +283,7 @@ fn render(args: RenderArgs) -> Result<()> {
     let r = &scene.file.render;
     let opts = RenderOptions {
         spp: r.spp,
-        pass_spp: r.pass_spp,
+        pass_spp: r.pass_spp(),
         exr: exr.clone(),
         png: png.clone(),
         exposure: args.exposure,

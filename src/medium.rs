@@ -4,7 +4,7 @@
 use crate::bbox::Aabb;
 use crate::field::{Field, FieldEval};
 use crate::phase::HenyeyGreenstein;
-use crate::scene::{MediumSpec, check};
+use crate::scene::MediumSpec;
 use anyhow::Result;
 use glam::Vec3;
 
@@ -19,26 +19,8 @@ pub struct Medium {
 
 impl Medium {
     pub fn new(spec: &MediumSpec, field: Field) -> Result<Medium> {
+        spec.validate()?;
         let s = spec.density_scale;
-        check(
-            s.is_finite() && s >= 0.0,
-            "medium.density_scale",
-            "finite and non-negative",
-            s,
-        )?;
-        let a = Vec3::from(spec.albedo);
-        check(
-            a.cmpge(Vec3::ZERO).all() && a.cmple(Vec3::ONE).all(),
-            "medium.albedo",
-            "within [0, 1] on every channel",
-            spec.albedo,
-        )?;
-        check(
-            spec.g.abs() < 1.0,
-            "medium.g",
-            "strictly between -1 and 1",
-            spec.g,
-        )?;
         let bounds = if s == 0.0 {
             Aabb::EMPTY
         } else {
@@ -46,7 +28,7 @@ impl Medium {
         };
         Ok(Medium {
             density_scale: s,
-            albedo: a,
+            albedo: Vec3::from(spec.albedo),
             phase: HenyeyGreenstein { g: spec.g },
             bounds,
             field,

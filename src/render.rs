@@ -11,7 +11,7 @@ use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::rng::Rng;
-use crate::scene::{Scene, check};
+use crate::scene::{Estimator, Scene};
 use anyhow::Result;
 use rayon::prelude::*;
 use std::path::PathBuf;
@@ -85,19 +85,6 @@ impl Renderer {
         let medium = Medium::new(&f.medium, scene.field()?)?;
         let majorant = Majorant::new(&f.render.majorant, &medium)?;
         let r = &f.render;
-        let clamp = match r.estimator.as_str() {
-            "clamped" => true,
-            "unclamped" => false,
-            other => anyhow::bail!(
-                "scene key 'render.estimator' must be \"clamped\" or \"unclamped\" (got {other:?})"
-            ),
-        };
-        check(
-            r.max_depth >= 1 && r.max_depth <= 100_000,
-            "render.max_depth",
-            "between 1 and 100000",
-            r.max_depth,
-        )?;
         Ok(Renderer {
             camera,
             medium,
@@ -105,7 +92,7 @@ impl Renderer {
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
             environment: f.environment.as_ref().map(Environment::new).transpose()?,
             max_depth: r.max_depth,
-            clamp,
+            clamp: r.estimator == Estimator::Clamped,
             seed: r.seed,
         })
     }
@@ -207,13 +194,6 @@ pub fn run(
     opts: &RenderOptions,
     mut on_pass: impl FnMut(&PassReport, u32),
 ) -> Result<RenderOutcome> {
-    check(opts.spp >= 1, "render.spp", "at least 1", opts.spp)?;
-    check(
-        opts.pass_spp >= 1 && opts.pass_spp <= opts.spp,
-        "render.pass_spp",
-        "between 1 and render.spp",
-        opts.pass_spp,
-    )?;
     let passes = opts.spp.div_ceil(opts.pass_spp);
     let mut film = Film::new(renderer.camera.width, renderer.camera.height);
     let mut reports = Vec::new();

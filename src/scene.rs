@@ -28,7 +28,9 @@
 //! seed = 0
 //! output = "plume.exr"        # relative to the scene file [scene name + .exr]
 //!
-//! [render.majorant]
+//! estimator = "clamped"       # or "unclamped"
+//!
+//! [render.majorant]           # see majorant::spec
 //! kind = "global"
 //! value = 10.0                # optional: the majorant of sigma_t
 //!
@@ -36,7 +38,8 @@
 //! ```
 //! Every value can be overridden on the command line with `--set key.path=value`.
 
-use crate::field::spec::{GraphSpec, NodeSpec};
+use crate::field::spec::GraphSpec;
+pub use crate::majorant::spec::MajorantSpec;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -96,109 +99,6 @@ pub struct MediumSpec {
     pub g: f32,
 }
 
-/// A grid resolution: cells along the longest axis, or per axis.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
-#[serde(untagged)]
-pub enum ResolutionSpec {
-    Longest(u32),
-    Axes([u32; 3]),
-}
-
-/// How the majorant is built (see `majorant`). Keys:
-/// - `kind`: "global" (one value) or "grid" (cells over the medium's bounds) ["global"];
-/// - `value`: global only: a fixed majorant of sigma_t [the graph's bound: exact for VDBs];
-/// - `source`: grid only: "bound" (interval bound per cell), "bake" (per-cell maxima of
-///   the density baked at `voxel_size`, widened by one voxel), "progressive" (learned)
-///   ["bound"]; "fixed" fills every cell with `initial` and never learns (a baseline);
-/// - `resolution`: cells along the longest axis, or [x, y, z] [4 voxels of the finest VDB
-///   input per cell, at most 128; 64 without VDB inputs];
-/// - `voxel_size`: for "bake" [the finest VDB input's voxel size, else 1/256 of the medium];
-/// - `initial`: "progressive" and "fixed": every cell's starting sigma_t (> 0) [0.01];
-/// - `rule`: "relative" (`observed * (1 + eps)`) or "margin" (`observed + margin`)
-///   ["relative"]; `eps` [0.1]; `margin` [0.2];
-/// - `learn_rate`: probability of a learning lookup per traversed cell still at its
-///   initial guess [0.25];
-/// - `grow`: raised cells raise their neighbours [false];
-/// - `cap`: learning never exceeds the bound [true]; `snap`: a raised value within this
-///   factor of the cap goes to the cap (1: never) [0.25 for a pure VDB medium, whose bound
-///   is tight; 1 otherwise, where a loose bound would cost null collisions];
-/// - `reference`: the majorant the statistics compare with: "exact" (the supremum per
-///   cell of the density sampled at the finest VDB voxel size: exact for VDB inputs on that
-///   lattice, the baked twin's for graphs), "bound", "none", or "auto" ("exact" for a pure
-///   VDB medium, else none) ["auto"];
-/// - `load`, `save`: a learned grid to start from / to write after the render.
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct MajorantSpec {
-    #[serde(default = "global")]
-    pub kind: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub value: Option<f32>,
-    #[serde(default = "bound")]
-    pub source: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub resolution: Option<ResolutionSpec>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub voxel_size: Option<f32>,
-    #[serde(default = "initial")]
-    pub initial: f32,
-    #[serde(default = "relative")]
-    pub rule: String,
-    #[serde(default = "eps")]
-    pub eps: f32,
-    #[serde(default = "margin")]
-    pub margin: f32,
-    #[serde(default = "learn_rate")]
-    pub learn_rate: f32,
-    #[serde(default)]
-    pub grow: bool,
-    #[serde(default = "yes")]
-    pub cap: bool,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub snap: Option<f32>,
-    #[serde(default = "auto")]
-    pub reference: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub load: Option<PathBuf>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub save: Option<PathBuf>,
-}
-
-fn bound() -> String {
-    "bound".into()
-}
-fn initial() -> f32 {
-    0.01
-}
-fn relative() -> String {
-    "relative".into()
-}
-fn eps() -> f32 {
-    0.1
-}
-fn margin() -> f32 {
-    0.2
-}
-fn learn_rate() -> f32 {
-    0.25
-}
-fn yes() -> bool {
-    true
-}
-fn auto() -> String {
-    "auto".into()
-}
-
-fn global() -> String {
-    "global".into()
-}
-
-impl Default for MajorantSpec {
-    fn default() -> Self {
-        toml::from_str("").expect("every key has a default")
-    }
-}
-
 fn default_spp() -> u32 {
     16
 }
@@ -224,15 +124,20 @@ pub struct RenderSpec {
     pub output: Option<PathBuf>,
     #[serde(default)]
     pub majorant: MajorantSpec,
-    /// "clamped" (density clamped to the majorant: delta and ratio tracking) or "unclamped"
-    /// (weighted delta tracking and ratio tracking with the true density: unbiased for any
-    /// majorant, with variance that explodes where it does not bound) ["clamped"].
-    #[serde(default = "clamped")]
-    pub estimator: String,
+    #[serde(default)]
+    pub estimator: Estimator,
 }
 
-fn clamped() -> String {
-    "clamped".into()
+/// How tracking treats density above the majorant.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// Density clamped to the majorant: delta and ratio tracking of the clamped medium.
+    #[default]
+    Clamped,
+    /// Weighted delta tracking and ratio tracking with the true density: unbiased for any
+    /// majorant, with variance that explodes where it does not bound.
+    Unclamped,
 }
 
 impl Default for RenderSpec {
@@ -244,7 +149,7 @@ impl Default for RenderSpec {
             seed: 0,
             output: None,
             majorant: MajorantSpec::default(),
-            estimator: clamped(),
+            estimator: Estimator::default(),
         }
     }
 }
@@ -264,6 +169,84 @@ pub struct SceneFile {
     pub density: GraphSpec,
 }
 
+/// Samples per pixel are refused past this.
+pub const MAX_SPP: u32 = 1 << 24;
+
+impl MediumSpec {
+    pub fn validate(&self) -> Result<()> {
+        let s = self.density_scale;
+        check(
+            s.is_finite() && s >= 0.0,
+            "medium.density_scale",
+            "finite and non-negative",
+            s,
+        )?;
+        check(
+            self.albedo.iter().all(|a| (0.0..=1.0).contains(a)),
+            "medium.albedo",
+            "within [0, 1] on every channel",
+            self.albedo,
+        )?;
+        check(
+            self.g.abs() < 1.0,
+            "medium.g",
+            "strictly between -1 and 1",
+            self.g,
+        )
+    }
+}
+
+impl RenderSpec {
+    pub fn validate(&self) -> Result<()> {
+        check(
+            (1..=MAX_SPP).contains(&self.spp),
+            "render.spp",
+            "between 1 and 16777216",
+            self.spp,
+        )?;
+        check(
+            self.pass_spp >= 1,
+            "render.pass_spp",
+            "at least 1",
+            self.pass_spp,
+        )?;
+        check(
+            (1..=100_000).contains(&self.max_depth),
+            "render.max_depth",
+            "between 1 and 100000",
+            self.max_depth,
+        )?;
+        self.majorant.validate()
+    }
+
+    /// Samples per pixel per pass: `pass_spp`, shrunk to `spp` where it is larger.
+    pub fn pass_spp(&self) -> u32 {
+        self.pass_spp.min(self.spp)
+    }
+
+    /// The number of passes; the last one may be smaller.
+    pub fn passes(&self) -> u32 {
+        self.spp.div_ceil(self.pass_spp())
+    }
+}
+
+impl SceneFile {
+    /// Every check that needs no file: run when a scene is parsed, before anything is
+    /// loaded or built.
+    pub fn validate(&self) -> Result<()> {
+        crate::camera::Camera::new(&self.camera)?;
+        if let Some(sun) = &self.sun {
+            crate::light::Sun::new(sun)?;
+        }
+        if let Some(env) = &self.environment {
+            crate::light::Environment::new(env)?;
+        }
+        self.medium.validate()?;
+        self.render.validate()?;
+        self.density.validate()
+    }
+}
+
 /// A parsed scene and where it came from.
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -273,14 +256,16 @@ pub struct Scene {
     pub base: PathBuf,
 }
 
-/// Finds the density node a parse error belongs to, to name it in the message.
-fn failing_node(doc: &toml::Table) -> Option<String> {
-    let nodes = doc.get("density")?.get("nodes")?.as_table()?;
-    nodes.iter().find_map(|(name, v)| {
-        NodeSpec::deserialize(v.clone())
-            .err()
-            .map(|e| format!("density node '{name}': {}", e.message()))
-    })
+/// Names the place of a deserialization error: a density node, or a scene key.
+fn describe(path: &serde_path_to_error::Path) -> String {
+    let parts: Vec<String> = path.iter().map(|s| s.to_string()).collect();
+    match parts.as_slice() {
+        [] => String::new(),
+        [density, nodes, node, ..] if density == "density" && nodes == "nodes" => {
+            format!("density node '{node}': ")
+        }
+        _ => format!("scene key '{}': ", parts.join(".")),
+    }
 }
 
 /// Sets `key.path = value` in a TOML document; the value is read as TOML (a number, an
@@ -308,7 +293,8 @@ fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<()> {
 }
 
 impl Scene {
-    /// Parses a scene's text, with `--set` overrides applied first.
+    /// Parses a scene's text, with `--set` overrides applied first, and checks every value
+    /// that can be checked without loading anything.
     pub fn parse(text: &str, path: &Path, overrides: &[String]) -> Result<Scene> {
         let where_ = path.display();
         let mut doc: toml::Table = text.parse().map_err(|e| anyhow!("{where_}: {e}"))?;
@@ -317,16 +303,21 @@ impl Scene {
         }
         let file = if overrides.is_empty() {
             // Parsed from the text itself so that errors carry line numbers.
-            toml::from_str::<SceneFile>(text)
+            let de = toml::Deserializer::parse(text).map_err(|e| anyhow!("{where_}: {e}"))?;
+            serde_path_to_error::deserialize::<_, SceneFile>(de)
+                .map_err(|e| anyhow!("{where_}: {}{}", describe(e.path()), e.inner()))?
         } else {
-            SceneFile::deserialize(toml::Value::Table(doc.clone()))
+            serde_path_to_error::deserialize::<_, SceneFile>(toml::Value::Table(doc)).map_err(
+                |e| {
+                    anyhow!(
+                        "{where_} (with overrides): {}{}",
+                        describe(e.path()),
+                        e.inner().message()
+                    )
+                },
+            )?
         };
-        let file = file.map_err(|e: toml::de::Error| {
-            let node = failing_node(&doc)
-                .map(|n| format!("{n}\n"))
-                .unwrap_or_default();
-            anyhow!("{where_}: {node}{e}")
-        })?;
+        file.validate().with_context(|| format!("scene {where_}"))?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(Scene {
             file,

@@ -330,15 +330,15 @@ fn progressive_renders_converge_to_the_exact_majorant_render() {
 
 #[test]
 fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
-    let err = match Renderer::new(&load(
-        "plume_vdb.toml",
-        [8, 8],
+    // Refused when the scene is parsed, before anything is loaded.
+    let err = match Scene::load_with(
+        &scene("plume_vdb.toml"),
         &[
-            GRID,
-            "render.majorant.source=\"progressive\"",
-            "render.majorant.initial=0.0",
+            GRID.to_string(),
+            "render.majorant.source=\"progressive\"".into(),
+            "render.majorant.initial=0.0".into(),
         ],
-    )) {
+    ) {
         Ok(_) => panic!("initial = 0 accepted"),
         Err(e) => format!("{e:#}"),
     };

@@ -345,7 +345,7 @@ fn fractal_noise(fractal: Fractal, n: &NoiseSpec) -> FractalNoise {
 
 /// Orders the nodes reachable from `output` so that inputs come first; finds missing inputs
 /// and cycles.
-fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
+pub(crate) fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
     if !spec.nodes.contains_key(&spec.output) {
         let names: Vec<&str> = spec.nodes.keys().map(String::as_str).collect();
         bail!(

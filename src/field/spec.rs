@@ -218,6 +218,13 @@ pub enum NodeSpec {
     },
 }
 
+impl GraphSpec {
+    /// Checks the graph's shape (the output exists, every input names a node, no cycles).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        super::topological_order(self).map(drop)
+    }
+}
+
 impl NodeSpec {
     /// The nodes this one reads, in order.
     pub fn inputs(&self) -> Vec<&str> {

@@ -1,7 +1,7 @@
 //! Majorants: what tracking may assume bounds sigma_t, as segments along a ray
 //! `(t0, t1, majorant, cell)`. Tracking walks the segments; it never sees how they were built.
 //!
-//! Kinds (scene `[render.majorant]`, keys documented on `scene::MajorantSpec`):
+//! Kinds (scene `[render.majorant]`, keys documented in `spec`):
 //! - `global`: one value, given, or the graph's bound over the medium (exact for a pure VDB
 //!   medium: the tree's own maximum);
 //! - `grid`: a uniform grid of cells over the medium's bounds, walked by DDA, from a source:
@@ -12,15 +12,17 @@
 
 pub mod grid;
 pub mod learn;
+pub mod spec;
 
 use crate::bbox::Aabb;
 use crate::field::bake::{sanitize, voxel_center};
 use crate::medium::Medium;
-use crate::scene::{MajorantSpec, ResolutionSpec, check};
+use crate::scene::check;
 use anyhow::{Context, Result, bail};
 use glam::{IVec3, UVec3, Vec3};
 use grid::{Dda, MajorantGrid};
 use learn::{Learner, Rule};
+use spec::{Kind, MajorantSpec, Reference, ResolutionSpec, RuleKind, Source};
 use std::path::Path;
 use std::time::Instant;
 
@@ -88,7 +90,7 @@ fn resolution(spec: &MajorantSpec, medium: &Medium) -> Result<UVec3> {
         },
     };
     check(
-        res.min_element() >= 1 && res.max_element() <= 1024,
+        res.min_element() >= 1 && res.max_element() <= spec::MAX_CELLS_PER_AXIS,
         "render.majorant.resolution",
         "between 1 and 1024 cells per axis",
         res,
@@ -207,6 +209,7 @@ fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
 
 impl Majorant {
     pub fn new(spec: &MajorantSpec, medium: &Medium) -> Result<Majorant> {
+        spec.validate()?;
         let start = Instant::now();
         let empty = medium.bounds.is_empty();
         let bounds = if empty {
@@ -215,36 +218,30 @@ impl Majorant {
             medium.bounds
         };
         let finest = medium.field.finest_voxel();
-        let (grid, label, learner) = match spec.kind.as_str() {
-            "global" => {
+        let (grid, label, learner) = match spec.kind {
+            Kind::Global => {
                 let v = match spec.value {
                     Some(v) => v,
                     None if empty => 0.0,
                     None => medium.field.range(&medium.bounds)?.hi.max(0.0) * medium.density_scale,
                 };
-                check(
-                    v.is_finite() && v >= 0.0,
-                    "render.majorant.value",
-                    "finite and non-negative",
-                    v,
-                )?;
                 (
                     MajorantGrid::constant(bounds, UVec3::ONE, v),
                     format!("global {v}"),
                     None,
                 )
             }
-            "grid" if empty => (
+            Kind::Grid if empty => (
                 MajorantGrid::constant(bounds, UVec3::ONE, 0.0),
                 "grid (empty medium)".into(),
                 None,
             ),
-            "grid" => {
+            Kind::Grid => {
                 let res = resolution(spec, medium)?;
                 let label = |what: &str| format!("grid {}x{}x{} {what}", res.x, res.y, res.z);
-                match spec.source.as_str() {
-                    "bound" => (bound_grid(medium, res)?, label("bound"), None),
-                    "bake" => {
+                match spec.source {
+                    Source::Bound => (bound_grid(medium, res)?, label("bound"), None),
+                    Source::Bake => {
                         let extent = (medium.bounds.max - medium.bounds.min).max_element();
                         let h = spec.voxel_size.or(finest).unwrap_or(extent / 256.0);
                         check(
@@ -259,13 +256,7 @@ impl Majorant {
                             None,
                         )
                     }
-                    "progressive" | "fixed" => {
-                        check(
-                            spec.initial > 0.0 && spec.initial.is_finite(),
-                            "render.majorant.initial",
-                            "positive (a cell at 0 is never sampled and never learns)",
-                            spec.initial,
-                        )?;
+                    Source::Progressive | Source::Fixed => {
                         let cap = if spec.cap {
                             bound_grid(medium, res)?.values
                         } else {
@@ -276,39 +267,18 @@ impl Majorant {
                         for (v, c) in g.values.iter_mut().zip(&cap) {
                             *v = v.min(*c);
                         }
-                        if spec.source == "fixed" {
+                        if spec.source == Source::Fixed {
                             (g, label(&format!("fixed {}", spec.initial)), None)
                         } else {
-                            let rule = match spec.rule.as_str() {
-                                "relative" => Rule::Relative(spec.eps),
-                                "margin" => Rule::Margin(spec.margin),
-                                other => bail!(
-                                    "scene key 'render.majorant.rule' must be \"relative\" or \"margin\" (got {other:?})"
-                                ),
+                            let rule = match spec.rule {
+                                RuleKind::Relative => Rule::Relative(spec.eps),
+                                RuleKind::Margin => Rule::Margin(spec.margin),
                             };
-                            check(
-                                spec.eps >= 0.0 && spec.margin >= 0.0,
-                                "render.majorant.eps",
-                                "non-negative (and margin too)",
-                                (spec.eps, spec.margin),
-                            )?;
-                            check(
-                                (0.0..=1.0).contains(&spec.learn_rate),
-                                "render.majorant.learn_rate",
-                                "within [0, 1]",
-                                spec.learn_rate,
-                            )?;
                             let snap = spec.snap.unwrap_or(if medium.field.is_pure_vdb() {
                                 0.25
                             } else {
                                 1.0
                             });
-                            check(
-                                snap > 0.0 && snap <= 1.0,
-                                "render.majorant.snap",
-                                "within (0, 1]",
-                                snap,
-                            )?;
                             let what = format!(
                                 "progressive from {} ({rule:?}, learn rate {}, grow {}, snap {snap})",
                                 spec.initial, spec.learn_rate, spec.grow
@@ -327,14 +297,8 @@ impl Majorant {
                             )
                         }
                     }
-                    other => bail!(
-                        "scene key 'render.majorant.source' must be \"bound\", \"bake\", \"progressive\" or \"fixed\" (got {other:?})"
-                    ),
                 }
             }
-            other => bail!(
-                "scene key 'render.majorant.kind' must be \"global\" or \"grid\" (got {other:?})"
-            ),
         };
         let mut m = Majorant {
             grid,
@@ -347,14 +311,13 @@ impl Majorant {
             m.load(path)?;
         }
         let lattice = finest.unwrap_or((bounds.max - bounds.min).max_element() / 256.0);
-        m.reference = match (spec.reference.as_str(), medium.field.is_pure_vdb()) {
+        m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
-            ("auto", true) | ("exact", _) => Some(sup_grid(medium, m.grid.res, lattice).values),
-            ("bound", _) => Some(bound_grid(medium, m.grid.res)?.values),
-            ("auto", false) | ("none", _) => None,
-            (other, _) => bail!(
-                "scene key 'render.majorant.reference' must be \"auto\", \"exact\", \"bound\" or \"none\" (got {other:?})"
-            ),
+            (Reference::Auto, true) | (Reference::Exact, _) => {
+                Some(sup_grid(medium, m.grid.res, lattice).values)
+            }
+            (Reference::Bound, _) => Some(bound_grid(medium, m.grid.res)?.values),
+            (Reference::Auto, false) | (Reference::None, _) => None,
         };
         // Tracking takes about majorant * length steps across a cell: refuse what would hang.
         let diagonal = (m.grid.bounds.max - m.grid.bounds.min).length()
