@@ -1,6 +1,16 @@
 //! Gradient noise (Perlin's improved noise, 2002) with a seeded permutation, summed over
 //! octaves as fbm, ridged or turbulence, with proven bounds on value and slope.
 //!
+//! ```toml
+//! [density.nodes.detail]
+//! kind = "fbm"                # or "ridged", "turbulence"
+//! frequency = 4.0
+//! ```
+//! Keys (defaults in brackets): `frequency` [1], `octaves` [5], `lacunarity` [2], `gain`
+//! [0.5], `amplitude` [1], `offset` [0], `seed` [0]. fbm sums `n` (values in offset ± A),
+//! ridged `(1-|n|)^2` and turbulence `|n|` (values in offset + [0, A]), with
+//! `A = sum amplitude gain^o`.
+//!
 //! Bounds used by the density graph's interval arithmetic:
 //! - the base noise is clamped to [-1, 1] (the improved noise's true range is just inside it,
 //!   the clamp makes the bound a fact rather than an estimate);
@@ -12,9 +22,12 @@
 //!   `1 - x`: the first sum is at most `f'(x) (1 + 2 (1/2 + 1/2)) <= 3 * 15/8`, the second
 //!   at most 1. The clamp keeps the bound.
 
-use crate::bbox::Interval;
+use super::{Field, FieldEval, Node, check, finite};
+use crate::bbox::{Aabb, Interval};
 use crate::rng::Rng;
+use anyhow::Result;
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 
 /// Slope bound of the base noise along one axis (see the module doc).
 const SLOPE: f32 = 6.625;
@@ -238,5 +251,113 @@ impl FractalNoise {
         let v = self.eval(c);
         let r = self.slope() * (h.x + h.y + h.z);
         Interval::new(v - r, v + r).intersect(self.bound())
+    }
+}
+
+pub(super) fn one() -> f32 {
+    1.0
+}
+fn five() -> u32 {
+    5
+}
+pub(super) fn two() -> f32 {
+    2.0
+}
+pub(super) fn half() -> f32 {
+    0.5
+}
+
+/// The keys of `fbm`, `ridged` and `turbulence` nodes.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    #[serde(default = "one")]
+    pub frequency: f32,
+    #[serde(default = "five")]
+    pub octaves: u32,
+    #[serde(default = "two")]
+    pub lacunarity: f32,
+    #[serde(default = "half")]
+    pub gain: f32,
+    #[serde(default = "one")]
+    pub amplitude: f32,
+    #[serde(default)]
+    pub offset: f32,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl NoiseSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        check(
+            self.frequency > 0.0 && self.frequency.is_finite(),
+            node,
+            "frequency",
+            "positive",
+            self.frequency,
+        )?;
+        check(
+            (1..=24).contains(&self.octaves),
+            node,
+            "octaves",
+            "between 1 and 24",
+            self.octaves,
+        )?;
+        check(
+            self.lacunarity >= 1.0 && self.lacunarity.is_finite(),
+            node,
+            "lacunarity",
+            "at least 1",
+            self.lacunarity,
+        )?;
+        check(
+            self.gain > 0.0 && self.gain.is_finite(),
+            node,
+            "gain",
+            "positive",
+            self.gain,
+        )?;
+        finite(node, "amplitude", &[self.amplitude])?;
+        finite(node, "offset", &[self.offset])
+    }
+
+    pub fn noise(&self, fractal: Fractal) -> FractalNoise {
+        FractalNoise::new(
+            fractal,
+            self.frequency,
+            self.octaves,
+            self.lacunarity,
+            self.gain,
+            self.amplitude,
+            self.offset,
+            self.seed,
+        )
+    }
+}
+
+/// A noise node (boxed: the permutation table would make every node large).
+#[derive(Clone, Debug)]
+pub struct NoiseNode(Box<FractalNoise>);
+
+impl NoiseNode {
+    pub fn new(noise: FractalNoise) -> NoiseNode {
+        NoiseNode(Box::new(noise))
+    }
+}
+
+/// Unbounded unless its amplitude and offset are zero.
+impl Node for NoiseNode {
+    fn support(&self, _: &Field) -> Aabb {
+        if self.0.bound() == Interval::point(0.0) {
+            Aabb::EMPTY
+        } else {
+            Aabb::EVERYWHERE
+        }
+    }
+    fn eval(&self, _: &mut FieldEval, p: Vec3) -> f32 {
+        self.0.eval(p)
+    }
+    fn range(&self, _: &Field, b: &Aabb) -> Result<Interval> {
+        Ok(self.0.range_over_box(b.center(), b.half_size()))
     }
 }

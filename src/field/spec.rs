@@ -1,4 +1,5 @@
-//! The density graph as written in a scene file: a table of named nodes and an output.
+//! The density graph as written in a scene file, and the registry of node kinds: a table of
+//! named nodes and an output.
 //!
 //! ```toml
 //! [density]
@@ -18,31 +19,24 @@
 //! inputs = ["smoke", "detail"]
 //! ```
 //!
-//! Every kind and its keys (defaults in brackets). Inputs name other nodes.
-//! - `vdb`: `file`, `grid` ["density"], `translate` [0,0,0], `rotate` (degrees about x, then
-//!   y, then z) [0,0,0], `scale` (number or [x,y,z]) [1] — placing the grid in the scene;
-//!   `value_scale` [1], `value_offset` [0] — applied to the values read.
-//! - `constant`: `value`.
-//! - `fbm`, `ridged`, `turbulence` (gradient noise over octaves): `frequency` [1],
-//!   `octaves` [5], `lacunarity` [2], `gain` [0.5], `amplitude` [1], `offset` [0], `seed` [0].
-//!   fbm sums `n` (values in offset ± A), ridged `(1-|n|)^2` and turbulence `|n|` (values in
-//!   offset + [0, A]), with `A = sum amplitude gain^o`.
-//! - `add`, `mul`, `min`, `max`: `inputs` (two or more); `sub`: `inputs = [a, b]` is `a - b`.
-//! - `clamp`: `input`, `min` [0], `max` [1]. `affine`: `input`, `scale` [1], `bias` [0].
-//! - `remap`, `smoothstep`: `input`, `from = [lo, hi]`, `to = [lo, hi]` [[0,1]]: maps `from`
-//!   onto `to`, clamped at both ends; `smoothstep` eases with `3t^2 - 2t^3`.
-//! - `pow`: `input`, `exponent` (> 0); negative inputs count as 0.
-//! - `sphere`: `center` [0,0,0], `radius`, `edge` [0]; `box`: `center` [0,0,0], `size`
-//!   ([x,y,z], full widths), `edge` [0]. Value 1 inside, 0 outside, easing to 0 over the
-//!   `edge` distance inside the surface.
-//! - `warp`: `input`, `amplitude` [0.1] (world units), `frequency` [1], `octaves` [3],
-//!   `lacunarity` [2], `gain` [0.5], `seed` [0]: evaluates `input` at `p + amplitude * v(p)`,
-//!   `v` a vector of three fbm noises.
-//! - `transform`: `input`, `translate`, `rotate`, `scale` as for `vdb`: moves `input`.
+//! Each family of kinds documents its keys where it is defined: `vdb` in [`super::vdb`];
+//! `constant`, `add`, `sub`, `mul`, `min`, `max`, `clamp`, `affine`, `remap`, `smoothstep`,
+//! `pow` in [`super::arith`]; `fbm`, `ridged`, `turbulence` in [`super::noise`]; `sphere`,
+//! `box` in [`super::shapes`]; `warp`, `transform` in [`super::warp`]. A new kind is a
+//! variant here and a line in each match below.
 
+use super::Op;
+use super::arith::{
+    AffineSpec, ClampSpec, ConstantSpec, Fold, FoldOp, FoldSpec, Map, PowSpec, RemapSpec,
+};
+use super::compile::Loader;
+use super::noise::{Fractal, NoiseNode, NoiseSpec};
+use super::shapes::{BoxSpec, SphereSpec};
+use super::vdb::VdbSpec;
+use super::warp::{TransformSpec, WarpSpec};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -51,178 +45,39 @@ pub struct GraphSpec {
     pub nodes: BTreeMap<String, NodeSpec>,
 }
 
-/// A uniform scale or one per axis.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
-#[serde(untagged)]
-pub enum ScaleSpec {
-    Uniform(f32),
-    Axes([f32; 3]),
-}
-
-impl Default for ScaleSpec {
-    fn default() -> Self {
-        ScaleSpec::Uniform(1.0)
+impl GraphSpec {
+    /// Every check that needs no file: the graph's shape (the output exists, every input
+    /// names a node, no cycles) and every node's keys.
+    pub fn validate(&self) -> Result<()> {
+        for name in super::compile::topological_order(self)? {
+            self.nodes[name].validate(name)?;
+        }
+        Ok(())
     }
-}
-
-fn one() -> f32 {
-    1.0
-}
-fn density() -> String {
-    "density".into()
-}
-fn five() -> u32 {
-    5
-}
-fn three() -> u32 {
-    3
-}
-fn two() -> f32 {
-    2.0
-}
-fn half() -> f32 {
-    0.5
-}
-fn tenth() -> f32 {
-    0.1
-}
-fn unit() -> [f32; 2] {
-    [0.0, 1.0]
-}
-
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct NoiseSpec {
-    #[serde(default = "one")]
-    pub frequency: f32,
-    #[serde(default = "five")]
-    pub octaves: u32,
-    #[serde(default = "two")]
-    pub lacunarity: f32,
-    #[serde(default = "half")]
-    pub gain: f32,
-    #[serde(default = "one")]
-    pub amplitude: f32,
-    #[serde(default)]
-    pub offset: f32,
-    #[serde(default)]
-    pub seed: u64,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum NodeSpec {
-    Vdb {
-        file: PathBuf,
-        #[serde(default = "density")]
-        grid: String,
-        #[serde(default)]
-        translate: [f32; 3],
-        #[serde(default)]
-        rotate: [f32; 3],
-        #[serde(default)]
-        scale: ScaleSpec,
-        #[serde(default = "one")]
-        value_scale: f32,
-        #[serde(default)]
-        value_offset: f32,
-    },
-    Constant {
-        value: f32,
-    },
+    Vdb(VdbSpec),
+    Constant(ConstantSpec),
     Fbm(NoiseSpec),
     Ridged(NoiseSpec),
     Turbulence(NoiseSpec),
-    Add {
-        inputs: Vec<String>,
-    },
-    Sub {
-        inputs: Vec<String>,
-    },
-    Mul {
-        inputs: Vec<String>,
-    },
-    Min {
-        inputs: Vec<String>,
-    },
-    Max {
-        inputs: Vec<String>,
-    },
-    Clamp {
-        input: String,
-        #[serde(default)]
-        min: f32,
-        #[serde(default = "one")]
-        max: f32,
-    },
-    Affine {
-        input: String,
-        #[serde(default = "one")]
-        scale: f32,
-        #[serde(default)]
-        bias: f32,
-    },
-    Remap {
-        input: String,
-        from: [f32; 2],
-        #[serde(default = "unit")]
-        to: [f32; 2],
-    },
-    Smoothstep {
-        input: String,
-        from: [f32; 2],
-        #[serde(default = "unit")]
-        to: [f32; 2],
-    },
-    Pow {
-        input: String,
-        exponent: f32,
-    },
-    Sphere {
-        #[serde(default)]
-        center: [f32; 3],
-        radius: f32,
-        #[serde(default)]
-        edge: f32,
-    },
-    Box {
-        #[serde(default)]
-        center: [f32; 3],
-        size: [f32; 3],
-        #[serde(default)]
-        edge: f32,
-    },
-    Warp {
-        input: String,
-        #[serde(default = "tenth")]
-        amplitude: f32,
-        #[serde(default = "one")]
-        frequency: f32,
-        #[serde(default = "three")]
-        octaves: u32,
-        #[serde(default = "two")]
-        lacunarity: f32,
-        #[serde(default = "half")]
-        gain: f32,
-        #[serde(default)]
-        seed: u64,
-    },
-    Transform {
-        input: String,
-        #[serde(default)]
-        translate: [f32; 3],
-        #[serde(default)]
-        rotate: [f32; 3],
-        #[serde(default)]
-        scale: ScaleSpec,
-    },
-}
-
-impl GraphSpec {
-    /// Checks the graph's shape (the output exists, every input names a node, no cycles).
-    pub fn validate(&self) -> anyhow::Result<()> {
-        super::topological_order(self).map(drop)
-    }
+    Add(FoldSpec),
+    Sub(FoldSpec),
+    Mul(FoldSpec),
+    Min(FoldSpec),
+    Max(FoldSpec),
+    Clamp(ClampSpec),
+    Affine(AffineSpec),
+    Remap(RemapSpec),
+    Smoothstep(RemapSpec),
+    Pow(PowSpec),
+    Sphere(SphereSpec),
+    Box(BoxSpec),
+    Warp(WarpSpec),
+    Transform(TransformSpec),
 }
 
 impl NodeSpec {
@@ -230,23 +85,86 @@ impl NodeSpec {
     pub fn inputs(&self) -> Vec<&str> {
         use NodeSpec::*;
         match self {
-            Add { inputs } | Sub { inputs } | Mul { inputs } | Min { inputs } | Max { inputs } => {
-                inputs.iter().map(String::as_str).collect()
+            Add(f) | Sub(f) | Mul(f) | Min(f) | Max(f) => {
+                f.inputs.iter().map(String::as_str).collect()
             }
-            Clamp { input, .. }
-            | Affine { input, .. }
-            | Remap { input, .. }
-            | Smoothstep { input, .. }
-            | Pow { input, .. }
-            | Warp { input, .. }
-            | Transform { input, .. } => vec![input.as_str()],
-            Vdb { .. }
-            | Constant { .. }
-            | Fbm(_)
-            | Ridged(_)
-            | Turbulence(_)
-            | Sphere { .. }
-            | Box { .. } => vec![],
+            Clamp(ClampSpec { input, .. })
+            | Affine(AffineSpec { input, .. })
+            | Remap(RemapSpec { input, .. })
+            | Smoothstep(RemapSpec { input, .. })
+            | Pow(PowSpec { input, .. })
+            | Warp(WarpSpec { input, .. })
+            | Transform(TransformSpec { input, .. }) => vec![input.as_str()],
+            Vdb(_) | Constant(_) | Fbm(_) | Ridged(_) | Turbulence(_) | Sphere(_) | Box(_) => {
+                vec![]
+            }
         }
+    }
+
+    /// A fold's operator.
+    fn fold(&self) -> Option<(FoldOp, &FoldSpec)> {
+        use NodeSpec::*;
+        Some(match self {
+            Add(f) => (FoldOp::Add, f),
+            Sub(f) => (FoldOp::Sub, f),
+            Mul(f) => (FoldOp::Mul, f),
+            Min(f) => (FoldOp::Min, f),
+            Max(f) => (FoldOp::Max, f),
+            _ => return None,
+        })
+    }
+
+    /// Checks the node's keys; `name` is the node's name, for the message.
+    pub fn validate(&self, name: &str) -> Result<()> {
+        use NodeSpec::*;
+        match self {
+            Vdb(s) => s.validate(name),
+            Constant(s) => s.validate(name),
+            Fbm(s) | Ridged(s) | Turbulence(s) => s.validate(name),
+            Add(_) | Sub(_) | Mul(_) | Min(_) | Max(_) => {
+                let (op, f) = self.fold().expect("a fold");
+                f.validate(name, op)
+            }
+            Clamp(s) => s.validate(name),
+            Affine(s) => s.validate(name),
+            Remap(s) | Smoothstep(s) => s.validate(name),
+            Pow(s) => s.validate(name),
+            Sphere(s) => s.validate(name),
+            Box(s) => s.validate(name),
+            Warp(s) => s.validate(name),
+            Transform(s) => s.validate(name),
+        }
+    }
+
+    /// The compiled node, its inputs already compiled at `inputs` (validated first).
+    pub(super) fn compile(&self, name: &str, inputs: &[usize], loader: &mut Loader) -> Result<Op> {
+        use NodeSpec::*;
+        self.validate(name)?;
+        let map = |op| {
+            Op::Map(Map {
+                op,
+                input: inputs[0],
+            })
+        };
+        Ok(match self {
+            Vdb(s) => Op::Vdb(s.node(name, loader)?),
+            Constant(s) => Op::Constant(super::arith::Constant(s.value)),
+            Fbm(s) => Op::Noise(NoiseNode::new(s.noise(Fractal::Fbm))),
+            Ridged(s) => Op::Noise(NoiseNode::new(s.noise(Fractal::Ridged))),
+            Turbulence(s) => Op::Noise(NoiseNode::new(s.noise(Fractal::Turbulence))),
+            Add(_) | Sub(_) | Mul(_) | Min(_) | Max(_) => Op::Fold(Fold {
+                op: self.fold().expect("a fold").0,
+                inputs: inputs.to_vec(),
+            }),
+            Clamp(s) => map(s.map()),
+            Affine(s) => map(s.map()),
+            Remap(s) => map(s.map(false)),
+            Smoothstep(s) => map(s.map(true)),
+            Pow(s) => map(s.map()),
+            Sphere(s) => Op::Shape(s.node()),
+            Box(s) => Op::Shape(s.node()),
+            Warp(s) => Op::Warp(s.node(inputs[0])),
+            Transform(s) => Op::Transform(s.node(inputs[0])),
+        })
     }
 }

@@ -1,0 +1,343 @@
+//! Arithmetic and maps: constants, folds over several inputs, monotonic maps of one input.
+//!
+//! ```toml
+//! [density.nodes.cloud]
+//! kind = "mul"
+//! inputs = ["smoke", "detail"]
+//! ```
+//! Kinds and keys (defaults in brackets):
+//! - `constant`: `value`.
+//! - `add`, `mul`, `min`, `max`: `inputs` (two or more), folded left to right;
+//!   `sub`: `inputs = [a, b]` is `a - b`. A product that is zero skips its other inputs.
+//! - `clamp`: `input`, `min` [0], `max` [1]. `affine`: `input`, `scale` [1], `bias` [0].
+//! - `remap`, `smoothstep`: `input`, `from = [lo, hi]`, `to = [lo, hi]` [[0,1]]: maps `from`
+//!   onto `to`, clamped at both ends; `smoothstep` eases with `3t^2 - 2t^3`.
+//! - `pow`: `input`, `exponent` (> 0); negative inputs count as 0.
+//!
+//! Ranges: folds combine their inputs' intervals; maps are monotonic, so they map the ends.
+
+use super::{Field, FieldEval, Node, check, finite};
+use crate::bbox::{Aabb, Interval};
+use anyhow::Result;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstantSpec {
+    pub value: f32,
+}
+
+impl ConstantSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        finite(node, "value", &[self.value])
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Constant(pub f32);
+
+impl Node for Constant {
+    fn support(&self, _: &Field) -> Aabb {
+        keeps_zero(Aabb::EMPTY, self.0)
+    }
+    fn eval(&self, _: &mut FieldEval, _: Vec3) -> f32 {
+        self.0
+    }
+    fn range(&self, _: &Field, _: &Aabb) -> Result<Interval> {
+        Ok(Interval::point(self.0))
+    }
+}
+
+/// Where a node keeps zero at zero, its support is its input's; elsewhere it is unbounded.
+pub(super) fn keeps_zero(support: Aabb, zero_maps_to: f32) -> Aabb {
+    if zero_maps_to == 0.0 {
+        support
+    } else {
+        Aabb::EVERYWHERE
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FoldSpec {
+    pub inputs: Vec<String>,
+}
+
+/// Binary operators over two or more inputs, folded left to right.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FoldOp {
+    Add,
+    Sub,
+    Mul,
+    Min,
+    Max,
+}
+
+impl FoldSpec {
+    pub fn validate(&self, node: &str, op: FoldOp) -> Result<()> {
+        let (n, exact) = (self.inputs.len(), op == FoldOp::Sub);
+        let ok = if exact { n == 2 } else { n >= 2 };
+        let expected = if exact {
+            "a list of 2 node names"
+        } else {
+            "a list of 2 or more node names"
+        };
+        check(ok, node, "inputs", expected, n)
+    }
+}
+
+/// What a fold combines: values at a point, or their ranges over a box.
+trait Arith:
+    Copy + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Mul<Output = Self>
+{
+    fn min(self, o: Self) -> Self;
+    fn max(self, o: Self) -> Self;
+}
+
+impl Arith for f32 {
+    fn min(self, o: f32) -> f32 {
+        f32::min(self, o)
+    }
+    fn max(self, o: f32) -> f32 {
+        f32::max(self, o)
+    }
+}
+
+impl Arith for Interval {
+    fn min(self, o: Interval) -> Interval {
+        Interval::min(self, o)
+    }
+    fn max(self, o: Interval) -> Interval {
+        Interval::max(self, o)
+    }
+}
+
+impl FoldOp {
+    fn apply<T: Arith>(self, a: T, b: T) -> T {
+        match self {
+            FoldOp::Add => a + b,
+            FoldOp::Sub => a - b,
+            FoldOp::Mul => a * b,
+            FoldOp::Min => a.min(b),
+            FoldOp::Max => a.max(b),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Fold {
+    pub op: FoldOp,
+    pub inputs: Vec<usize>,
+}
+
+impl Node for Fold {
+    fn inputs(&self) -> Vec<usize> {
+        self.inputs.clone()
+    }
+    fn support(&self, f: &Field) -> Aabb {
+        let s = |i: &usize| f.support_of(*i);
+        match self.op {
+            FoldOp::Mul => self
+                .inputs
+                .iter()
+                .fold(Aabb::EVERYWHERE, |a, i| a.intersect(&s(i))),
+            _ => self.inputs.iter().fold(Aabb::EMPTY, |a, i| a.union(&s(i))),
+        }
+    }
+    fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
+        let mut acc = ev.node(self.inputs[0], p);
+        for i in &self.inputs[1..] {
+            // A product that is zero stays zero: skip the other inputs (the noise of a
+            // masked medium is evaluated only where the mask is not zero).
+            if self.op == FoldOp::Mul && acc == 0.0 {
+                return 0.0;
+            }
+            acc = self.op.apply(acc, ev.node(*i, p));
+        }
+        acc
+    }
+    fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
+        let mut acc = f.range_of(self.inputs[0], b)?;
+        for i in &self.inputs[1..] {
+            acc = self.op.apply(acc, f.range_of(*i, b)?);
+        }
+        Ok(acc)
+    }
+}
+
+fn one() -> f32 {
+    1.0
+}
+fn unit() -> [f32; 2] {
+    [0.0, 1.0]
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClampSpec {
+    pub input: String,
+    #[serde(default)]
+    pub min: f32,
+    #[serde(default = "one")]
+    pub max: f32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AffineSpec {
+    pub input: String,
+    #[serde(default = "one")]
+    pub scale: f32,
+    #[serde(default)]
+    pub bias: f32,
+}
+
+/// `remap` and `smoothstep`.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RemapSpec {
+    pub input: String,
+    pub from: [f32; 2],
+    #[serde(default = "unit")]
+    pub to: [f32; 2],
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PowSpec {
+    pub input: String,
+    pub exponent: f32,
+}
+
+impl ClampSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        finite(node, "min", &[self.min, self.max])?;
+        check(
+            self.min <= self.max,
+            node,
+            "max",
+            "at least 'min'",
+            self.max,
+        )
+    }
+    pub fn map(&self) -> MapOp {
+        MapOp::Clamp {
+            min: self.min,
+            max: self.max,
+        }
+    }
+}
+
+impl AffineSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        finite(node, "scale", &[self.scale])?;
+        finite(node, "bias", &[self.bias])
+    }
+    pub fn map(&self) -> MapOp {
+        MapOp::Affine {
+            scale: self.scale,
+            bias: self.bias,
+        }
+    }
+}
+
+impl RemapSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        finite(node, "from", &self.from)?;
+        finite(node, "to", &self.to)?;
+        check(
+            self.from[0] != self.from[1],
+            node,
+            "from",
+            "two different values",
+            format!("{:?}", self.from),
+        )
+    }
+    pub fn map(&self, smooth: bool) -> MapOp {
+        MapOp::Remap {
+            from: self.from,
+            to: self.to,
+            smooth,
+        }
+    }
+}
+
+impl PowSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        check(
+            self.exponent > 0.0 && self.exponent.is_finite(),
+            node,
+            "exponent",
+            "positive",
+            self.exponent,
+        )
+    }
+    pub fn map(&self) -> MapOp {
+        MapOp::Pow {
+            exponent: self.exponent,
+        }
+    }
+}
+
+/// Monotonic maps of one input.
+#[derive(Clone, Copy, Debug)]
+pub enum MapOp {
+    Clamp {
+        min: f32,
+        max: f32,
+    },
+    Affine {
+        scale: f32,
+        bias: f32,
+    },
+    Remap {
+        from: [f32; 2],
+        to: [f32; 2],
+        smooth: bool,
+    },
+    Pow {
+        exponent: f32,
+    },
+}
+
+pub(super) fn smoothstep(t: f32) -> f32 {
+    t * t * (3.0 - 2.0 * t)
+}
+
+impl MapOp {
+    fn apply(self, x: f32) -> f32 {
+        match self {
+            MapOp::Clamp { min, max } => x.clamp(min, max),
+            MapOp::Affine { scale, bias } => scale * x + bias,
+            MapOp::Remap { from, to, smooth } => {
+                let t = ((x - from[0]) / (from[1] - from[0])).clamp(0.0, 1.0);
+                let t = if smooth { smoothstep(t) } else { t };
+                to[0] + t * (to[1] - to[0])
+            }
+            MapOp::Pow { exponent } => x.max(0.0).powf(exponent),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Map {
+    pub op: MapOp,
+    pub input: usize,
+}
+
+impl Node for Map {
+    fn inputs(&self) -> Vec<usize> {
+        vec![self.input]
+    }
+    fn support(&self, f: &Field) -> Aabb {
+        keeps_zero(f.support_of(self.input), self.op.apply(0.0))
+    }
+    fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
+        self.op.apply(ev.node(self.input, p))
+    }
+    fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
+        Ok(f.range_of(self.input, b)?
+            .map_monotonic(|x| self.op.apply(x)))
+    }
+}

@@ -1,0 +1,146 @@
+//! Compiling a graph: the nodes reachable from the output in topological order (inputs
+//! first, missing inputs and cycles as errors), each node built once, VDB files opened once
+//! per path however many nodes name them.
+
+use super::spec::GraphSpec;
+use super::{Field, NodeEntry};
+use crate::vdb::{ScalarGrid, VdbFile};
+use anyhow::{Result, bail};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// What compiling loads: files (once each) and the grids the nodes sample.
+pub(super) struct Loader<'b> {
+    base: &'b Path,
+    files: HashMap<PathBuf, VdbFile>,
+    grids: Vec<ScalarGrid>,
+    finest_voxel: Option<f32>,
+}
+
+impl Loader<'_> {
+    /// The file at `path` (relative to the scene's directory), opened on first use.
+    pub fn file(&mut self, path: &Path) -> Result<&VdbFile> {
+        let path = self.base.join(path);
+        if !self.files.contains_key(&path) {
+            let opened = VdbFile::open(&path)?;
+            self.files.insert(path.clone(), opened);
+        }
+        Ok(&self.files[&path])
+    }
+
+    /// Adds a grid whose finest voxel edge in scene units is `voxel`; returns its slot.
+    pub fn add_grid(&mut self, grid: ScalarGrid, voxel: f32) -> usize {
+        self.finest_voxel = Some(self.finest_voxel.map_or(voxel, |f| f.min(voxel)));
+        self.grids.push(grid);
+        self.grids.len() - 1
+    }
+}
+
+/// Orders the nodes reachable from `output` so that inputs come first; finds missing inputs
+/// and cycles.
+pub(super) fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
+    if !spec.nodes.contains_key(&spec.output) {
+        let names: Vec<&str> = spec.nodes.keys().map(String::as_str).collect();
+        bail!(
+            "density.output names node '{}', which does not exist (nodes: {})",
+            spec.output,
+            names.join(", ")
+        );
+    }
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        Visiting,
+        Done,
+    }
+    let mut marks: HashMap<&str, Mark> = HashMap::new();
+    let mut order = Vec::new();
+    // Iterative depth-first search: (node, index of the next input to visit).
+    let mut stack: Vec<(&str, usize)> = vec![(spec.output.as_str(), 0)];
+    marks.insert(&spec.output, Mark::Visiting);
+    while let Some((name, next)) = stack.pop() {
+        let inputs = spec.nodes[name].inputs();
+        if next == inputs.len() {
+            marks.insert(name, Mark::Done);
+            order.push(name);
+            continue;
+        }
+        stack.push((name, next + 1));
+        let input = inputs[next];
+        if !spec.nodes.contains_key(input) {
+            bail!("density node '{name}': input '{input}' is not a node");
+        }
+        match marks.get(input) {
+            Some(Mark::Visiting) => {
+                let mut cycle: Vec<&str> = stack
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .skip_while(|n| *n != input)
+                    .collect();
+                cycle.push(input);
+                bail!("density graph has a cycle: {}", cycle.join(" -> "));
+            }
+            Some(Mark::Done) => {}
+            None => {
+                marks.insert(input, Mark::Visiting);
+                stack.push((input, 0));
+            }
+        }
+    }
+    Ok(order)
+}
+
+impl Field {
+    /// Compiles a graph; `base` is the directory that relative `file` paths start from.
+    pub fn compile(spec: &GraphSpec, base: &Path) -> Result<Field> {
+        let order = topological_order(spec)?;
+        let mut index: HashMap<&str, usize> = HashMap::new();
+        let mut loader = Loader {
+            base,
+            files: HashMap::new(),
+            grids: Vec::new(),
+            finest_voxel: None,
+        };
+        let mut field = Field {
+            nodes: Vec::new(),
+            grids: Vec::new(),
+            finest_voxel: None,
+        };
+        for name in order {
+            let node_spec = &spec.nodes[name];
+            let inputs: Vec<usize> = node_spec.inputs().iter().map(|i| index[i]).collect();
+            let op = node_spec.compile(name, &inputs, &mut loader)?;
+            let support = super::node_support(&field, &op);
+            index.insert(name, field.nodes.len());
+            field.nodes.push(NodeEntry {
+                name: name.to_string(),
+                op,
+                support,
+            });
+        }
+        field.grids = loader.grids;
+        field.finest_voxel = loader.finest_voxel;
+        Ok(field)
+    }
+
+    /// Fails unless the density is zero outside a finite box (a medium must be bounded).
+    pub fn check_bounded(&self) -> Result<()> {
+        if self.support().is_finite() {
+            return Ok(());
+        }
+        // Walk down from the output along unbounded inputs to the node that starts it.
+        let mut culprit = self.output();
+        while let Some(i) = self
+            .inputs_of(culprit)
+            .into_iter()
+            .find(|i| !self.support_of(*i).is_finite())
+        {
+            culprit = i;
+        }
+        bail!(
+            "the density is nonzero everywhere: node '{}' is unbounded and reaches the output '{}'; \
+             multiply it by a shape (sphere, box) or a vdb node to bound the medium",
+            self.nodes[culprit].name,
+            self.nodes[self.output()].name
+        );
+    }
+}

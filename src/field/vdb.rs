@@ -1,0 +1,117 @@
+//! The `vdb` node: a scalar grid of a VDB file, placed in the scene, sampled trilinearly.
+//!
+//! ```toml
+//! [density.nodes.smoke]
+//! kind = "vdb"
+//! file = "assets/smoke_plume_res64_f60_full.vdb"   # relative to the scene file
+//! grid = "density"
+//! ```
+//! Keys (defaults in brackets): `file`, `grid` ["density"], `translate` [0,0,0], `rotate`
+//! (degrees about x, then y, then z) [0,0,0], `scale` (number or [x,y,z]) [1] — placing the
+//! grid in the scene; `value_scale` [1], `value_offset` [0] — applied to the values read.
+//!
+//! Range: the tree's own minimum and maximum over the voxels whose trilinear stencil reaches
+//! the box (the bridge visits only the tree nodes that overlap it).
+
+use super::compile::Loader;
+use super::warp::{ScaleSpec, check_placement, placement};
+use super::{Field, FieldEval, Node, finite};
+use crate::bbox::{Aabb, Interval};
+use anyhow::{Context, Result};
+use glam::{Affine3A, Vec3};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+fn one() -> f32 {
+    1.0
+}
+fn density() -> String {
+    "density".into()
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct VdbSpec {
+    pub file: PathBuf,
+    #[serde(default = "density")]
+    pub grid: String,
+    #[serde(default)]
+    pub translate: [f32; 3],
+    #[serde(default)]
+    pub rotate: [f32; 3],
+    #[serde(default)]
+    pub scale: ScaleSpec,
+    #[serde(default = "one")]
+    pub value_scale: f32,
+    #[serde(default)]
+    pub value_offset: f32,
+}
+
+impl VdbSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        check_placement(node, self.translate, self.rotate, self.scale)?;
+        finite(node, "value_scale", &[self.value_scale])?;
+        finite(node, "value_offset", &[self.value_offset])
+    }
+
+    /// Opens the file (once per path, through `loader`) and the grid.
+    pub(super) fn node(&self, name: &str, loader: &mut Loader) -> Result<VdbNode> {
+        let to_scene = placement(self.translate, self.rotate, self.scale);
+        let vdb = loader
+            .file(&self.file)
+            .with_context(|| format!("density node '{name}', key 'file'"))?;
+        let scalar = vdb
+            .scalar_grid(&self.grid)
+            .with_context(|| format!("density node '{name}', key 'grid'"))?;
+        let info = vdb.grid_info(&self.grid)?;
+        let v = Vec3::new(
+            info.voxel_size.x as f32,
+            info.voxel_size.y as f32,
+            info.voxel_size.z as f32,
+        );
+        // The finest voxel edge in scene units (the placement's largest stretch).
+        let stretch = to_scene
+            .matrix3
+            .to_cols_array()
+            .iter()
+            .fold(0.0f32, |a, m| a.max(m.abs()));
+        let (lo, hi) = info.world_bounds();
+        let slot = loader.add_grid(scalar, v.min_element() * stretch);
+        let identity = to_scene.abs_diff_eq(Affine3A::IDENTITY, 0.0);
+        Ok(VdbNode {
+            slot,
+            to_grid: (!identity).then(|| to_scene.inverse()),
+            // A trilinear lookup reaches half a voxel beyond the active box's voxel edge.
+            grid_bounds: Aabb::new(lo, hi).expand(v * 0.5),
+            value_scale: self.value_scale,
+            value_offset: self.value_offset,
+        })
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct VdbNode {
+    slot: usize,
+    to_grid: Option<Affine3A>,
+    grid_bounds: Aabb,
+    value_scale: f32,
+    value_offset: f32,
+}
+
+impl Node for VdbNode {
+    fn support(&self, _: &Field) -> Aabb {
+        let b = self.to_grid.map_or(self.grid_bounds, |m| {
+            self.grid_bounds.transformed(&m.inverse())
+        });
+        super::arith::keeps_zero(b, self.value_offset)
+    }
+    fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
+        let q = self.to_grid.map_or(p, |m| m.transform_point3(p));
+        ev.sampler(self.slot).sample(q) * self.value_scale + self.value_offset
+    }
+    fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
+        let g = self.to_grid.map_or(*b, |m| b.transformed(&m));
+        let (lo, hi) = f.grid(self.slot).range_over_box(g.min, g.max)?;
+        Ok(Interval::new(lo, hi).map_monotonic(|v| self.value_scale * v + self.value_offset))
+    }
+}

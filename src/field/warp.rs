@@ -1,0 +1,215 @@
+//! Nodes that move where their input is evaluated: a rigid-or-scaled placement
+//! (`transform`, and the placement of `vdb` nodes) and a noise displacement (`warp`).
+//!
+//! ```toml
+//! [density.nodes.moved]
+//! kind = "transform"
+//! input = "cloud"
+//! translate = [0.0, 1.0, 0.0]
+//! rotate = [0.0, 0.0, 30.0]   # degrees about x, then y, then z
+//! scale = 2.0                 # or [x, y, z]
+//! ```
+//! Kinds and keys (defaults in brackets):
+//! - `transform`: `input`, `translate` [0,0,0], `rotate` [0,0,0], `scale` [1]: moves `input`;
+//! - `warp`: `input`, `amplitude` [0.1] (world units), `frequency` [1], `octaves` [3],
+//!   `lacunarity` [2], `gain` [0.5], `seed` [0]: evaluates `input` at `p + amplitude * v(p)`,
+//!   `v` a vector of three fbm noises.
+//!
+//! Ranges: a transform maps the box into its input's space; a warp widens the box by the
+//! largest displacement its noise can reach.
+
+use super::noise::{Fractal, FractalNoise, NoiseSpec};
+use super::{Field, FieldEval, Node, check, finite};
+use crate::bbox::{Aabb, Interval};
+use anyhow::Result;
+use glam::{Affine3A, EulerRot, Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// A uniform scale or one per axis.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum ScaleSpec {
+    Uniform(f32),
+    Axes([f32; 3]),
+}
+
+impl Default for ScaleSpec {
+    fn default() -> Self {
+        ScaleSpec::Uniform(1.0)
+    }
+}
+
+impl ScaleSpec {
+    fn axes(self) -> [f32; 3] {
+        match self {
+            ScaleSpec::Uniform(s) => [s; 3],
+            ScaleSpec::Axes(a) => a,
+        }
+    }
+}
+
+/// Checks a node's `translate`, `rotate` and `scale`.
+pub(super) fn check_placement(
+    node: &str,
+    translate: [f32; 3],
+    rotate: [f32; 3],
+    scale: ScaleSpec,
+) -> Result<()> {
+    finite(node, "translate", &translate)?;
+    finite(node, "rotate", &rotate)?;
+    for v in scale.axes() {
+        check(
+            v.is_finite() && v != 0.0,
+            node,
+            "scale",
+            "finite and non-zero",
+            v,
+        )?;
+    }
+    Ok(())
+}
+
+/// The map from a node's own space to the scene: scale, then rotate (x, then y, then z),
+/// then translate.
+pub(super) fn placement(translate: [f32; 3], rotate: [f32; 3], scale: ScaleSpec) -> Affine3A {
+    let r = Vec3::from(rotate) * (std::f32::consts::PI / 180.0);
+    Affine3A::from_scale_rotation_translation(
+        Vec3::from(scale.axes()),
+        Quat::from_euler(EulerRot::ZYX, r.z, r.y, r.x),
+        Vec3::from(translate),
+    )
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransformSpec {
+    pub input: String,
+    #[serde(default)]
+    pub translate: [f32; 3],
+    #[serde(default)]
+    pub rotate: [f32; 3],
+    #[serde(default)]
+    pub scale: ScaleSpec,
+}
+
+impl TransformSpec {
+    pub fn validate(&self, node: &str) -> Result<()> {
+        check_placement(node, self.translate, self.rotate, self.scale)
+    }
+    pub fn node(&self, input: usize) -> Transform {
+        Transform {
+            input,
+            to_input: placement(self.translate, self.rotate, self.scale).inverse(),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Transform {
+    input: usize,
+    to_input: Affine3A,
+}
+
+impl Node for Transform {
+    fn inputs(&self) -> Vec<usize> {
+        vec![self.input]
+    }
+    fn support(&self, f: &Field) -> Aabb {
+        f.support_of(self.input)
+            .transformed(&self.to_input.inverse())
+    }
+    fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
+        ev.node(self.input, self.to_input.transform_point3(p))
+    }
+    fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
+        f.range_of(self.input, &b.transformed(&self.to_input))
+    }
+}
+
+fn tenth() -> f32 {
+    0.1
+}
+fn three() -> u32 {
+    3
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct WarpSpec {
+    pub input: String,
+    #[serde(default = "tenth")]
+    pub amplitude: f32,
+    #[serde(default = "super::noise::one")]
+    pub frequency: f32,
+    #[serde(default = "three")]
+    pub octaves: u32,
+    #[serde(default = "super::noise::two")]
+    pub lacunarity: f32,
+    #[serde(default = "super::noise::half")]
+    pub gain: f32,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl WarpSpec {
+    /// The noise of one axis of the displacement.
+    fn axis_noise(&self, axis: u64) -> NoiseSpec {
+        NoiseSpec {
+            frequency: self.frequency,
+            octaves: self.octaves,
+            lacunarity: self.lacunarity,
+            gain: self.gain,
+            amplitude: 1.0,
+            offset: 0.0,
+            seed: self.seed.wrapping_mul(3).wrapping_add(axis),
+        }
+    }
+
+    pub fn validate(&self, node: &str) -> Result<()> {
+        finite(node, "amplitude", &[self.amplitude])?;
+        self.axis_noise(0).validate(node)
+    }
+
+    pub fn node(&self, input: usize) -> Warp {
+        let axis = |k| self.axis_noise(k).noise(Fractal::Fbm);
+        Warp {
+            input,
+            amplitude: self.amplitude,
+            noise: Box::new([axis(0), axis(1), axis(2)]),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Warp {
+    input: usize,
+    amplitude: f32,
+    noise: Box<[FractalNoise; 3]>,
+}
+
+impl Warp {
+    /// The largest displacement along each axis.
+    fn reach(&self) -> Vec3 {
+        Vec3::from_array(std::array::from_fn(|a| {
+            let b = self.noise[a].bound();
+            self.amplitude.abs() * b.lo.abs().max(b.hi.abs())
+        }))
+    }
+}
+
+impl Node for Warp {
+    fn inputs(&self) -> Vec<usize> {
+        vec![self.input]
+    }
+    fn support(&self, f: &Field) -> Aabb {
+        f.support_of(self.input).expand(self.reach())
+    }
+    fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
+        let n = &self.noise;
+        let d = Vec3::new(n[0].eval(p), n[1].eval(p), n[2].eval(p));
+        ev.node(self.input, p + self.amplitude * d)
+    }
+    fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
+        f.range_of(self.input, &b.expand(self.reach()))
+    }
+}
