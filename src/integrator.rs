@@ -3,10 +3,11 @@
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
 
 use crate::light::{Environment, Sun};
-use crate::majorant::{Majorant, Segment};
+use crate::majorant::Majorant;
+use crate::majorant::along::LookupStats;
 use crate::medium::{Medium, MediumSampler};
 use crate::rng::Rng;
-use crate::tracking::{Extinction, free_flight, ratio_tracking};
+use crate::tracking::{free_flight, ratio_tracking};
 use glam::Vec3;
 
 /// Counters of one pass (or one thread's share of it).
@@ -42,13 +43,16 @@ impl std::ops::AddAssign for PathStats {
 /// One thread's state: its density sampler and counters.
 pub struct PathContext<'a> {
     sampler: MediumSampler<'a>,
+    lookups: LookupStats,
     pub stats: PathStats,
 }
 
 impl PathContext<'_> {
-    /// Counters so far, with the sampler's count of bad values.
+    /// Counters so far, with the lookups' and the sampler's.
     pub fn take_stats(&mut self) -> PathStats {
         let mut s = std::mem::take(&mut self.stats);
+        let l = std::mem::take(&mut self.lookups);
+        (s.lookups, s.learning, s.above) = (l.lookups, l.learning, l.above);
         s.bad_values = std::mem::take(&mut self.sampler.bad_values);
         s
     }
@@ -59,8 +63,6 @@ pub struct Integrator<'a> {
     pub majorant: &'a Majorant,
     pub sun: Option<&'a Sun>,
     pub environment: Option<&'a Environment>,
-    /// Clamp sigma_t to the majorant (else the unclamped, unbiased, unbounded estimators).
-    pub clamp: bool,
     /// Scattering events per path; 1 is single scattering (the path after its last event
     /// still sees the environment if it escapes).
     pub max_depth: u32,
@@ -73,6 +75,7 @@ impl<'a> Integrator<'a> {
     pub fn context(&self) -> PathContext<'a> {
         PathContext {
             sampler: self.medium.sampler(),
+            lookups: LookupStats::default(),
             stats: PathStats::default(),
         }
     }
@@ -81,22 +84,10 @@ impl<'a> Integrator<'a> {
         let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
             return 1.0;
         };
-        ratio_tracking(
-            self.majorant.segments(o, d, t0, t1),
-            rng,
-            &mut self.along(ctx, o, d),
-        )
-    }
-
-    fn along<'c>(&self, ctx: &'c mut PathContext<'a>, o: Vec3, d: Vec3) -> Along<'c, 'a> {
-        Along {
-            ctx,
-            majorant: self.majorant,
-            o,
-            d,
-            clamp: self.clamp,
-            learning: self.majorant.learning(),
-        }
+        let mut along = self
+            .majorant
+            .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
+        ratio_tracking(self.majorant.segments(o, d, t0, t1), rng, &mut along)
     }
 
     fn escaped(&self, throughput: Vec3) -> Vec3 {
@@ -119,23 +110,18 @@ impl<'a> Integrator<'a> {
             let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
                 return l + self.escaped(throughput);
             };
-            let collisions = |s: &PathStats| s.lookups - s.learning;
-            let before = collisions(&ctx.stats);
-            let mut weight = 1.0;
-            let hit = free_flight(
-                self.majorant.segments(o, d, t0, t1),
-                rng,
-                &mut self.along(ctx, o, d),
-                &mut weight,
-            );
-            throughput *= weight;
-            let flights = collisions(&ctx.stats) - before;
-            let Some(t) = hit else {
-                ctx.stats.null += flights;
+            let mut along = self
+                .majorant
+                .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
+            let flight = free_flight(self.majorant.segments(o, d, t0, t1), rng, &mut along);
+            throughput *= flight.weight;
+            let collisions = flight.collisions as u64;
+            let Some(t) = flight.hit else {
+                ctx.stats.null += collisions;
                 return l + self.escaped(throughput);
             };
             ctx.stats.real += 1;
-            ctx.stats.null += flights - 1;
+            ctx.stats.null += collisions - 1;
             // A real collision scatters with probability albedo (grey extinction).
             let p = o + t * d;
             throughput *= self.medium.albedo;
@@ -166,51 +152,5 @@ impl<'a> Integrator<'a> {
             o = p;
         }
         l
-    }
-}
-
-/// What tracking sees along one ray: each lookup counted and recorded into the majorant's
-/// learner, then clamped to the segment's majorant (unless unclamped); learning lookups as
-/// the walk enters each cell.
-struct Along<'c, 'a> {
-    ctx: &'c mut PathContext<'a>,
-    majorant: &'a Majorant,
-    o: Vec3,
-    d: Vec3,
-    clamp: bool,
-    /// (probability, majorant at or below which a cell takes learning lookups).
-    learning: (f32, f32),
-}
-
-impl Along<'_, '_> {
-    #[inline]
-    fn lookup(&mut self, t: f32, seg: &Segment) -> f32 {
-        let stats = &mut self.ctx.stats;
-        stats.lookups += 1;
-        let sigma = self.ctx.sampler.sigma_t(self.o + t * self.d);
-        stats.above += (sigma > seg.maj) as u64;
-        self.majorant.record(seg.cell, sigma);
-        sigma
-    }
-}
-
-impl Extinction for Along<'_, '_> {
-    #[inline]
-    fn sigma(&mut self, t: f32, seg: &Segment) -> f32 {
-        let sigma = self.lookup(t, seg);
-        if self.clamp {
-            sigma.min(seg.maj)
-        } else {
-            sigma
-        }
-    }
-
-    #[inline]
-    fn enter(&mut self, seg: &Segment, rng: &mut Rng) {
-        let (rate, below) = self.learning;
-        if rate > 0.0 && seg.maj <= below && rng.next_f32() < rate {
-            self.ctx.stats.learning += 1;
-            self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
-        }
     }
 }

@@ -1,12 +1,13 @@
 //! The medium: `sigma_t(x) = density_scale * density(x)` over the density graph's support,
 //! grey extinction with an RGB albedo and a Henyey-Greenstein phase function.
 
-use crate::bbox::Aabb;
+use crate::bbox::{Aabb, Interval};
+use crate::field::bake::voxel_center;
 use crate::field::{Field, FieldEval};
 use crate::phase::HenyeyGreenstein;
 use crate::scene::MediumSpec;
 use anyhow::Result;
-use glam::Vec3;
+use glam::{IVec3, Vec3};
 
 pub struct Medium {
     pub field: Field,
@@ -33,6 +34,13 @@ impl Medium {
             bounds,
             field,
         })
+    }
+
+    /// A conservative range of sigma_t over a box, never below 0 (negative densities read
+    /// as 0).
+    pub fn sigma_t_range(&self, b: &Aabb) -> Result<Interval> {
+        let r = self.field.range(b)?;
+        Ok(Interval::new(r.lo.max(0.0), r.hi.max(0.0)).map_monotonic(|v| v * self.density_scale))
     }
 
     pub fn sampler(&self) -> MediumSampler<'_> {
@@ -62,5 +70,19 @@ impl MediumSampler<'_> {
             self.bad_values += 1;
             0.0
         }
+    }
+
+    /// sigma_t at the lattice points `i * h` for i in `lo..=hi`, z fastest: the voxel centres
+    /// of a bake at voxel size `h` (`field::bake`).
+    pub fn lattice(&mut self, lo: IVec3, hi: IVec3, h: f32) -> Vec<f32> {
+        let mut values = Vec::new();
+        for x in lo.x..=hi.x {
+            for y in lo.y..=hi.y {
+                for z in lo.z..=hi.z {
+                    values.push(self.sigma_t(voxel_center(IVec3::new(x, y, z), h)));
+                }
+            }
+        }
+        values
     }
 }

@@ -11,7 +11,7 @@ use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::rng::Rng;
-use crate::scene::{Estimator, Scene};
+use crate::scene::Scene;
 use anyhow::Result;
 use rayon::prelude::*;
 use std::path::PathBuf;
@@ -26,7 +26,6 @@ pub struct Renderer {
     pub sun: Option<Sun>,
     pub environment: Option<Environment>,
     pub max_depth: u32,
-    pub clamp: bool,
     pub seed: u64,
 }
 
@@ -83,7 +82,7 @@ impl Renderer {
         let f = &scene.file;
         let camera = Camera::new(&f.camera)?;
         let medium = Medium::new(&f.medium, scene.field()?)?;
-        let majorant = Majorant::new(&f.render.majorant, &medium)?;
+        let majorant = Majorant::new(&f.render.majorant, f.render.estimator, &medium)?;
         let r = &f.render;
         Ok(Renderer {
             camera,
@@ -92,7 +91,6 @@ impl Renderer {
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
             environment: f.environment.as_ref().map(Environment::new).transpose()?,
             max_depth: r.max_depth,
-            clamp: r.estimator == Estimator::Clamped,
             seed: r.seed,
         })
     }
@@ -104,7 +102,6 @@ impl Renderer {
             sun: self.sun.as_ref(),
             environment: self.environment.as_ref(),
             max_depth: self.max_depth,
-            clamp: self.clamp,
         }
     }
 

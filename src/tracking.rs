@@ -14,16 +14,24 @@ pub trait Extinction {
     fn enter(&mut self, _seg: &Segment, _rng: &mut Rng) {}
 }
 
+/// Where a walk stopped (`None`: past the last segment), after how many tentative collisions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Walk {
+    pub stop: Option<f32>,
+    pub collisions: u32,
+}
+
 /// Walks `segments`, calling `collide(ext, t, segment, rng)` at each tentative collision,
-/// until it returns true (stop). Returns the stopping distance, or `None` past the last
-/// segment. Exponential distances are memoryless, so each segment starts afresh at its `t0`.
+/// until it returns true (stop). Exponential distances are memoryless, so each segment starts
+/// afresh at its `t0`.
 #[inline]
 pub fn walk<E: Extinction>(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut E,
     mut collide: impl FnMut(&mut E, f32, &Segment, &mut Rng) -> bool,
-) -> Option<f32> {
+) -> Walk {
+    let mut collisions = 0;
     for seg in segments {
         if seg.maj <= 0.0 {
             continue;
@@ -36,26 +44,41 @@ pub fn walk<E: Extinction>(
             if t >= seg.t1 {
                 break;
             }
+            collisions += 1;
             if collide(ext, t, &seg, rng) {
-                return Some(t);
+                return Walk {
+                    stop: Some(t),
+                    collisions,
+                };
             }
         }
     }
-    None
+    Walk {
+        stop: None,
+        collisions,
+    }
 }
 
-/// Weighted delta tracking (Novák et al. 2014): the distance to a scattering collision, or
-/// `None` if the ray leaves, multiplying `weight` by the collision weights. Where the
-/// majorant bounds sigma_t it is plain delta tracking (every weight is 1); where it does not,
-/// the null density `maj - sigma` is negative and the weights grow geometrically.
+/// A free flight: the scattering collision (`None`: the ray left), the product of the
+/// collision weights, and the tentative collisions it took (one of them real if it hit).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Flight {
+    pub hit: Option<f32>,
+    pub weight: f32,
+    pub collisions: u32,
+}
+
+/// Weighted delta tracking (Novák et al. 2014). Where the majorant bounds sigma_t it is
+/// plain delta tracking (every weight is 1); where it does not, the null density
+/// `maj - sigma` is negative and the weights grow geometrically.
 #[inline]
 pub fn free_flight(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut impl Extinction,
-    weight: &mut f32,
-) -> Option<f32> {
-    walk(segments, rng, ext, |ext, t, seg, rng| {
+) -> Flight {
+    let mut weight = 1.0;
+    let w = walk(segments, rng, ext, |ext, t, seg, rng| {
         let sigma = ext.sigma(t, seg);
         let null = seg.maj - sigma;
         let total = sigma + null.abs();
@@ -63,13 +86,18 @@ pub fn free_flight(
             return false;
         }
         if rng.next_f32() * total < sigma {
-            *weight *= total / seg.maj;
+            weight *= total / seg.maj;
             true
         } else {
-            *weight *= null.signum() * total / seg.maj;
+            weight *= null.signum() * total / seg.maj;
             false
         }
-    })
+    });
+    Flight {
+        hit: w.stop,
+        weight,
+        collisions: w.collisions,
+    }
 }
 
 /// Ratio tracking: an unbiased estimate of transmittance, the product of the null

@@ -139,9 +139,9 @@ fn estimates(
             "ratio" => ratio_tracking(std::iter::once(seg), &mut rng, &mut ray) as f64,
             _ => {
                 // Escape indicator of (weighted) delta tracking, collisions absorbing.
-                let mut w = 1.0;
-                match free_flight(std::iter::once(seg), &mut rng, &mut ray, &mut w) {
-                    None => w as f64,
+                let f = free_flight(std::iter::once(seg), &mut rng, &mut ray);
+                match f.hit {
+                    None => f.weight as f64,
                     Some(_) => 0.0,
                 }
             }

@@ -10,13 +10,14 @@
 //!   majorant), `progressive` (learned while rendering, see `learn`), or `fixed` (one value
 //!   everywhere, never learned: the clamped baseline).
 
+pub mod along;
 pub mod grid;
 pub mod learn;
 pub mod spec;
 
 use crate::bbox::Aabb;
-use crate::field::bake::{sanitize, voxel_center};
 use crate::medium::Medium;
+use crate::scene::Estimator;
 use crate::scene::check;
 use anyhow::{Context, Result, bail};
 use glam::{IVec3, UVec3, Vec3};
@@ -59,6 +60,8 @@ pub struct Majorant {
     /// The exact majorant per cell, for the statistics (where one is known).
     pub reference: Option<Vec<f32>>,
     pub label: String,
+    /// Tracking clamps sigma_t to the majorant (the `clamped` estimator).
+    pub clamp: bool,
     /// Time spent building it (bakes included).
     pub build_seconds: f64,
 }
@@ -105,8 +108,8 @@ fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
         medium.bounds,
         res,
         || (),
-        |_, b| match medium.field.range(&b) {
-            Ok(r) => r.hi.max(0.0) * medium.density_scale,
+        |_, b| match medium.sigma_t_range(&b) {
+            Ok(r) => r.hi,
             Err(e) => {
                 failed.lock().expect("not poisoned").get_or_insert(e);
                 f32::INFINITY
@@ -119,31 +122,17 @@ fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     }
 }
 
-/// The sanitized density at the lattice points `i * h` for i in lo..=hi (z fastest).
-fn lattice(eval: &mut crate::field::FieldEval, lo: IVec3, hi: IVec3, h: f32) -> Vec<f32> {
-    let mut values = Vec::new();
-    for x in lo.x..=hi.x {
-        for y in lo.y..=hi.y {
-            for z in lo.z..=hi.z {
-                values.push(sanitize(eval.eval(voxel_center(IVec3::new(x, y, z), h))));
-            }
-        }
-    }
-    values
-}
-
 /// Per-cell maxima of the density baked at voxel size `h`, over the voxels whose trilinear
 /// stencil reaches the cell (the cell widened by one voxel).
 fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
     MajorantGrid::from_fn(
         medium.bounds,
         res,
-        || medium.field.evaluator(),
-        |eval, b| {
+        || medium.sampler(),
+        |sampler, b| {
             let lo = (b.min / h).floor().as_ivec3() - 1;
-            let values = lattice(eval, lo, (b.max / h).ceil().as_ivec3() + 1, h);
-            let m = values.into_iter().fold(0.0f32, f32::max);
-            m * medium.density_scale
+            let values = sampler.lattice(lo, (b.max / h).ceil().as_ivec3() + 1, h);
+            values.into_iter().fold(0.0f32, f32::max)
         },
     )
 }
@@ -156,14 +145,14 @@ fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
     MajorantGrid::from_fn(
         medium.bounds,
         res,
-        || medium.field.evaluator(),
-        |eval, b| {
+        || medium.sampler(),
+        |sampler, b| {
             let (lo, hi) = (
                 (b.min / h).floor().as_ivec3(),
                 (b.max / h).floor().as_ivec3() + 1,
             );
             let n = hi - lo + 1;
-            let lattice = lattice(eval, lo, hi, h);
+            let lattice = sampler.lattice(lo, hi, h);
             let at = |i: IVec3| {
                 lattice[(((i.x - lo.x) * n.y + (i.y - lo.y)) * n.z + (i.z - lo.z)) as usize]
             };
@@ -202,13 +191,13 @@ fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
                     }
                 }
             }
-            m * medium.density_scale
+            m
         },
     )
 }
 
 impl Majorant {
-    pub fn new(spec: &MajorantSpec, medium: &Medium) -> Result<Majorant> {
+    pub fn new(spec: &MajorantSpec, estimator: Estimator, medium: &Medium) -> Result<Majorant> {
         spec.validate()?;
         let start = Instant::now();
         let empty = medium.bounds.is_empty();
@@ -223,7 +212,7 @@ impl Majorant {
                 let v = match spec.value {
                     Some(v) => v,
                     None if empty => 0.0,
-                    None => medium.field.range(&medium.bounds)?.hi.max(0.0) * medium.density_scale,
+                    None => medium.sigma_t_range(&medium.bounds)?.hi,
                 };
                 (
                     MajorantGrid::constant(bounds, UVec3::ONE, v),
@@ -305,6 +294,7 @@ impl Majorant {
             learner,
             reference: None,
             label,
+            clamp: estimator == Estimator::Clamped,
             build_seconds: 0.0,
         };
         if let Some(path) = &spec.load {
@@ -354,22 +344,6 @@ impl Majorant {
             }));
         }
         Segments::Dda(self.grid.walk(o, d, t0, t1))
-    }
-
-    /// Records a true sigma_t looked up in `cell` (learning majorants only).
-    #[inline]
-    pub fn record(&self, cell: u32, sigma: f32) {
-        if let Some(l) = &self.learner {
-            l.record(cell, sigma);
-        }
-    }
-
-    /// The probability of a learning lookup per traversed cell (0 unless learning),
-    /// and the majorant at or below which a cell still takes learning lookups.
-    pub fn learning(&self) -> (f32, f32) {
-        self.learner
-            .as_ref()
-            .map_or((0.0, 0.0), |l| (l.learn_rate, l.initial))
     }
 
     /// Between passes: compares with the reference and raises exceeded cells.

@@ -1,0 +1,84 @@
+//! What tracking sees of the medium along one ray under this majorant: every lookup counted
+//! and recorded into the learner (learning majorants), compared with the segment's majorant,
+//! and clamped to it (the clamped estimator); and, as the walk enters a cell still at its
+//! initial guess, a learning lookup with probability `learn_rate` (see `learn`).
+
+use super::{Majorant, Segment};
+use crate::medium::MediumSampler;
+use crate::rng::Rng;
+use crate::tracking::Extinction;
+use glam::Vec3;
+
+/// Counters of density lookups (one thread's, or a pass's).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LookupStats {
+    pub lookups: u64,
+    /// Of `lookups`, those made only to learn the majorant (not tentative collisions).
+    pub learning: u64,
+    /// Lookups whose true sigma_t exceeded the majorant of their cell.
+    pub above: u64,
+}
+
+pub struct Along<'r, 'a> {
+    majorant: &'a Majorant,
+    sampler: &'r mut MediumSampler<'a>,
+    stats: &'r mut LookupStats,
+    o: Vec3,
+    d: Vec3,
+}
+
+impl Majorant {
+    /// The medium along the ray `o + t d`, as tracking under this majorant sees it.
+    #[inline]
+    pub fn along<'r, 'a>(
+        &'a self,
+        sampler: &'r mut MediumSampler<'a>,
+        stats: &'r mut LookupStats,
+        o: Vec3,
+        d: Vec3,
+    ) -> Along<'r, 'a> {
+        Along {
+            majorant: self,
+            sampler,
+            stats,
+            o,
+            d,
+        }
+    }
+}
+
+impl Along<'_, '_> {
+    #[inline]
+    fn lookup(&mut self, t: f32, seg: &Segment) -> f32 {
+        self.stats.lookups += 1;
+        let sigma = self.sampler.sigma_t(self.o + t * self.d);
+        self.stats.above += (sigma > seg.maj) as u64;
+        if let Some(l) = &self.majorant.learner {
+            l.record(seg.cell, sigma);
+        }
+        sigma
+    }
+}
+
+impl Extinction for Along<'_, '_> {
+    #[inline]
+    fn sigma(&mut self, t: f32, seg: &Segment) -> f32 {
+        let sigma = self.lookup(t, seg);
+        if self.majorant.clamp {
+            sigma.min(seg.maj)
+        } else {
+            sigma
+        }
+    }
+
+    #[inline]
+    fn enter(&mut self, seg: &Segment, rng: &mut Rng) {
+        let Some(l) = &self.majorant.learner else {
+            return;
+        };
+        if l.learn_rate > 0.0 && seg.maj <= l.initial && rng.next_f32() < l.learn_rate {
+            self.stats.learning += 1;
+            self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
+        }
+    }
+}
