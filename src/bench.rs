@@ -5,6 +5,7 @@ use crate::vdb::{Sampler, ScalarGrid};
 use anyhow::Result;
 use glam::Vec3;
 use rayon::prelude::*;
+use std::path::Path;
 use std::time::Instant;
 
 /// Lookup points: along random rays at half-voxel steps (coherent) or uniform (random).
@@ -164,7 +165,7 @@ struct MethodRun {
 }
 
 fn time_method(
-    name: &str,
+    name: String,
     scene: &crate::scene::Scene,
     passes: u32,
     pass_spp: u32,
@@ -173,19 +174,17 @@ fn time_method(
     let start = Instant::now();
     let mut r = crate::render::Renderer::new(scene)?;
     let build = start.elapsed().as_secs_f64() + extra_build;
-    let mut film = crate::film::Film::new(r.camera.width, r.camera.height);
     let mut times = Vec::new();
     let mut lookups = 0.0;
-    for pass in 0..passes {
-        let t = Instant::now();
-        let stats = r.render_pass(&mut film, pass, pass_spp);
-        r.majorant.end_pass();
-        times.push(t.elapsed().as_secs_f64());
-        lookups = stats.lookups as f64 / stats.paths.max(1) as f64;
-    }
+    let never = std::sync::atomic::AtomicBool::new(false);
+    r.render(passes * pass_spp, pass_spp, &never, |_, report, _| {
+        times.push(report.seconds);
+        lookups = report.stats.lookups as f64 / report.stats.paths.max(1) as f64;
+        Ok(())
+    })?;
     let tail = &times[times.len() / 2..];
     Ok(MethodRun {
-        name: name.to_string(),
+        name,
         build,
         first_image: build + times[0],
         pass_first: times[0],
@@ -203,69 +202,48 @@ pub fn majorants(
     passes: u32,
     pass_spp: u32,
 ) -> Result<()> {
-    use crate::scene::Scene;
-    let with = |extra: &[&str]| -> Result<Scene> {
-        let mut o = overrides.to_vec();
-        o.extend(extra.iter().map(|s| s.to_string()));
-        Scene::load_with(path, &o)
-    };
-    let mut runs = Vec::new();
-    let methods: [(&str, &[&str]); 4] = [
-        ("global (bound)", &["render.majorant.kind=\"global\""]),
-        (
-            "grid/bake",
-            &[
-                "render.majorant.kind=\"grid\"",
-                "render.majorant.source=\"bake\"",
-            ],
-        ),
-        (
-            "grid/bound",
-            &[
-                "render.majorant.kind=\"grid\"",
-                "render.majorant.source=\"bound\"",
-            ],
-        ),
-        (
-            "progressive",
-            &[
-                "render.majorant.kind=\"grid\"",
-                "render.majorant.source=\"progressive\"",
-            ],
-        ),
-    ];
-    for (name, extra) in methods {
-        runs.push(time_method(name, &with(extra)?, passes, pass_spp, 0.0)?);
+    use crate::converge::Method;
+    if passes == 0 || pass_spp == 0 {
+        anyhow::bail!(
+            "the majorant benchmark needs at least one pass of at least 1 spp (got {passes} passes of {pass_spp})"
+        );
     }
-    // Bake-then-render: the production baseline, baked at the finest input voxel size and
+    let scene = crate::scene::Scene::load_with(path, overrides)?;
+    let methods = [
+        Method::Global,
+        Method::Exact,
+        Method::Bound,
+        Method::Progressive,
+    ];
+    let mut runs = Vec::new();
+    for m in methods {
+        let name = m.name();
+        runs.push(time_method(
+            name,
+            &m.scene(&scene, 0.0, Path::new(""))?,
+            passes,
+            pass_spp,
+            0.0,
+        )?);
+    }
+    // Bake-then-render: the production baseline, baked at the default bake voxel size and
     // rendered with its exact (tree) majorant grid; loading its inputs is timed too.
-    let scene = with(&[
-        "render.majorant.kind=\"grid\"",
-        "render.majorant.source=\"bound\"",
-    ])?;
     let t = Instant::now();
-    let field = scene.field()?;
-    let h = field
-        .finest_voxel()
-        .unwrap_or((field.support().max - field.support().min).max_element() / 256.0);
     let dir = tempfile::Builder::new()
         .prefix("nulltrack-bench-")
         .tempdir()?;
-    let baked = dir.path().join("baked.vdb");
-    let report = crate::field::bake::bake(&field, h, &baked, crate::vdb::Storage::Float)?;
+    let twin = Method::Baked.scene(&scene, 0.0, dir.path())?;
     let bake_seconds = t.elapsed().as_secs_f64();
-    let mut twin = scene.clone();
-    twin.file.density = crate::scene::single_vdb_graph(&baked, "density")?;
     runs.push(time_method(
-        &format!("bake-then-render (h={h})"),
+        "bake-then-render".into(),
         &twin,
         passes,
         pass_spp,
         bake_seconds,
     )?);
     println!(
-        "{} passes of {pass_spp} spp; bake of the twin: {bake_seconds:.3} s, {} active voxels",
-        passes, report.active_voxels
+        "{passes} passes of {pass_spp} spp; bake of the twin at voxel size {}: {bake_seconds:.3} s",
+        scene.field()?.bake_voxel()
     );
     println!(
         "{:<34} {:>9} {:>12} {:>11} {:>14} {:>13}",
@@ -277,14 +255,14 @@ pub fn majorants(
             r.name, r.build, r.first_image, r.pass_first, r.pass_converged, r.lookups_per_path
         );
     }
-    let (prog, bound, baked) = (&runs[3], &runs[2], &runs[4]);
+    let (exact, bound, prog, baked) = (&runs[1], &runs[2], &runs[3], &runs[4]);
     println!(
-        "converged progressive pass / grid/bound pass: {:.3}",
+        "converged progressive pass / bound pass: {:.3}",
         prog.pass_converged / bound.pass_converged
     );
     println!(
-        "converged progressive pass / grid/bake pass: {:.3}",
-        prog.pass_converged / runs[1].pass_converged
+        "converged progressive pass / exact pass: {:.3}",
+        prog.pass_converged / exact.pass_converged
     );
     println!(
         "bake-then-render first image / progressive first image: {:.1}x",

@@ -19,6 +19,20 @@ pub struct ImageError {
 /// The denominator offset of relMSE, so that black pixels do not dominate.
 pub const REL_EPS: f64 = 1e-2;
 
+/// MSE and relMSE of `rgb` against `reference`, over pixels and channels.
+pub fn errors(rgb: &[Vec3], reference: &[Vec3]) -> (f64, f64) {
+    let (mut mse, mut rel) = (0.0, 0.0);
+    for (a, b) in rgb.iter().zip(reference) {
+        for c in 0..3 {
+            let d = (a[c] - b[c]) as f64;
+            mse += d * d;
+            rel += d * d / ((b[c] as f64).powi(2) + REL_EPS);
+        }
+    }
+    let n = (rgb.len() * 3) as f64;
+    (mse / n, rel / n)
+}
+
 pub fn image_error(a: &RgbImage, b: &RgbImage) -> Result<ImageError> {
     if (a.width, a.height) != (b.width, b.height) {
         bail!(
@@ -29,8 +43,8 @@ pub fn image_error(a: &RgbImage, b: &RgbImage) -> Result<ImageError> {
             b.height
         );
     }
-    let n = (a.rgb.len() * 3) as f64;
-    let (mut mse, mut rel, mut z2) = (0.0, 0.0, 0.0);
+    let (mse, rel_mse) = errors(&a.rgb, &b.rgb);
+    let mut z2 = 0.0;
     // A missing variance is taken equal to the other image's (same estimator and spp).
     let var = |i: usize| -> Option<Vec3> {
         match (&a.variance, &b.variance) {
@@ -43,8 +57,6 @@ pub fn image_error(a: &RgbImage, b: &RgbImage) -> Result<ImageError> {
     for i in 0..a.rgb.len() {
         for c in 0..3 {
             let d = (a.rgb[i][c] - b.rgb[i][c]) as f64;
-            mse += d * d;
-            rel += d * d / ((b.rgb[i][c] as f64).powi(2) + REL_EPS);
             if let Some(v) = var(i).map(|v| v[c] as f64).filter(|v| *v > 0.0) {
                 z2 += d * d / v;
                 z_count += 1;
@@ -52,8 +64,8 @@ pub fn image_error(a: &RgbImage, b: &RgbImage) -> Result<ImageError> {
         }
     }
     Ok(ImageError {
-        mse: mse / n,
-        rel_mse: rel / n,
+        mse,
+        rel_mse,
         mean_z2: (z_count > 0).then(|| z2 / z_count as f64),
     })
 }

@@ -5,107 +5,101 @@
 //! the equal-cost axis of the papers).
 
 use crate::chart::{self, Series};
-use crate::compare::REL_EPS;
-use crate::film::Film;
+use crate::compare::{REL_EPS, errors};
 use crate::image::RgbImage;
+use crate::majorant::Majorant;
+use crate::majorant::spec::{Kind, RuleKind, Source};
+use crate::medium::Medium;
 use crate::render::Renderer;
-use crate::scene::Scene;
+use crate::scene::{Estimator, Scene, SceneFile};
 use anyhow::{Result, bail};
-use glam::Vec3;
 use std::hash::{Hash, Hasher};
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// The methods, by name, and what each one is.
-pub const METHODS: [(&str, &str); 8] = [
-    (
-        "progressive",
-        "learned grid majorant, density clamped (this renderer's default)",
-    ),
-    (
-        "prototype",
-        "learned grid, the paper prototype's rule: observed + 0.2, no learning lookups, no cap",
-    ),
-    (
-        "baked",
-        "bake at the finest input voxel size, then render the baked grid with its exact majorant (bake time counted)",
-    ),
-    (
-        "exact",
-        "grid of per-cell maxima of the baked density, on the unbaked graph",
-    ),
-    ("bound", "grid of conservative interval bounds"),
-    ("global", "one global bound"),
-    (
-        "fixed",
-        "fixed non-bounding grid (a tenth of the global bound), clamped: biased",
-    ),
-    (
-        "unclamped",
-        "fixed non-bounding grid, weighted delta + ratio tracking unclamped: unbiased, unbounded variance",
-    ),
-];
-
-fn overrides_for(method: &str, global_bound: f32) -> Result<Vec<String>> {
-    let grid = |source: &str| {
-        vec![
-            "render.majorant.kind=\"grid\"".to_string(),
-            format!("render.majorant.source=\"{source}\""),
-        ]
-    };
-    let fixed = || {
-        let mut o = grid("fixed");
-        o.push(format!(
-            "render.majorant.initial={}",
-            (global_bound * 0.1).max(1e-6)
-        ));
-        o.push("render.majorant.cap=false".into());
-        o
-    };
-    Ok(match method {
-        "progressive" => grid("progressive"),
-        "prototype" => {
-            let mut o = grid("progressive");
-            o.extend(
-                [
-                    "render.majorant.rule=\"margin\"",
-                    "render.majorant.margin=0.2",
-                    "render.majorant.learn_rate=0.0",
-                    "render.majorant.snap=1.0",
-                    "render.majorant.cap=false",
-                ]
-                .map(String::from),
-            );
-            o
-        }
-        "exact" => grid("bake"),
-        "bound" | "baked" => grid("bound"),
-        "global" => vec!["render.majorant.kind=\"global\"".to_string()],
-        "fixed" => fixed(),
-        "unclamped" => {
-            let mut o = fixed();
-            o.push("render.estimator=\"unclamped\"".into());
-            o
-        }
-        other => {
-            let names: Vec<&str> = METHODS.iter().map(|m| m.0).collect();
-            bail!("unknown method '{other}'; methods: {}", names.join(", "))
-        }
-    })
+/// The methods compared: each one a majorant and an estimator for the same scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Method {
+    /// Learned grid majorant, density clamped (this renderer's default).
+    Progressive,
+    /// Learned grid, the paper prototype's rule: observed + 0.2, no learning lookups, no cap.
+    Prototype,
+    /// Bake at the default bake voxel size, then render the baked grid with its exact
+    /// majorant (bake time counted).
+    Baked,
+    /// Grid of per-cell maxima of the baked density, on the unbaked graph.
+    Exact,
+    /// Grid of conservative interval bounds.
+    Bound,
+    /// One global bound.
+    Global,
+    /// Fixed non-bounding grid (a tenth of the global bound), clamped: biased.
+    Fixed,
+    /// Fixed non-bounding grid, weighted delta + ratio tracking unclamped: unbiased,
+    /// unbounded variance.
+    Unclamped,
 }
 
-/// relMSE of `rgb` against the reference, and MSE.
-fn errors(rgb: &[Vec3], reference: &RgbImage) -> (f64, f64) {
-    let (mut mse, mut rel) = (0.0, 0.0);
-    for (a, b) in rgb.iter().zip(&reference.rgb) {
-        for c in 0..3 {
-            let d = (a[c] - b[c]) as f64;
-            mse += d * d;
-            rel += d * d / ((b[c] as f64).powi(2) + REL_EPS);
+impl Method {
+    pub fn name(self) -> String {
+        clap::ValueEnum::to_possible_value(&self)
+            .expect("no method is skipped")
+            .get_name()
+            .to_string()
+    }
+
+    /// Sets the scene's majorant and estimator for this method (other majorant keys, e.g. a
+    /// resolution, stay as the scene has them); `global_bound` sizes the fixed grids.
+    pub fn configure(self, file: &mut SceneFile, global_bound: f32) {
+        let r = &mut file.render;
+        let (estimator, m) = (&mut r.estimator, &mut r.majorant);
+        let grid = |m: &mut crate::scene::MajorantSpec, source| {
+            m.kind = Kind::Grid;
+            m.source = source;
+        };
+        *estimator = Estimator::Clamped;
+        match self {
+            Method::Progressive => grid(m, Source::Progressive),
+            Method::Prototype => {
+                grid(m, Source::Progressive);
+                (m.rule, m.margin, m.learn_rate) = (RuleKind::Margin, 0.2, 0.0);
+                (m.snap, m.cap) = (Some(1.0), false);
+            }
+            Method::Exact => grid(m, Source::Bake),
+            Method::Bound | Method::Baked => grid(m, Source::Bound),
+            Method::Global => m.kind = Kind::Global,
+            Method::Fixed | Method::Unclamped => {
+                grid(m, Source::Fixed);
+                (m.initial, m.cap) = ((global_bound * 0.1).max(1e-6), false);
+                if self == Method::Unclamped {
+                    *estimator = Estimator::Unclamped;
+                }
+            }
         }
     }
-    let n = (rgb.len() * 3) as f64;
-    (mse / n, rel / n)
+
+    /// The scene this method renders: `base` configured, and for `baked` its baked twin
+    /// (written into `dir`).
+    pub fn scene(self, base: &Scene, global_bound: f32, dir: &Path) -> Result<Scene> {
+        let mut scene = if self == Method::Baked {
+            base.baked_twin(dir)?.0
+        } else {
+            base.clone()
+        };
+        self.configure(&mut scene.file, global_bound);
+        Ok(scene)
+    }
+}
+
+/// The scene's global majorant (what `fixed` and `unclamped` take a tenth of).
+fn global_bound(scene: &Scene) -> Result<f32> {
+    let medium = Medium::new(&scene.file.medium, scene.field()?)?;
+    let mut spec = scene.file.render.majorant.clone();
+    spec.kind = Kind::Global;
+    Ok(Majorant::new(&spec, Estimator::Clamped, &medium)?
+        .grid
+        .values[0])
 }
 
 /// The reference's own expected relMSE (its variance over the same normalisation).
@@ -144,17 +138,9 @@ pub fn reference(
     if let Some(path) = given {
         return RgbImage::read_exr(path);
     }
-    let mut o = overrides.to_vec();
-    o.extend(
-        [
-            "render.majorant.kind=\"grid\"",
-            "render.majorant.source=\"bound\"",
-            "render.estimator=\"clamped\"",
-            "render.seed=7919",
-        ]
-        .map(String::from),
-    );
-    let scene = Scene::load_with(scene_path, &o)?;
+    let mut scene = Scene::load_with(scene_path, overrides)?;
+    Method::Bound.configure(&mut scene.file, 0.0);
+    scene.file.render.seed = 7919;
     let key = scene_key(&scene)?;
     let cache = scene_path.with_extension("reference.exr");
     if let Ok(img) = RgbImage::read_exr(&cache) {
@@ -172,13 +158,10 @@ pub fn reference(
             return Ok(img);
         }
     }
-    let r = Renderer::new(&scene)?;
-    let mut film = Film::new(r.camera.width, r.camera.height);
+    let mut r = Renderer::new(&scene)?;
     let start = Instant::now();
-    let pass_spp = 8.min(spp);
-    for pass in 0..spp.div_ceil(pass_spp) {
-        r.render_pass(&mut film, pass, pass_spp);
-    }
+    r.render(spp, 8, &AtomicBool::new(false), |_, _, _| Ok(()))?;
+    let film = r.film();
     let img = RgbImage {
         width: film.width as usize,
         height: film.height as usize,
@@ -213,58 +196,52 @@ pub struct Row {
 }
 
 pub struct ConvergeOptions {
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
+    /// Seconds per method.
     pub budget: f64,
+    /// Samples per pixel per pass.
     pub pass_spp: u32,
-    pub out: PathBuf,
     pub overrides: Vec<String>,
 }
 
+impl ConvergeOptions {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.budget > 0.0 && self.budget.is_finite()) {
+            bail!(
+                "the budget must be a positive number of seconds per method (got {})",
+                self.budget
+            );
+        }
+        if self.pass_spp == 0 {
+            bail!("the samples per pixel per pass must be at least 1 (got 0)");
+        }
+        if self.methods.is_empty() {
+            bail!("no method to compare");
+        }
+        Ok(())
+    }
+}
+
 /// Runs every method; returns the rows, and the time spent computing errors (outside the
-/// timed passes).
+/// timed passes). Stops after the pass in flight when `cancel` is set.
 pub fn run(
     scene_path: &Path,
     reference: &RgbImage,
     opts: &ConvergeOptions,
+    cancel: &AtomicBool,
 ) -> Result<(Vec<Row>, f64)> {
-    if !(opts.budget > 0.0 && opts.budget.is_finite()) {
-        bail!(
-            "--budget must be a positive number of seconds (got {})",
-            opts.budget
-        );
-    }
+    opts.validate()?;
     let base = Scene::load_with(scene_path, &opts.overrides)?;
-    let global_bound = {
-        let r = Renderer::new(&Scene::load_with(
-            scene_path,
-            &[
-                opts.overrides.clone(),
-                vec!["render.majorant.kind=\"global\"".into()],
-            ]
-            .concat(),
-        )?)?;
-        r.majorant.grid.values[0]
-    };
+    let global_bound = global_bound(&base)?;
     let mut rows = Vec::new();
     let mut error_seconds = 0.0;
     for method in &opts.methods {
-        let extra = overrides_for(method, global_bound)?;
         let start = Instant::now();
-        let mut scene = Scene::load_with(scene_path, &[opts.overrides.clone(), extra].concat())?;
         // Removed when dropped, on errors too.
         let tmp = tempfile::Builder::new()
             .prefix("nulltrack-converge-")
             .tempdir()?;
-        if method == "baked" {
-            let field = base.field()?;
-            let h = field
-                .finest_voxel()
-                .unwrap_or((field.support().max - field.support().min).max_element() / 256.0);
-            let baked = tmp.path().join("baked.vdb");
-            crate::field::bake::bake(&field, h, &baked, crate::vdb::Storage::Float)?;
-            scene.file.density = crate::scene::single_vdb_graph(&baked, "density")?;
-        }
-        let mut r = Renderer::new(&scene)?;
+        let mut r = Renderer::new(&method.scene(&base, global_bound, tmp.path())?)?;
         if (r.camera.width as usize, r.camera.height as usize)
             != (reference.width, reference.height)
         {
@@ -276,29 +253,28 @@ pub fn run(
                 r.camera.height
             );
         }
-        let mut film = Film::new(r.camera.width, r.camera.height);
         let (mut lookups, mut paused) = (0u64, 0.0);
-        for pass in 0.. {
-            let stats = r.render_pass(&mut film, pass, opts.pass_spp);
-            r.majorant.end_pass();
-            lookups += stats.lookups;
+        loop {
+            let report = r.pass(opts.pass_spp);
+            lookups += report.stats.lookups;
             let seconds = start.elapsed().as_secs_f64() - paused;
             let t = Instant::now();
-            let (mse, rel_mse) = errors(&film.mean(), reference);
+            let (mse, rel_mse) = errors(&r.film().mean(), &reference.rgb);
             let spent = t.elapsed().as_secs_f64();
             paused += spent;
             error_seconds += spent;
             rows.push(Row {
-                method: method.clone(),
-                pass: pass + 1,
-                spp: film.samples_per_pixel(),
+                method: method.name(),
+                pass: r.passes_done(),
+                spp: report.spp_total,
                 seconds,
                 lookups,
                 mse,
                 rel_mse,
             });
             // At least two passes, so that every method draws a line.
-            if seconds >= opts.budget && pass >= 1 {
+            let enough = seconds >= opts.budget && r.passes_done() >= 2;
+            if enough || cancel.load(Ordering::SeqCst) {
                 break;
             }
         }
@@ -319,7 +295,7 @@ pub fn write(
     out: &Path,
     title: &str,
     rows: &[Row],
-    methods: &[String],
+    methods: &[Method],
     reference: &RgbImage,
 ) -> Result<()> {
     let mut csv = String::from("method,pass,spp,seconds,lookups,mse,rel_mse\n");
@@ -336,10 +312,10 @@ pub fn write(
         methods
             .iter()
             .map(|m| Series {
-                name: m.clone(),
+                name: m.name(),
                 points: rows
                     .iter()
-                    .filter(|r| &r.method == m)
+                    .filter(|r| r.method == m.name())
                     .map(|r| (cost(r), r.rel_mse))
                     .collect(),
             })

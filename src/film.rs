@@ -37,7 +37,7 @@ impl Pixel {
     }
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Film {
     pub width: u32,
     pub height: u32,

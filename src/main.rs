@@ -2,10 +2,12 @@
 
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
+use nulltrack::converge::Method;
 use nulltrack::scene::Scene;
 use nulltrack::vdb::{Storage, VdbFile};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Parser)]
 #[command(
@@ -30,7 +32,8 @@ enum Command {
     /// Bake a scene's density graph into a sparse VDB fog volume (its "baked twin").
     Bake {
         scene: PathBuf,
-        /// Voxel size in scene units (default: the finest VDB input's voxel size).
+        /// Voxel size in scene units (default: the finest VDB input's voxel size, else 1/256
+        /// of the medium's longest side).
         #[arg(long)]
         voxel_size: Option<f32>,
         /// The .vdb file to write.
@@ -74,12 +77,14 @@ enum Command {
 #[derive(clap::Args)]
 struct ConvergeArgs {
     scene: PathBuf,
-    /// Comma-separated: progressive, prototype, baked, exact, bound, global, fixed, unclamped.
+    /// Comma-separated methods.
     #[arg(
         long,
+        value_enum,
+        value_delimiter = ',',
         default_value = "progressive,prototype,baked,exact,bound,global,fixed,unclamped"
     )]
-    methods: String,
+    methods: Vec<Method>,
     /// Seconds per method.
     #[arg(long, default_value_t = 20.0)]
     budget: f64,
@@ -203,9 +208,7 @@ fn shipped(path: &str) -> PathBuf {
 fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Storage) -> Result<()> {
     let scene = Scene::load(&scene)?;
     let field = scene.field()?;
-    let Some(h) = voxel_size.or(field.finest_voxel()) else {
-        bail!("the scene has no VDB input to take a voxel size from: give --voxel-size");
-    };
+    let h = voxel_size.unwrap_or(field.bake_voxel());
     let r = nulltrack::field::bake::bake(&field, h, &output, storage)?;
     println!(
         "baked {} at voxel size {}: {} active voxels in {} leaves ({} of {} blocks skipped by range), {:.3} s",
@@ -226,26 +229,11 @@ fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Stora
     Ok(())
 }
 
-/// Fails now, not after the render, if `path`'s directory cannot be written.
-fn check_writable(path: &std::path::Path) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    let probe = nulltrack::output::temp_path(path);
-    std::fs::write(&probe, b"").map_err(|e| {
-        anyhow::anyhow!(
-            "cannot write {} (in {}): {e}",
-            path.display(),
-            dir.display()
-        )
-    })?;
-    let _ = std::fs::remove_file(probe);
-    Ok(())
-}
+/// Set by Ctrl-C: the pass in flight finishes, what is rendered is written, the command stops.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 fn render(args: RenderArgs) -> Result<()> {
-    use nulltrack::render::{INTERRUPTED, RenderOptions, Renderer, run};
+    use nulltrack::render::{Output, Renderer, run};
     let mut overrides = args.overrides.clone();
     let mut set = |key: &str, v: Option<String>| {
         if let Some(v) = v {
@@ -260,92 +248,80 @@ fn render(args: RenderArgs) -> Result<()> {
         "camera.resolution",
         args.res.map(|[w, h]| format!("[{w}, {h}]")),
     );
-    let is_vdb = args.input.extension().is_some_and(|e| e == "vdb");
-    let scene = if is_vdb {
-        let file = nulltrack::scene::scene_for_vdb(&args.input, args.grid.as_deref(), args.up)?;
-        let cwd = std::env::current_dir()?.join("auto.toml");
-        Scene::parse(&toml::to_string(&file)?, &cwd, &overrides)?
+    let scene = if args.input.extension().is_some_and(|e| e == "vdb") {
+        Scene::for_vdb(&args.input, args.grid.as_deref(), args.up, &overrides)?
     } else {
         Scene::load_with(&args.input, &overrides)?
-    };
-    let exr = match (&args.output, is_vdb) {
-        (Some(o), _) => o.clone(),
-        (None, true) => args.input.with_extension("exr"),
-        (None, false) => scene.output_path(),
     };
     if let Some(out) = &args.scene_out {
         nulltrack::output::write_atomic(out, |tmp| Ok(std::fs::write(tmp, scene.to_toml()?)?))?;
         println!("wrote the scene to {}", out.display());
     }
-    check_writable(&exr)?;
-    let png = (!args.no_png).then(|| exr.with_extension("png"));
-    let mut renderer = Renderer::new(&scene)?;
-    let r = &scene.file.render;
-    let opts = RenderOptions {
-        spp: r.spp,
-        pass_spp: r.pass_spp(),
-        exr: exr.clone(),
-        png: png.clone(),
+    let output = Output {
         exposure: args.exposure,
-        write_every: args.write_every.filter(|n| *n > 0),
-        attributes: vec![
-            ("nulltrack.scene".into(), scene.to_toml()?),
-            ("nulltrack.majorant".into(), renderer.majorant.label.clone()),
-        ],
+        write_every: args.write_every,
         stats_csv: args.stats.clone(),
+        ..Output::for_scene(&scene, args.output.as_deref(), !args.no_png)
     };
+    output.check_writable()?;
     if let Some(n) = args.threads.filter(|n| *n > 1024) {
         bail!("--threads {n}: at most 1024");
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
-    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, std::sync::atomic::Ordering::SeqCst));
+    let mut renderer = Renderer::new(&scene)?;
+    let r = &scene.file.render;
     eprintln!(
         "rendering {} at {}x{}, {} spp in passes of {}, majorant {}, {} threads",
         args.input.display(),
         renderer.camera.width,
         renderer.camera.height,
         r.spp,
-        r.pass_spp,
+        r.pass_spp(),
         renderer.majorant.label,
         pool.current_num_threads()
     );
-    let bar = indicatif::ProgressBar::new(r.spp.div_ceil(r.pass_spp.max(1)) as u64);
+    let bar = indicatif::ProgressBar::new(r.passes() as u64);
     bar.set_style(indicatif::ProgressStyle::with_template(
         "{bar:30} pass {pos}/{len} {msg} ETA {eta}",
     )?);
     let outcome = pool.install(|| {
-        run(&mut renderer, &opts, |report, passes| {
-            let line = report.summary(passes);
-            if bar.is_hidden() {
-                eprintln!("{line}");
-            } else {
-                bar.println(line);
-                bar.set_message(format!(
-                    "{:.0} samples/s",
-                    report.stats.paths as f64 / report.seconds.max(1e-9)
-                ));
-                bar.inc(1);
-            }
-        })
+        run(
+            &scene,
+            &mut renderer,
+            &output,
+            &INTERRUPTED,
+            |report, passes| {
+                let line = report.summary(passes);
+                if bar.is_hidden() {
+                    eprintln!("{line}");
+                } else {
+                    bar.println(line);
+                    bar.set_message(format!(
+                        "{:.0} samples/s",
+                        report.stats.paths as f64 / report.seconds.max(1e-9)
+                    ));
+                    bar.inc(1);
+                }
+            },
+        )
     })?;
     bar.finish_and_clear();
     let total: f64 = outcome.passes.iter().map(|p| p.seconds).sum();
-    let pngs = png
+    let pngs = output
+        .png
         .map(|p| format!(" and {}", p.display()))
         .unwrap_or_default();
     println!(
         "wrote {}{pngs}: {} spp in {:.2} s (majorant built in {:.3} s), peak memory {:.0} MiB",
-        exr.display(),
-        outcome.film.samples_per_pixel(),
+        output.exr.display(),
+        renderer.film().samples_per_pixel(),
         total,
         renderer.majorant.build_seconds,
         nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
     );
-    if let Some(path) = &scene.file.render.majorant.save {
-        let path = scene.base.join(path);
-        renderer.majorant.save(&path)?;
+    if let Some(path) = &outcome.majorant_saved {
         println!("wrote the majorant grid to {}", path.display());
     }
     if outcome.interrupted {
@@ -373,22 +349,17 @@ fn converge(args: ConvergeArgs) -> Result<()> {
     if let Some([w, h]) = res {
         overrides.push(format!("camera.resolution=[{w}, {h}]"));
     }
-    std::fs::create_dir_all(&output)
-        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", output.display()))?;
-    let methods: Vec<String> = methods
-        .split(',')
-        .map(|m| m.trim().to_string())
-        .filter(|m| !m.is_empty())
-        .collect();
-    let reference = make_reference(&scene, &overrides, reference.as_deref(), reference_spp)?;
     let opts = ConvergeOptions {
         methods: methods.clone(),
         budget,
         pass_spp,
-        out: output.clone(),
         overrides,
     };
-    let (rows, error_seconds) = run(&scene, &reference, &opts)?;
+    opts.validate()?;
+    std::fs::create_dir_all(&output)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", output.display()))?;
+    let reference = make_reference(&scene, &opts.overrides, reference.as_deref(), reference_spp)?;
+    let (rows, error_seconds) = run(&scene, &reference, &opts, &INTERRUPTED)?;
     let title = scene
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -404,10 +375,10 @@ fn converge(args: ConvergeArgs) -> Result<()> {
         "s to relMSE 1%",
         "s to relMSE 0.2%"
     );
-    for m in &methods {
-        let mine: Vec<_> = rows.iter().filter(|r| &r.method == m).collect();
+    for m in methods.iter().map(|m| m.name()) {
+        let mine: Vec<_> = rows.iter().filter(|r| r.method == m).collect();
         let (first, last) = (mine[0], mine[mine.len() - 1]);
-        let to = |target| time_to(&rows, m, target).map_or("-".to_string(), |t| format!("{t:.2}"));
+        let to = |target| time_to(&rows, &m, target).map_or("-".to_string(), |t| format!("{t:.2}"));
         println!(
             "{m:<12} {:>14.3} {:>8} {:>6} {:>13.3e} {:>14} {:>16}",
             first.seconds,
@@ -422,7 +393,7 @@ fn converge(args: ConvergeArgs) -> Result<()> {
         .iter()
         .map(|m| {
             rows.iter()
-                .rfind(|r| &r.method == m)
+                .rfind(|r| r.method == m.name())
                 .map_or(0.0, |r| r.seconds)
         })
         .sum();
@@ -439,6 +410,7 @@ fn converge(args: ConvergeArgs) -> Result<()> {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
     match cli.command {
         Command::Info { file, json } => {
             let info = VdbFile::open(&file)?.info()?;
@@ -528,7 +500,7 @@ fn run(cli: Cli) -> Result<()> {
             let scene = Scene::load(&scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml")))?;
             let field = scene.field()?;
             nulltrack::bench::eval(&field, evals)?;
-            let h = field.finest_voxel().unwrap_or(0.02);
+            let h = field.bake_voxel();
             nulltrack::bench::bake(&field, &[h, h / 2.0])?;
         }
     }

@@ -2,6 +2,10 @@
 //! rows, each pixel's samples drawn from a generator seeded by (seed, pass, pixel), so the
 //! image is the same for any number of threads. After each pass the film holds the average of
 //! all passes so far (equal weights); images are written every few passes and at the end.
+//!
+//! [`Renderer::pass`] is the one pass driver: it renders the next pass, lets the majorant
+//! learn (the only place it changes) and times both. Everything that renders — `render`,
+//! `converge` and its references, `bench`, the tests — calls it.
 
 use crate::camera::Camera;
 use crate::film::Film;
@@ -14,7 +18,7 @@ use crate::rng::Rng;
 use crate::scene::Scene;
 use anyhow::Result;
 use rayon::prelude::*;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -27,6 +31,10 @@ pub struct Renderer {
     pub environment: Option<Environment>,
     pub max_depth: u32,
     pub seed: u64,
+    film: Film,
+    passes_done: u32,
+    /// Where the learned majorant is written after the render (`render.majorant.save`).
+    save_majorant: Option<PathBuf>,
 }
 
 /// Per-pass report.
@@ -85,14 +93,77 @@ impl Renderer {
         let majorant = Majorant::new(&f.render.majorant, f.render.estimator, &medium)?;
         let r = &f.render;
         Ok(Renderer {
-            camera,
             medium,
             majorant,
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
             environment: f.environment.as_ref().map(Environment::new).transpose()?,
             max_depth: r.max_depth,
             seed: r.seed,
+            film: Film::new(camera.width, camera.height),
+            passes_done: 0,
+            save_majorant: r.majorant.save.as_ref().map(|p| scene.base.join(p)),
+            camera,
         })
+    }
+
+    /// The average of the passes so far.
+    pub fn film(&self) -> &Film {
+        &self.film
+    }
+
+    pub fn passes_done(&self) -> u32 {
+        self.passes_done
+    }
+
+    /// Renders the next pass, of `spp` samples per pixel, into the film; then the majorant
+    /// learns from it.
+    pub fn pass(&mut self, spp: u32) -> PassReport {
+        let start = Instant::now();
+        let mut film = std::mem::take(&mut self.film);
+        let stats = self.render_pass(&mut film, self.passes_done, spp);
+        self.film = film;
+        // Between passes: the learned majorant changes here only.
+        let update = self.majorant.end_pass();
+        let report = PassReport {
+            pass: self.passes_done,
+            spp_total: self.film.samples_per_pixel(),
+            seconds: start.elapsed().as_secs_f64(),
+            stats,
+            update,
+        };
+        self.passes_done += 1;
+        report
+    }
+
+    /// Renders `spp` samples per pixel in passes of `pass_spp` (the last one shrunk to what
+    /// remains), reporting each pass through `on_pass`; stops after the pass in flight when
+    /// `cancel` is set. Returns whether it was cancelled.
+    pub fn render(
+        &mut self,
+        spp: u32,
+        pass_spp: u32,
+        cancel: &AtomicBool,
+        mut on_pass: impl FnMut(&Renderer, &PassReport, u32) -> Result<()>,
+    ) -> Result<bool> {
+        let pass_spp = pass_spp.clamp(1, spp.max(1));
+        let passes = spp.div_ceil(pass_spp);
+        for pass in 0..passes {
+            let report = self.pass(pass_spp.min(spp - pass * pass_spp));
+            on_pass(self, &report, passes)?;
+            if cancel.load(Ordering::SeqCst) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// Writes the learned majorant where the scene asks (`render.majorant.save`).
+    pub fn save_majorant(&self) -> Result<Option<&Path>> {
+        let Some(path) = &self.save_majorant else {
+            return Ok(None);
+        };
+        self.majorant.save(path)?;
+        Ok(Some(path))
     }
 
     fn integrator(&self) -> Integrator<'_> {
@@ -105,8 +176,8 @@ impl Renderer {
         }
     }
 
-    /// Adds `spp` samples per pixel to the film, as pass number `pass`.
-    pub fn render_pass(&self, film: &mut Film, pass: u32, spp: u32) -> PathStats {
+    /// Adds `spp` samples per pixel to `film`, as pass number `pass`.
+    fn render_pass(&self, film: &mut Film, pass: u32, spp: u32) -> PathStats {
         let integrator = self.integrator();
         let cam = &self.camera;
         let width = cam.width as usize;
@@ -142,90 +213,121 @@ impl Renderer {
     }
 }
 
-/// How a render runs and where it writes.
+/// Where a render writes: the EXR, its PNG preview, the per-pass statistics.
 #[derive(Clone, Debug)]
-pub struct RenderOptions {
-    pub spp: u32,
-    pub pass_spp: u32,
+pub struct Output {
     pub exr: PathBuf,
     pub png: Option<PathBuf>,
+    /// PNG exposure, in stops.
     pub exposure: f32,
+    /// Write the images every this many passes, not only at the end.
     pub write_every: Option<u32>,
-    /// The effective settings, stored in the EXR header.
-    pub attributes: Vec<(String, String)>,
     /// Per-pass statistics as CSV.
     pub stats_csv: Option<PathBuf>,
 }
 
-/// Set by Ctrl-C: the pass in flight finishes, the image is written, the render stops.
-pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+impl Output {
+    /// The output policy: the EXR is `exr` if given, else `render.output` (relative to the
+    /// scene file), else the scene's name with `.exr`; the PNG preview sits beside it.
+    pub fn for_scene(scene: &Scene, exr: Option<&Path>, png: bool) -> Output {
+        let exr = exr.map_or_else(|| scene.output_path(), Path::to_path_buf);
+        Output {
+            png: png.then(|| exr.with_extension("png")),
+            exr,
+            exposure: 0.0,
+            write_every: None,
+            stats_csv: None,
+        }
+    }
+
+    /// Fails now, not after the render, if the EXR's directory cannot be written.
+    pub fn check_writable(&self) -> Result<()> {
+        let dir = self
+            .exr
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let probe = crate::output::temp_path(&self.exr);
+        std::fs::write(&probe, b"").map_err(|e| {
+            anyhow::anyhow!(
+                "cannot write {} (in {}): {e}",
+                self.exr.display(),
+                dir.display()
+            )
+        })?;
+        let _ = std::fs::remove_file(probe);
+        Ok(())
+    }
+
+    fn write_images(&self, renderer: &Renderer, attributes: &[(String, String)]) -> Result<()> {
+        let film = renderer.film();
+        let mut attributes = attributes.to_vec();
+        attributes.push((
+            "nulltrack.passes".into(),
+            renderer.passes_done().to_string(),
+        ));
+        attributes.push(("nulltrack.spp".into(), film.samples_per_pixel().to_string()));
+        let image = RgbImage {
+            width: film.width as usize,
+            height: film.height as usize,
+            rgb: film.mean(),
+            variance: Some(film.variance()),
+            samples: Some(film.pixels.iter().map(|p| p.count as f32).collect()),
+            attributes,
+        };
+        image.write_exr(&self.exr)?;
+        if let Some(png) = &self.png {
+            image.write_png(png, self.exposure)?;
+        }
+        Ok(())
+    }
+}
 
 pub struct RenderOutcome {
-    pub film: Film,
     pub passes: Vec<PassReport>,
     pub interrupted: bool,
+    /// Where the learned majorant was written, if the scene asked.
+    pub majorant_saved: Option<PathBuf>,
 }
 
-fn write_images(film: &Film, opts: &RenderOptions, passes_done: u32) -> Result<()> {
-    let mut attributes = opts.attributes.clone();
-    attributes.push(("nulltrack.passes".into(), passes_done.to_string()));
-    attributes.push(("nulltrack.spp".into(), film.samples_per_pixel().to_string()));
-    let image = RgbImage {
-        width: film.width as usize,
-        height: film.height as usize,
-        rgb: film.mean(),
-        variance: Some(film.variance()),
-        samples: Some(film.pixels.iter().map(|p| p.count as f32).collect()),
-        attributes,
-    };
-    image.write_exr(&opts.exr)?;
-    if let Some(png) = &opts.png {
-        image.write_png(png, opts.exposure)?;
-    }
-    Ok(())
-}
-
-/// Renders pass after pass, reporting each through `on_pass`, writing images as asked.
+/// A scene's whole render: every pass, images written as `output` asks (and always after
+/// the last pass, or the pass in flight when `cancel` is set), statistics after every pass,
+/// the learned majorant saved at the end. `on_pass` hears of each pass.
 pub fn run(
+    scene: &Scene,
     renderer: &mut Renderer,
-    opts: &RenderOptions,
+    output: &Output,
+    cancel: &AtomicBool,
     mut on_pass: impl FnMut(&PassReport, u32),
 ) -> Result<RenderOutcome> {
-    let passes = opts.spp.div_ceil(opts.pass_spp);
-    let mut film = Film::new(renderer.camera.width, renderer.camera.height);
+    let r = &scene.file.render;
+    let attributes = vec![
+        ("nulltrack.scene".to_string(), scene.to_toml()?),
+        (
+            "nulltrack.majorant".to_string(),
+            renderer.majorant.label.clone(),
+        ),
+    ];
     let mut reports = Vec::new();
-    let mut interrupted = false;
-    for pass in 0..passes {
-        let spp = opts.pass_spp.min(opts.spp - pass * opts.pass_spp);
-        let start = Instant::now();
-        let stats = renderer.render_pass(&mut film, pass, spp);
-        // Between passes: the learned majorant changes here only.
-        let update = renderer.majorant.end_pass();
-        let report = PassReport {
-            pass,
-            spp_total: film.samples_per_pixel(),
-            seconds: start.elapsed().as_secs_f64(),
-            stats,
-            update,
-        };
-        on_pass(&report, passes);
-        reports.push(report);
-        interrupted = INTERRUPTED.load(Ordering::SeqCst);
-        let last = pass + 1 == passes || interrupted;
-        if last || opts.write_every.is_some_and(|n| (pass + 1) % n == 0) {
-            write_images(&film, opts, pass + 1)?;
-        }
-        if let Some(csv) = &opts.stats_csv {
-            write_stats_csv(csv, &reports)?;
-        }
-        if interrupted {
-            break;
-        }
-    }
+    let interrupted =
+        renderer.render(r.spp, r.pass_spp(), cancel, |renderer, report, passes| {
+            on_pass(report, passes);
+            reports.push(report.clone());
+            let done = renderer.passes_done();
+            let last = done == passes || cancel.load(Ordering::SeqCst);
+            if last || output.write_every.is_some_and(|n| n > 0 && done % n == 0) {
+                output.write_images(renderer, &attributes)?;
+            }
+            if let Some(csv) = &output.stats_csv {
+                write_stats_csv(csv, &reports)?;
+            }
+            Ok(())
+        })?;
+    let majorant_saved = renderer.save_majorant()?.map(Path::to_path_buf);
     Ok(RenderOutcome {
-        film,
         passes: reports,
         interrupted,
+        majorant_saved,
     })
 }
 

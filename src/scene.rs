@@ -344,6 +344,29 @@ impl Scene {
         Ok(field)
     }
 
+    /// The baked twin: the density graph baked at its default voxel size into
+    /// `dir/baked.vdb`, and this scene with that grid as its density.
+    pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
+        let field = self.field()?;
+        let path = dir.join("baked.vdb");
+        let report = crate::field::bake::bake(
+            &field,
+            field.bake_voxel(),
+            &path,
+            crate::vdb::Storage::Float,
+        )?;
+        let mut twin = self.clone();
+        twin.file.density = single_vdb_graph(&path, "density")?;
+        Ok((twin, report))
+    }
+
+    /// A scene made for a bare `.vdb` file (see [`scene_for_vdb`]), named after the file, so
+    /// that its image goes beside it; `overrides` as for a scene file.
+    pub fn for_vdb(path: &Path, grid: Option<&str>, up: Up, overrides: &[String]) -> Result<Scene> {
+        let file = scene_for_vdb(path, grid, up)?;
+        Scene::parse(&toml::to_string(&file)?, path, overrides)
+    }
+
     /// Where the render's image goes: `render.output`, or the scene's name with `.exr`.
     pub fn output_path(&self) -> PathBuf {
         match &self.file.render.output {

@@ -140,14 +140,24 @@ fn converge_records_every_pass_charts_them_and_caches_its_reference() {
         String::from_utf8_lossy(&second.stderr).contains("cached"),
         "the reference is reused"
     );
-    assert_clean_failure(
-        &run("progressive,magic"),
-        &["unknown method 'magic'", "progressive"],
+    // A bad method is a usage error, before anything renders.
+    let bad = run("progressive,magic");
+    assert_eq!(bad.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("'magic'") && err.contains("progressive") && err.contains("unclamped"),
+        "{err}"
     );
     let mut bad = args("progressive");
     bad[5] = "0".into();
     assert_clean_failure(
         &nulltrack(&bad.iter().map(String::as_str).collect::<Vec<_>>()),
-        &["--budget"],
+        &["budget", "positive"],
+    );
+    let mut bad = args("progressive");
+    bad.extend(["--pass-spp".into(), "0".into()]);
+    assert_clean_failure(
+        &nulltrack(&bad.iter().map(String::as_str).collect::<Vec<_>>()),
+        &["per pass", "at least 1"],
     );
 }

@@ -186,17 +186,16 @@ fn bound_and_bake_majorants_bound_the_density_in_every_cell() {
     );
 }
 
-/// Renders `passes` passes of 1 spp, returning the film and each pass's majorant values.
+/// Renders `passes` more passes of 1 spp, returning the film (all passes so far) and each
+/// pass's majorant values.
 fn progressive(renderer: &mut Renderer, passes: u32) -> (Film, Vec<Vec<f32>>, Vec<Option<f64>>) {
-    let mut film = Film::new(renderer.camera.width, renderer.camera.height);
     let mut history = vec![renderer.majorant.grid.values.clone()];
     let mut bounding = Vec::new();
-    for pass in 0..passes {
-        renderer.render_pass(&mut film, pass, 1);
-        bounding.push(renderer.majorant.end_pass().bounding);
+    for _ in 0..passes {
+        bounding.push(renderer.pass(1).update.bounding);
         history.push(renderer.majorant.grid.values.clone());
     }
-    (film, history, bounding)
+    (renderer.film().clone(), history, bounding)
 }
 
 #[test]
@@ -258,17 +257,16 @@ fn mean_z2(a: &Film, b: &Film) -> (f64, f64, f64) {
 }
 
 fn exact_render(name: &str, res: [u32; 2], spp: u32) -> Film {
-    let r = Renderer::new(&load(
+    let mut r = Renderer::new(&load(
         name,
         res,
         &[GRID, "render.majorant.source=\"bound\"", "render.seed=99"],
     ))
     .unwrap();
-    let mut film = Film::new(res[0], res[1]);
-    for pass in 0..spp / 8 {
-        r.render_pass(&mut film, pass, 8);
+    for _ in 0..spp / 8 {
+        r.pass(8);
     }
-    film
+    r.film().clone()
 }
 
 /// How far an image is from the empty medium (the environment alone): transparency bias
@@ -301,10 +299,9 @@ fn progressive_renders_converge_to_the_exact_majorant_render() {
         ))
         .unwrap();
         let env = r.environment.as_ref().unwrap().radiance;
-        let mut first = Film::new(res[0], res[1]);
-        r.render_pass(&mut first, 0, 1);
-        r.majorant.end_pass();
-        let (rest, _, _) = progressive(&mut r, 63);
+        r.pass(1);
+        let first = r.film().clone();
+        let (all, _, _) = progressive(&mut r, 63);
         // Early passes: biased towards transparency (closer to the empty medium).
         let (d_first, d_exact) = (
             distance_from_background(&first, env),
@@ -314,12 +311,6 @@ fn progressive_renders_converge_to_the_exact_majorant_render() {
             d_first < 0.5 * d_exact,
             "{name}: first pass {d_first} not more transparent than {d_exact}"
         );
-        let mut all = rest.clone();
-        for (p, q) in all.pixels.iter_mut().zip(&first.pixels) {
-            p.sum += q.sum;
-            p.sum_sq += q.sum_sq;
-            p.count += q.count;
-        }
         let (z2, expected, tol) = mean_z2(&all, &exact);
         assert!(
             (z2 - expected).abs() < tol,
@@ -360,14 +351,14 @@ fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
         ],
     ))
     .unwrap();
-    let mut film = Film::new(res[0], res[1]);
     let mut lookups = 0;
-    for pass in 0..8 {
-        let stats = r.render_pass(&mut film, pass, 8);
-        assert_eq!(stats.above, 0);
-        assert_eq!(r.majorant.end_pass().raised, 0);
-        lookups += stats.lookups - stats.learning;
+    for _ in 0..8 {
+        let report = r.pass(8);
+        assert_eq!(report.stats.above, 0);
+        assert_eq!(report.update.raised, 0);
+        lookups += report.stats.lookups - report.stats.learning;
     }
+    let film = r.film().clone();
     assert!(
         r.majorant
             .grid
@@ -380,12 +371,12 @@ fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
         res,
         &[GRID, "render.majorant.source=\"bound\"", "render.seed=99"],
     );
-    let e = Renderer::new(&exact_scene).unwrap();
-    let mut exact = Film::new(res[0], res[1]);
+    let mut e = Renderer::new(&exact_scene).unwrap();
     let mut exact_lookups = 0;
-    for pass in 0..8 {
-        exact_lookups += e.render_pass(&mut exact, pass, 8).lookups;
+    for _ in 0..8 {
+        exact_lookups += e.pass(8).stats.lookups;
     }
+    let exact = e.film().clone();
     let (z2, expected, tol) = mean_z2(&film, &exact);
     assert!(
         (z2 - expected).abs() < tol,

@@ -47,10 +47,9 @@ size = [2.0, 2.0, 2.0]
 }
 
 fn render(scene: &Scene, spp: u32) -> Film {
-    let r = Renderer::new(scene).unwrap_or_else(|e| panic!("{e:#}"));
-    let mut film = Film::new(r.camera.width, r.camera.height);
-    r.render_pass(&mut film, 0, spp);
-    film
+    let mut r = Renderer::new(scene).unwrap_or_else(|e| panic!("{e:#}"));
+    r.pass(spp);
+    r.film().clone()
 }
 
 /// |observed - expected| in units of the film's own standard error of the mean.
@@ -231,7 +230,6 @@ fn small_plume(spp: u32) -> String {
 #[test]
 fn the_same_seed_gives_the_same_image_for_any_number_of_threads() {
     let scene = scene_from(&small_plume(4));
-    let renderer = Renderer::new(&scene).unwrap();
     let films: Vec<Vec<Vec3>> = [1, 2, 3]
         .iter()
         .map(|n| {
@@ -239,12 +237,12 @@ fn the_same_seed_gives_the_same_image_for_any_number_of_threads() {
                 .num_threads(*n)
                 .build()
                 .unwrap();
-            let mut film = Film::new(24, 20);
+            let mut renderer = Renderer::new(&scene).unwrap();
             pool.install(|| {
-                renderer.render_pass(&mut film, 0, 2);
-                renderer.render_pass(&mut film, 1, 2);
+                renderer.pass(2);
+                renderer.pass(2);
             });
-            film.mean()
+            renderer.film().mean()
         })
         .collect();
     assert_eq!(films[0], films[1]);

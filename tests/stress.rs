@@ -37,17 +37,16 @@ struct Progress {
 }
 
 fn run(name: &str, passes: u32) -> Progress {
-    let exact = stress(name, &["render.majorant.source=\"bound\"", "render.seed=5"]);
-    let mut reference = Film::new(exact.camera.width, exact.camera.height);
-    for pass in 0..4 {
-        exact.render_pass(&mut reference, pass, 8);
+    let mut exact = stress(name, &["render.majorant.source=\"bound\"", "render.seed=5"]);
+    for _ in 0..4 {
+        exact.pass(8);
     }
+    let reference = exact.film();
     let mut r = stress(name, &[]);
-    let mut film = Film::new(r.camera.width, r.camera.height);
     let (mut above, mut bad, mut error_after_1) = (Vec::new(), 0, 0.0);
     for pass in 0..passes {
-        let stats = r.render_pass(&mut film, pass, 1);
-        r.majorant.end_pass();
+        let stats = r.pass(1).stats;
+        let film = r.film();
         assert!(
             film.pixels
                 .iter()
@@ -57,7 +56,7 @@ fn run(name: &str, passes: u32) -> Progress {
         above.push(stats.above);
         bad += stats.bad_values;
         if pass == 0 {
-            error_after_1 = bias(&film, &reference);
+            error_after_1 = bias(film, reference);
         }
     }
     Progress {
@@ -65,7 +64,7 @@ fn run(name: &str, passes: u32) -> Progress {
         last_above: *above.last().unwrap(),
         bad_values: bad,
         error_after_1,
-        error_after_all: bias(&film, &reference),
+        error_after_all: bias(r.film(), reference),
     }
 }
 
@@ -105,9 +104,9 @@ fn bad_voxels_are_counted_and_never_reach_the_image() {
 
 #[test]
 fn an_empty_medium_renders_the_environment_exactly() {
-    let r = stress("empty", &[]);
-    let mut film = Film::new(r.camera.width, r.camera.height);
-    let stats = r.render_pass(&mut film, 0, 4);
+    let mut r = stress("empty", &[]);
+    let stats = r.pass(4).stats;
+    let film = r.film();
     assert_eq!(stats.lookups, 0);
     let env = r.environment.as_ref().unwrap().radiance.as_dvec3();
     assert!(film.pixels.iter().all(|p| p.mean() == env));
@@ -117,7 +116,7 @@ fn an_empty_medium_renders_the_environment_exactly() {
 fn an_exploding_unclamped_estimator_is_counted_and_the_image_stays_finite() {
     // sigma_t up to 1e4 against a fixed majorant of 20: weighted delta tracking's weights
     // grow by about sigma / majorant per collision and overflow.
-    let r = stress(
+    let mut r = stress(
         "huge_scale",
         &[
             "render.estimator=\"unclamped\"",
@@ -126,8 +125,8 @@ fn an_exploding_unclamped_estimator_is_counted_and_the_image_stays_finite() {
             "render.majorant.cap=false",
         ],
     );
-    let mut film = Film::new(r.camera.width, r.camera.height);
-    let stats = r.render_pass(&mut film, 0, 4);
+    let stats = r.pass(4).stats;
+    let film = r.film();
     assert!(stats.non_finite > 0, "the weights overflowed somewhere");
     assert!(
         film.pixels

@@ -71,7 +71,7 @@ fn bake_block(
 /// Bakes `field` at voxel size `h` into `path` (grid name "density").
 pub fn bake(field: &Field, h: f32, path: &Path, storage: Storage) -> Result<BakeReport> {
     if !(h > 0.0 && h.is_finite()) {
-        bail!("--voxel-size must be positive (got {h})");
+        bail!("the bake voxel size must be positive and finite (got {h})");
     }
     let start = Instant::now();
     let support = field.support();
@@ -89,7 +89,7 @@ pub fn bake(field: &Field, h: f32, path: &Path, storage: Storage) -> Result<Bake
         let count = (hi - lo).as_dvec3() / BLOCK as f64;
         if count.x * count.y * count.z > 1e8 {
             bail!(
-                "--voxel-size {h} is too fine for a medium of size {}: over 5e10 voxels",
+                "the bake voxel size {h} is too fine for a medium of size {}: over 5e10 voxels",
                 support.max - support.min
             );
         }
