@@ -157,13 +157,68 @@ fn the_range_of_every_kind_bounds_dense_samples_in_random_boxes() {
 }
 
 #[test]
+fn every_kind_is_in_the_test_list() {
+    let kinds: std::collections::BTreeSet<&str> = every_kind()
+        .iter()
+        .map(|(name, _)| name.split(' ').next().unwrap())
+        .collect();
+    let all = [
+        "vdb",
+        "constant",
+        "fbm",
+        "ridged",
+        "turbulence",
+        "add",
+        "sub",
+        "mul",
+        "min",
+        "max",
+        "clamp",
+        "affine",
+        "remap",
+        "smoothstep",
+        "pow",
+        "sphere",
+        "box",
+        "warp",
+        "transform",
+    ];
+    assert_eq!(kinds, all.into_iter().collect());
+    // Each is a kind the scene format accepts.
+    for kind in all {
+        let text = format!("output = \"n\"\n[nodes.n]\nkind = \"{kind}\"\nnot_a_key = 1\n");
+        let err = format!("{:#}", toml::from_str::<GraphSpec>(&text).unwrap_err());
+        assert!(err.contains("not_a_key"), "{kind}: {err}");
+    }
+}
+
+#[test]
 fn values_are_zero_outside_the_support() {
+    // The kinds whose test graph has a bounded support: the others (noise, a sum with it,
+    // a map or a grid offset that does not keep 0 at 0) are unbounded, and say so.
+    let bounded = [
+        "vdb (translated cloud)",
+        "mul",
+        "smoothstep",
+        "pow",
+        "sphere",
+        "box",
+        "warp",
+        "transform",
+    ];
+    let mut checked = Vec::new();
     for (name, text) in every_kind() {
         let field = graph(&text);
         let s = field.support();
+        assert_eq!(
+            s.is_finite(),
+            bounded.contains(&name),
+            "{name}: support {s:?}"
+        );
         if !s.is_finite() {
             continue;
         }
+        checked.push(name);
         let mut eval = field.evaluator();
         let mut rng = Rng::new(13, 0);
         let pad = (s.max - s.min) * 0.5 + 0.1;
@@ -174,6 +229,7 @@ fn values_are_zero_outside_the_support() {
             }
         }
     }
+    assert_eq!(checked, bounded);
 }
 
 #[test]

@@ -394,7 +394,8 @@ fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
     let path = dir.path().join("learned.maj");
     let sets = [GRID, "render.majorant.source=\"progressive\""];
     let mut r = Renderer::new(&load("plume_vdb.toml", [24, 24], &sets)).unwrap();
-    progressive(&mut r, 2);
+    let (_, history, _) = progressive(&mut r, 2);
+    assert_ne!(history[0], history[2], "learning changed the grid");
     r.majorant.save(&path).unwrap();
     let load_set = format!("render.majorant.load={:?}", path.to_str().unwrap());
     let warm = Renderer::new(&load(

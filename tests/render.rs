@@ -85,15 +85,17 @@ file = "assets/{SMOKE}"
 "#
     );
     let film = render(&scene_from(&text), 8);
-    let env = Vec3::new(0.5, 0.8, 1.1);
+    let env = Vec3::new(0.5, 0.8, 1.1).as_dvec3();
+    // Exact up to float rounding: the collision weights total / majorant are 1 only to
+    // within an ulp each, over some hundred collisions per path.
     for p in &film.pixels {
-        let (m, v) = (p.mean(), p.variance_of_mean());
-        for c in 0..3 {
-            assert!(
-                (m[c] - env[c] as f64).abs() <= 4.0 * v[c].sqrt() + 1e-5,
-                "pixel {m} var {v}"
-            );
-        }
+        assert_eq!(p.count, 8);
+        let spread = (p.sum_sq / 8.0 - (p.sum / 8.0).powf(2.0)).max(glam::DVec3::ZERO);
+        assert!(
+            (p.mean() - env).abs().max_element() <= 1e-4 && spread.max_element() <= 1e-8,
+            "pixel mean {} (samples spread {spread}), the environment is {env}",
+            p.mean()
+        );
     }
 }
 
@@ -459,6 +461,21 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
             base.replace("max_depth = 64", "max_depth = 0"),
             vec!["render.max_depth"],
         ),
+        (
+            base.replace("max_depth = 64", "max_depth = 64\nestimator = \"fast\""),
+            vec!["render.estimator", "`clamped` or `unclamped`", "line "],
+        ),
+        // Checked before any file is loaded: the missing grid file is not what fails.
+        (
+            base.replace("max_depth = 64", "max_depth = 64\nestimator = \"fast\"")
+                .replace(".vdb", "-missing.vdb"),
+            vec!["render.estimator"],
+        ),
+        (
+            base.replace("octaves = 5", "octaves = 99")
+                .replace(".vdb", "-missing.vdb"),
+            vec!["density node", "octaves", "between 1 and 24"],
+        ),
     ];
     let dir = tempfile::tempdir().unwrap();
     for (text, needles) in cases {
@@ -485,4 +502,18 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
     assert_clean_failure(&out, &["/nonexistent-dir/x.exr"]);
     let out = nulltrack(&["render", good.to_str().unwrap(), "--set", "medium.g=-3"]);
     assert_clean_failure(&out, &["medium.g"]);
+    let out = nulltrack(&[
+        "render",
+        good.to_str().unwrap(),
+        "--set",
+        "render.majorant.source=\"bogus\"",
+    ]);
+    assert_clean_failure(
+        &out,
+        &[
+            "render.majorant.source",
+            "bogus",
+            "`bound`, `bake`, `progressive`, `fixed`",
+        ],
+    );
 }

@@ -19,21 +19,40 @@ fn stress(name: &str, sets: &[&str]) -> Renderer {
     .unwrap_or_else(|e| panic!("{name}: {e:#}"))
 }
 
-/// The relative difference of the two images' mean radiance: a bias measure (averaging over
-/// the image leaves little of either image's noise).
-fn bias(a: &Film, b: &Film) -> f64 {
-    let mean = |f: &Film| {
-        f.pixels.iter().map(|p| p.mean().element_sum()).sum::<f64>() / f.pixels.len() as f64
+/// The relative difference of the two images' mean radiance (a bias measure: averaging over
+/// the image leaves little of either image's noise), and its standard error from the two
+/// films' variances (channels taken as fully correlated, which can only overstate it).
+fn bias(a: &Film, b: &Film) -> (f64, f64) {
+    let n = a.pixels.len() as f64;
+    let mean = |f: &Film| f.pixels.iter().map(|p| p.mean().element_sum()).sum::<f64>() / n;
+    let var = |f: &Film| {
+        f.pixels
+            .iter()
+            .map(|p| {
+                p.variance_of_mean()
+                    .to_array()
+                    .map(f64::sqrt)
+                    .iter()
+                    .sum::<f64>()
+                    .powi(2)
+            })
+            .sum::<f64>()
+            / (n * n)
     };
-    ((mean(a) - mean(b)) / (mean(b) + REL_EPS)).abs()
+    let scale = mean(b) + REL_EPS;
+    (
+        ((mean(a) - mean(b)) / scale).abs(),
+        (var(a) + var(b)).sqrt() / scale,
+    )
 }
 
 struct Progress {
     first_above: u64,
     last_above: u64,
     bad_values: u64,
-    error_after_1: f64,
-    error_after_all: f64,
+    /// (bias, its standard error) after the first pass and after all of them.
+    error_after_1: (f64, f64),
+    error_after_all: (f64, f64),
 }
 
 fn run(name: &str, passes: u32) -> Progress {
@@ -43,9 +62,10 @@ fn run(name: &str, passes: u32) -> Progress {
     }
     let reference = exact.film();
     let mut r = stress(name, &[]);
-    let (mut above, mut bad, mut error_after_1) = (Vec::new(), 0, 0.0);
+    let (mut above, mut bad, mut error_after_1) = (Vec::new(), 0, (0.0, 0.0));
     for pass in 0..passes {
-        let stats = r.pass(1).stats;
+        // Two samples per pixel per pass, so that even the first pass carries a variance.
+        let stats = r.pass(2).stats;
         let film = r.film();
         assert!(
             film.pixels
@@ -87,9 +107,12 @@ fn progressive_stays_finite_and_learns_on_every_stress_scene() {
             p.first_above,
             p.last_above
         );
+        // Bias falls: by more than 4 standard errors of the difference, unless what is left
+        // is already within 4 standard errors of none.
+        let ((b1, s1), (b_all, s_all)) = (p.error_after_1, p.error_after_all);
         assert!(
-            p.error_after_all < p.error_after_1,
-            "{name}: bias {} -> {}",
+            b_all < b1 - 4.0 * s1.hypot(s_all) || b_all < 4.0 * s_all,
+            "{name}: bias (and its standard error) {:?} -> {:?}",
             p.error_after_1,
             p.error_after_all
         );
