@@ -1,9 +1,10 @@
 //! A pinhole camera looking from `eye` at `target`, with a vertical field of view and a box
 //! pixel filter (uniform jitter inside each pixel).
 
-use crate::scene::{CameraSpec, check};
+use crate::check::check;
 use anyhow::Result;
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug)]
 pub struct Camera {
@@ -16,6 +17,30 @@ pub struct Camera {
     half_h: f32,
     pub width: u32,
     pub height: u32,
+}
+
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+fn default_fov() -> f32 {
+    40.0
+}
+pub(crate) fn default_resolution() -> [u32; 2] {
+    [512, 512]
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    pub eye: [f32; 3],
+    pub target: [f32; 3],
+    #[serde(default = "default_up")]
+    pub up: [f32; 3],
+    /// Vertical field of view in degrees.
+    #[serde(default = "default_fov")]
+    pub fov: f32,
+    #[serde(default = "default_resolution")]
+    pub resolution: [u32; 2],
 }
 
 /// Resolutions above this are refused as absurd.

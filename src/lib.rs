@@ -5,6 +5,7 @@ pub mod bbox;
 pub mod bench;
 pub mod camera;
 pub mod chart;
+pub mod check;
 pub mod compare;
 pub mod converge;
 pub mod export;

@@ -1,10 +1,28 @@
 //! Lights: a sun (a directional light with an optional angular radius, sampled by next-event
 //! estimation) and a constant environment (seen by paths that escape the medium).
 
+use crate::check::check;
 use crate::phase::basis;
-use crate::scene::{EnvironmentSpec, SunSpec, check};
 use anyhow::Result;
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunSpec {
+    /// The direction the light travels (from the sun towards the scene).
+    pub direction: [f32; 3],
+    pub irradiance: [f32; 3],
+    /// Angular radius of the sun's disc in degrees (0: a directional light).
+    #[serde(default)]
+    pub angular_radius: f32,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvironmentSpec {
+    pub radiance: [f32; 3],
+}
 
 #[derive(Clone, Debug)]
 pub struct Sun {

@@ -2,12 +2,51 @@
 //! grey extinction with an RGB albedo and a Henyey-Greenstein phase function.
 
 use crate::bbox::{Aabb, Interval};
+use crate::check::check;
 use crate::field::bake::voxel_center;
 use crate::field::{Field, FieldEval};
 use crate::phase::HenyeyGreenstein;
-use crate::scene::MediumSpec;
 use anyhow::Result;
 use glam::{IVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+pub(crate) fn default_albedo() -> [f32; 3] {
+    [0.9; 3]
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MediumSpec {
+    pub density_scale: f32,
+    #[serde(default = "default_albedo")]
+    pub albedo: [f32; 3],
+    #[serde(default)]
+    pub g: f32,
+}
+
+impl MediumSpec {
+    pub fn validate(&self) -> Result<()> {
+        let s = self.density_scale;
+        check(
+            s.is_finite() && s >= 0.0,
+            "medium.density_scale",
+            "finite and non-negative",
+            s,
+        )?;
+        check(
+            self.albedo.iter().all(|a| (0.0..=1.0).contains(a)),
+            "medium.albedo",
+            "within [0, 1] on every channel",
+            self.albedo,
+        )?;
+        check(
+            self.g.abs() < 1.0,
+            "medium.g",
+            "strictly between -1 and 1",
+            self.g,
+        )
+    }
+}
 
 pub struct Medium {
     pub field: Field,

@@ -38,66 +38,15 @@
 //! ```
 //! Every value can be overridden on the command line with `--set key.path=value`.
 
+pub use crate::camera::CameraSpec;
+pub use crate::check::check;
 use crate::field::spec::GraphSpec;
+pub use crate::light::{EnvironmentSpec, SunSpec};
 pub use crate::majorant::spec::MajorantSpec;
+pub use crate::medium::MediumSpec;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-fn default_up() -> [f32; 3] {
-    [0.0, 1.0, 0.0]
-}
-fn default_fov() -> f32 {
-    40.0
-}
-fn default_resolution() -> [u32; 2] {
-    [512, 512]
-}
-
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct CameraSpec {
-    pub eye: [f32; 3],
-    pub target: [f32; 3],
-    #[serde(default = "default_up")]
-    pub up: [f32; 3],
-    /// Vertical field of view in degrees.
-    #[serde(default = "default_fov")]
-    pub fov: f32,
-    #[serde(default = "default_resolution")]
-    pub resolution: [u32; 2],
-}
-
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct SunSpec {
-    /// The direction the light travels (from the sun towards the scene).
-    pub direction: [f32; 3],
-    pub irradiance: [f32; 3],
-    /// Angular radius of the sun's disc in degrees (0: a directional light).
-    #[serde(default)]
-    pub angular_radius: f32,
-}
-
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct EnvironmentSpec {
-    pub radiance: [f32; 3],
-}
-
-fn default_albedo() -> [f32; 3] {
-    [0.9; 3]
-}
-
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct MediumSpec {
-    pub density_scale: f32,
-    #[serde(default = "default_albedo")]
-    pub albedo: [f32; 3],
-    #[serde(default)]
-    pub g: f32,
-}
 
 fn default_spp() -> u32 {
     16
@@ -171,30 +120,6 @@ pub struct SceneFile {
 
 /// Samples per pixel are refused past this.
 pub const MAX_SPP: u32 = 1 << 24;
-
-impl MediumSpec {
-    pub fn validate(&self) -> Result<()> {
-        let s = self.density_scale;
-        check(
-            s.is_finite() && s >= 0.0,
-            "medium.density_scale",
-            "finite and non-negative",
-            s,
-        )?;
-        check(
-            self.albedo.iter().all(|a| (0.0..=1.0).contains(a)),
-            "medium.albedo",
-            "within [0, 1] on every channel",
-            self.albedo,
-        )?;
-        check(
-            self.g.abs() < 1.0,
-            "medium.g",
-            "strictly between -1 and 1",
-            self.g,
-        )
-    }
-}
 
 impl RenderSpec {
     pub fn validate(&self) -> Result<()> {
@@ -381,14 +306,6 @@ impl Scene {
     }
 }
 
-/// Checks a value, naming its scene key.
-pub fn check(ok: bool, key: &str, expected: &str, got: impl std::fmt::Debug) -> Result<()> {
-    if !ok {
-        bail!("scene key '{key}' must be {expected} (got {got:?})");
-    }
-    Ok(())
-}
-
 /// Which axis is up in an auto-framed scene (Blender's files are Z-up).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Up {
@@ -469,7 +386,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
             target: center.to_array(),
             up: up_v,
             fov,
-            resolution: default_resolution(),
+            resolution: crate::camera::default_resolution(),
         },
         sun: Some(SunSpec {
             direction: sun,
@@ -481,7 +398,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         }),
         medium: MediumSpec {
             density_scale: 60.0 / (max_value * extent.max_element()),
-            albedo: default_albedo(),
+            albedo: crate::medium::default_albedo(),
             g: 0.3,
         },
         render: RenderSpec::default(),

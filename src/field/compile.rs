@@ -3,42 +3,26 @@
 //! per path however many nodes name them.
 
 use super::spec::GraphSpec;
+use super::vdb::Loader;
 use super::{Field, NodeEntry};
-use crate::vdb::{ScalarGrid, VdbFile};
 use anyhow::{Result, bail};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// What compiling loads: files (once each) and the grids the nodes sample.
-pub(super) struct Loader<'b> {
-    base: &'b Path,
-    files: HashMap<PathBuf, VdbFile>,
-    grids: Vec<ScalarGrid>,
-    finest_voxel: Option<f32>,
-}
-
-impl Loader<'_> {
-    /// The file at `path` (relative to the scene's directory), opened on first use.
-    pub fn file(&mut self, path: &Path) -> Result<&VdbFile> {
-        let path = self.base.join(path);
-        if !self.files.contains_key(&path) {
-            let opened = VdbFile::open(&path)?;
-            self.files.insert(path.clone(), opened);
+impl GraphSpec {
+    /// Every check that needs no file: the graph's shape (the output exists, every input
+    /// names a node, no cycles) and every node's keys.
+    pub fn validate(&self) -> Result<()> {
+        for name in topological_order(self)? {
+            self.nodes[name].validate(name)?;
         }
-        Ok(&self.files[&path])
-    }
-
-    /// Adds a grid whose finest voxel edge in scene units is `voxel`; returns its slot.
-    pub fn add_grid(&mut self, grid: ScalarGrid, voxel: f32) -> usize {
-        self.finest_voxel = Some(self.finest_voxel.map_or(voxel, |f| f.min(voxel)));
-        self.grids.push(grid);
-        self.grids.len() - 1
+        Ok(())
     }
 }
 
 /// Orders the nodes reachable from `output` so that inputs come first; finds missing inputs
 /// and cycles.
-pub(super) fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
+fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
     if !spec.nodes.contains_key(&spec.output) {
         let names: Vec<&str> = spec.nodes.keys().map(String::as_str).collect();
         bail!(
@@ -94,12 +78,7 @@ impl Field {
     pub fn compile(spec: &GraphSpec, base: &Path) -> Result<Field> {
         let order = topological_order(spec)?;
         let mut index: HashMap<&str, usize> = HashMap::new();
-        let mut loader = Loader {
-            base,
-            files: HashMap::new(),
-            grids: Vec::new(),
-            finest_voxel: None,
-        };
+        let mut loader = Loader::new(base);
         let mut field = Field {
             nodes: Vec::new(),
             grids: Vec::new(),
@@ -117,8 +96,7 @@ impl Field {
                 support,
             });
         }
-        field.grids = loader.grids;
-        field.finest_voxel = loader.finest_voxel;
+        (field.grids, field.finest_voxel) = loader.finish();
         Ok(field)
     }
 

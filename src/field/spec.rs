@@ -29,10 +29,9 @@ use super::Op;
 use super::arith::{
     AffineSpec, ClampSpec, ConstantSpec, Fold, FoldOp, FoldSpec, Map, PowSpec, RemapSpec,
 };
-use super::compile::Loader;
 use super::noise::{Fractal, NoiseNode, NoiseSpec};
 use super::shapes::{BoxSpec, SphereSpec};
-use super::vdb::VdbSpec;
+use super::vdb::{Loader, VdbSpec};
 use super::warp::{TransformSpec, WarpSpec};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
@@ -43,17 +42,6 @@ use std::collections::BTreeMap;
 pub struct GraphSpec {
     pub output: String,
     pub nodes: BTreeMap<String, NodeSpec>,
-}
-
-impl GraphSpec {
-    /// Every check that needs no file: the graph's shape (the output exists, every input
-    /// names a node, no cycles) and every node's keys.
-    pub fn validate(&self) -> Result<()> {
-        for name in super::compile::topological_order(self)? {
-            self.nodes[name].validate(name)?;
-        }
-        Ok(())
-    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]

@@ -13,14 +13,15 @@
 //! Range: the tree's own minimum and maximum over the voxels whose trilinear stencil reaches
 //! the box (the bridge visits only the tree nodes that overlap it).
 
-use super::compile::Loader;
 use super::warp::{ScaleSpec, check_placement, placement};
 use super::{Field, FieldEval, Node, finite};
 use crate::bbox::{Aabb, Interval};
+use crate::vdb::{ScalarGrid, VdbFile};
 use anyhow::{Context, Result};
 use glam::{Affine3A, Vec3};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 fn one() -> f32 {
     1.0
@@ -86,6 +87,47 @@ impl VdbSpec {
             value_scale: self.value_scale,
             value_offset: self.value_offset,
         })
+    }
+}
+
+/// What compiling loads: files (once each) and the grids the nodes sample.
+pub(super) struct Loader<'b> {
+    base: &'b Path,
+    files: HashMap<PathBuf, VdbFile>,
+    grids: Vec<ScalarGrid>,
+    finest_voxel: Option<f32>,
+}
+
+impl<'b> Loader<'b> {
+    pub fn new(base: &'b Path) -> Loader<'b> {
+        Loader {
+            base,
+            files: HashMap::new(),
+            grids: Vec::new(),
+            finest_voxel: None,
+        }
+    }
+
+    /// The grids added, and the finest voxel edge among them.
+    pub fn finish(self) -> (Vec<ScalarGrid>, Option<f32>) {
+        (self.grids, self.finest_voxel)
+    }
+
+    /// The file at `path` (relative to the scene's directory), opened on first use.
+    pub fn file(&mut self, path: &Path) -> Result<&VdbFile> {
+        let path = self.base.join(path);
+        if !self.files.contains_key(&path) {
+            let opened = VdbFile::open(&path)?;
+            self.files.insert(path.clone(), opened);
+        }
+        Ok(&self.files[&path])
+    }
+
+    /// Adds a grid whose finest voxel edge in scene units is `voxel`; returns its slot.
+    pub fn add_grid(&mut self, grid: ScalarGrid, voxel: f32) -> usize {
+        self.finest_voxel = Some(self.finest_voxel.map_or(voxel, |f| f.min(voxel)));
+        self.grids.push(grid);
+        self.grids.len() - 1
     }
 }
 

@@ -16,9 +16,9 @@ pub mod learn;
 pub mod spec;
 
 use crate::bbox::Aabb;
+use crate::check::check;
 use crate::medium::Medium;
 use crate::scene::Estimator;
-use crate::scene::check;
 use anyhow::{Context, Result, bail};
 use glam::{IVec3, UVec3, Vec3};
 use grid::{Dda, MajorantGrid};

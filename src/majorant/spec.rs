@@ -30,7 +30,7 @@
 //!   VDB medium, else `none`) [`auto`];
 //! - `load`, `save`: a learned grid to start from / to write after the render.
 
-use crate::scene::check;
+use crate::check::check;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
