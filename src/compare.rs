@@ -1,6 +1,7 @@
 //! `nulltrack compare`: the error of one image against another (MSE, relMSE, and where
 //! variance channels exist, the mean squared z-score), and an error heat map.
 
+use crate::film::Film;
 use crate::image::RgbImage;
 use anyhow::{Result, bail};
 use glam::Vec3;
@@ -92,5 +93,71 @@ pub fn heat_map(a: &RgbImage, b: &RgbImage, scale: f32) -> RgbImage {
         height: a.height,
         rgb,
         ..Default::default()
+    }
+}
+
+/// How two films of the same scene agree, beyond their noise: the ratio of their mean
+/// radiance (with its standard error), and over `block`-pixel square blocks (which average
+/// away most of the per-pixel noise and leave bias visible) the relMSE of the block means
+/// and their mean squared z-score (about 1 for two unbiased renders).
+#[derive(Clone, Copy, Debug)]
+pub struct Agreement {
+    pub mean_ratio: f64,
+    /// The standard error of `mean_ratio`, from both films' variances.
+    pub mean_ratio_se: f64,
+    pub block_rel_mse: f64,
+    pub block_z2: f64,
+}
+
+/// Per block (and the whole image as one more): the mean over its pixels and channels of
+/// radiance, and that mean's variance (channels taken as fully correlated).
+fn block_means(f: &Film, block: u32) -> Vec<(f64, f64)> {
+    let (bw, bh) = (f.width / block, f.height / block);
+    let mut out = vec![(0.0, 0.0); (bw * bh) as usize];
+    for y in 0..bh * block {
+        for x in 0..bw * block {
+            let p = &f.pixels[(y * f.width + x) as usize];
+            let sd: f64 = p
+                .variance_of_mean()
+                .to_array()
+                .iter()
+                .map(|v| v.sqrt())
+                .sum();
+            let b = &mut out[((y / block) * bw + x / block) as usize];
+            b.0 += p.mean().element_sum();
+            b.1 += sd * sd;
+        }
+    }
+    let n = (3 * block * block) as f64;
+    out.iter().map(|(m, v)| (m / n, v / (n * n))).collect()
+}
+
+pub fn agreement(a: &Film, b: &Film, block: u32) -> Agreement {
+    let whole = |f: &Film| {
+        let n = f.pixels.len() as f64 * 3.0;
+        f.pixels.iter().fold((0.0, 0.0), |(m, v), p| {
+            let sd: f64 = p
+                .variance_of_mean()
+                .to_array()
+                .iter()
+                .map(|v| v.sqrt())
+                .sum();
+            (m + p.mean().element_sum() / n, v + sd * sd / (n * n))
+        })
+    };
+    let ((ma, va), (mb, vb)) = (whole(a), whole(b));
+    let (ba, bb) = (block_means(a, block), block_means(b, block));
+    let (mut rel, mut z2) = (0.0, 0.0);
+    for ((ma, va), (mb, vb)) in ba.iter().zip(&bb) {
+        let d = ma - mb;
+        rel += d * d / (mb * mb + REL_EPS);
+        z2 += d * d / (va + vb).max(1e-30);
+    }
+    let n = ba.len().max(1) as f64;
+    Agreement {
+        mean_ratio: ma / mb,
+        mean_ratio_se: (va / (mb * mb) + vb * ma * ma / mb.powi(4)).sqrt(),
+        block_rel_mse: rel / n,
+        block_z2: z2 / n,
     }
 }

@@ -23,7 +23,8 @@ use std::time::Instant;
 pub enum Method {
     /// Learned grid majorant, density clamped (this renderer's default).
     Progressive,
-    /// Learned grid, the paper prototype's rule: observed + 0.2, no learning lookups, no cap.
+    /// Learned grid, the paper prototype's rule: every cell from 0.01, observed + 0.2, no
+    /// pilot, no learning lookups, no cap.
     Prototype,
     /// Bake at the default bake voxel size, then render the baked grid with its exact
     /// majorant (bake time counted).
@@ -64,7 +65,7 @@ impl Method {
             Method::Prototype => {
                 grid(m, Source::Progressive);
                 (m.rule, m.margin, m.learn_rate) = (RuleKind::Margin, 0.2, 0.0);
-                (m.snap, m.cap) = (Some(1.0), false);
+                (m.snap, m.cap, m.pilot) = (Some(1.0), false, Some(0));
             }
             Method::Exact => grid(m, Source::Bake),
             Method::Bound | Method::Baked => grid(m, Source::Bound),

@@ -191,6 +191,22 @@ enum BenchWhat {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// The progressive render's bias at finite samples: against exact-majorant renders.
+    Accuracy {
+        /// A scene (default: scenes/plume_detail.toml).
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 64)]
+        spp: u32,
+        /// Comma-separated pass sizes (samples per pixel per pass).
+        #[arg(long, value_delimiter = ',', default_value = "4,64")]
+        pass_spp: Vec<u32>,
+        /// Block size in pixels for the block-averaged errors.
+        #[arg(long, default_value_t = 16)]
+        block: u32,
+        /// Override scene values (e.g. camera.resolution=[256,256]).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// ns per density-graph evaluation, and bake time and memory at two voxel sizes.
     Graph {
         /// A scene (default: scenes/plume_detail.toml, two VDB grids and a 5-octave fbm).
@@ -493,6 +509,19 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
             nulltrack::bench::majorants(&scene, &overrides, passes, pass_spp)?;
+        }
+        Command::Bench {
+            what:
+                BenchWhat::Accuracy {
+                    scene,
+                    spp,
+                    pass_spp,
+                    block,
+                    overrides,
+                },
+        } => {
+            let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
+            nulltrack::bench::accuracy(&scene, &overrides, spp, &pass_spp, block)?;
         }
         Command::Bench {
             what: BenchWhat::Graph { scene, evals },

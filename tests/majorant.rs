@@ -19,6 +19,8 @@ fn load(name: &str, res: [u32; 2], sets: &[&str]) -> Scene {
 }
 
 const GRID: &str = "render.majorant.kind=\"grid\"";
+/// Learning from a cold start (every cell at `initial`, no pilot), as in the paper.
+const COLD: &str = "render.majorant.pilot=0";
 
 /// Brute force: every cell's own ray-box interval, sorted by entry.
 fn brute_force(g: &MajorantGrid, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Vec<(u32, f32, f32)> {
@@ -203,7 +205,7 @@ fn the_learned_majorant_never_decreases_and_bounds_a_vdb_within_a_few_passes() {
     let mut r = Renderer::new(&load(
         "plume_vdb.toml",
         [96, 108],
-        &[GRID, "render.majorant.source=\"progressive\""],
+        &[GRID, "render.majorant.source=\"progressive\"", COLD],
     ))
     .unwrap();
     let (_, history, bounding) = progressive(&mut r, 8);
@@ -294,6 +296,7 @@ fn progressive_renders_converge_to_the_exact_majorant_render() {
             &[
                 GRID,
                 "render.majorant.source=\"progressive\"",
+                COLD,
                 &format!("render.majorant.initial={initial}"),
             ],
         ))
@@ -348,6 +351,7 @@ fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
             "render.majorant.source=\"progressive\"",
             "render.majorant.initial=1000.0",
             "render.majorant.cap=false",
+            COLD,
         ],
     ))
     .unwrap();
@@ -392,7 +396,7 @@ fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
 fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("learned.maj");
-    let sets = [GRID, "render.majorant.source=\"progressive\""];
+    let sets = [GRID, "render.majorant.source=\"progressive\"", COLD];
     let mut r = Renderer::new(&load("plume_vdb.toml", [24, 24], &sets)).unwrap();
     let (_, history, _) = progressive(&mut r, 2);
     assert_ne!(history[0], history[2], "learning changed the grid");
@@ -401,14 +405,14 @@ fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
     let warm = Renderer::new(&load(
         "plume_vdb.toml",
         [24, 24],
-        &[sets[0], sets[1], &load_set],
+        &[sets[0], sets[1], sets[2], &load_set],
     ))
     .unwrap();
     assert_eq!(warm.majorant.grid.values, r.majorant.grid.values);
     let other = Renderer::new(&load(
         "plume_vdb.toml",
         [24, 24],
-        &[sets[0], sets[1], &load_set, "render.majorant.resolution=5"],
+        &[sets[0], sets[1], sets[2], &load_set, "render.majorant.resolution=5"],
     ));
     let err = format!("{:#}", other.err().expect("a mismatched grid is refused"));
     assert!(

@@ -1,6 +1,7 @@
 //! The stability suite (scenes/stress): assets and parameters that break other methods.
 //! For each, the progressive method stays finite, and what it has not learned yet (lookups
-//! above the majorant, bias against an exact-majorant render) falls with the passes.
+//! above the majorant, bias against an exact-majorant render) falls with the passes, where
+//! the pilot left anything to learn.
 
 mod common;
 
@@ -102,7 +103,7 @@ fn progressive_stays_finite_and_learns_on_every_stress_scene() {
     ] {
         let p = run(name, 16);
         assert!(
-            p.last_above < p.first_above,
+            p.last_above < p.first_above || p.first_above == 0 && p.last_above == 0,
             "{name}: lookups above the majorant {} -> {}",
             p.first_above,
             p.last_above

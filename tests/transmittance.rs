@@ -194,7 +194,7 @@ fn ratio_tracking_over_dda_segments_of_a_bound_grid_estimates_exp_minus_tau() {
         f.support(),
         UVec3::splat(8),
         || (),
-        |_, b| f.range(&b).unwrap().hi * scale,
+        |_, _, b| f.range(&b).unwrap().hi * scale,
     );
     for (i, c) in cases(&f).iter().enumerate() {
         let t = (-tau(&f, scale, c, None)).exp();

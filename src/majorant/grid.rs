@@ -17,18 +17,18 @@ pub struct MajorantGrid {
 }
 
 impl MajorantGrid {
-    /// A grid whose cell `c` holds `f(state, box of c)`, evaluated in parallel with one
+    /// A grid whose cell `c` holds `f(state, c, box of c)`, evaluated in parallel with one
     /// `init()` state per worker.
     pub fn from_fn<S>(
         bounds: Aabb,
         res: UVec3,
         init: impl Fn() -> S + Sync + Send,
-        f: impl Fn(&mut S, Aabb) -> f32 + Sync + Send,
+        f: impl Fn(&mut S, u32, Aabb) -> f32 + Sync + Send,
     ) -> MajorantGrid {
         let mut g = MajorantGrid::constant(bounds, res, 0.0);
-        g.values = (0..g.len())
+        g.values = (0..g.len() as u32)
             .into_par_iter()
-            .map_init(&init, |s, c| f(s, g.cell_box(c as u32)))
+            .map_init(&init, |s, c| f(s, c, g.cell_box(c)))
             .collect();
         g
     }

@@ -18,6 +18,7 @@ pub mod spec;
 use crate::bbox::Aabb;
 use crate::check::check;
 use crate::medium::Medium;
+use crate::rng::Rng;
 use crate::scene::Estimator;
 use anyhow::{Context, Result, bail};
 use glam::{IVec3, UVec3, Vec3};
@@ -108,7 +109,7 @@ fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
         medium.bounds,
         res,
         || (),
-        |_, b| match medium.sigma_t_range(&b) {
+        |_, _, b| match medium.sigma_t_range(&b) {
             Ok(r) => r.hi,
             Err(e) => {
                 failed.lock().expect("not poisoned").get_or_insert(e);
@@ -129,7 +130,7 @@ fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
         medium.bounds,
         res,
         || medium.sampler(),
-        |sampler, b| {
+        |sampler, _, b| {
             let lo = (b.min / h).floor().as_ivec3() - 1;
             let values = sampler.lattice(lo, (b.max / h).ceil().as_ivec3() + 1, h);
             values.into_iter().fold(0.0f32, f32::max)
@@ -146,7 +147,7 @@ fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
         medium.bounds,
         res,
         || medium.sampler(),
-        |sampler, b| {
+        |sampler, _, b| {
             let (lo, hi) = (
                 (b.min / h).floor().as_ivec3(),
                 (b.max / h).floor().as_ivec3() + 1,
@@ -196,95 +197,166 @@ fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
     )
 }
 
+/// What a builder makes: the grid, its label, and a learner for learned grids.
+type Built = (MajorantGrid, String, Option<Learner>);
+
+fn global(spec: &MajorantSpec, medium: &Medium) -> Result<Built> {
+    let v = match spec.value {
+        Some(v) => v,
+        None => medium.sigma_t_range(&medium.bounds)?.hi,
+    };
+    Ok((
+        MajorantGrid::constant(medium.bounds, UVec3::ONE, v),
+        format!("global {v}"),
+        None,
+    ))
+}
+
+/// The bake source: per-cell maxima of the density baked at `voxel_size`. For a pure VDB
+/// medium the bake at its own voxel size is the grid itself, whose exact majorant per cell is
+/// its tree's range there, at any transform (a lattice of ours would miss the voxels of a
+/// translated or rotated grid): that is what it takes.
+fn bake(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGrid, String)> {
+    let extent = (medium.bounds.max - medium.bounds.min).max_element();
+    let h = spec.voxel_size.unwrap_or(medium.field.bake_voxel());
+    check(
+        h.is_finite() && extent / h < 4096.0,
+        "render.majorant.voxel_size",
+        "at most 4096 voxels across the medium",
+        h,
+    )?;
+    if medium.field.is_pure_vdb() && spec.voxel_size.is_none() {
+        return Ok((bound_grid(medium, res)?, "bake (the tree's range)".into()));
+    }
+    Ok((bake_grid(medium, res, h), format!("bake at voxel size {h}")))
+}
+
+/// The learned grid's start: for a pure VDB medium, the tree's range per cell (exact, so
+/// nothing is left to learn); otherwise `pilot` lookups at random points of each cell whose
+/// cap is not 0, raised by the rule and capped, or `initial` where they all find 0 (a cell
+/// at 0 would never learn). Each cell's points are drawn from its own seeded stream.
+fn start(
+    spec: &MajorantSpec,
+    medium: &Medium,
+    rule: Rule,
+    cap: &[f32],
+    res: UVec3,
+) -> (Vec<f32>, u32) {
+    let lookups = spec.pilot.unwrap_or_else(|| {
+        let cells = cap.iter().filter(|c| **c > 0.0).count().max(1);
+        (PILOT_LOOKUPS / cells).clamp(4, 64) as u32
+    });
+    if medium.field.is_pure_vdb() && spec.cap && lookups > 0 {
+        return (cap.to_vec(), 0);
+    }
+    let pilot = MajorantGrid::from_fn(
+        medium.bounds,
+        res,
+        || medium.sampler(),
+        |sampler, cell, b| {
+            if cap[cell as usize] == 0.0 {
+                return 0.0;
+            }
+            let mut rng = Rng::new(0x70696c6f74, cell as u64);
+            (0..lookups)
+                .map(|_| sampler.sigma_t(rng.in_box(b.min, b.max)))
+                .fold(0.0f32, f32::max)
+        },
+    );
+    let start = pilot
+        .values
+        .iter()
+        .zip(cap)
+        .map(|(p, c)| {
+            let v = if *p > 0.0 {
+                rule.raise(*p)
+            } else {
+                spec.initial
+            };
+            v.min(*c)
+        })
+        .collect();
+    (start, lookups)
+}
+
+/// The pilot's budget of lookups over the whole grid, where `pilot` is not given.
+const PILOT_LOOKUPS: usize = 1 << 21;
+
+/// A learned (or fixed) grid, its learner, and the pilot's lookups per cell.
+fn learned(
+    spec: &MajorantSpec,
+    medium: &Medium,
+    res: UVec3,
+) -> Result<(MajorantGrid, Option<Learner>, u32)> {
+    let cap = if spec.cap {
+        bound_grid(medium, res)?.values
+    } else {
+        vec![f32::INFINITY; (res.x * res.y * res.z) as usize]
+    };
+    let mut g = MajorantGrid::constant(medium.bounds, res, spec.initial);
+    if spec.source == Source::Fixed {
+        // A cell whose bound is 0 is provably empty: it stays at 0, skipped.
+        for (v, c) in g.values.iter_mut().zip(&cap) {
+            *v = v.min(*c);
+        }
+        return Ok((g, None, 0));
+    }
+    let rule = match spec.rule {
+        RuleKind::Relative => Rule::Relative(spec.eps),
+        RuleKind::Margin => Rule::Margin(spec.margin),
+    };
+    let snap = spec.snap.unwrap_or(if medium.field.is_pure_vdb() {
+        0.25
+    } else {
+        1.0
+    });
+    let (values, pilot) = start(spec, medium, rule, &cap, res);
+    g.values = values;
+    let learner = Learner::new(rule, spec.learn_rate, spec.initial, spec.grow, snap, cap);
+    Ok((g, Some(learner), pilot))
+}
+
 impl Majorant {
     pub fn new(spec: &MajorantSpec, estimator: Estimator, medium: &Medium) -> Result<Majorant> {
         spec.validate()?;
         let start = Instant::now();
         let empty = medium.bounds.is_empty();
-        let bounds = if empty {
-            Aabb::new(Vec3::ZERO, Vec3::ONE)
-        } else {
-            medium.bounds
-        };
-        let finest = medium.field.finest_voxel();
-        let (grid, label, learner) = match spec.kind {
-            Kind::Global => {
-                let v = match spec.value {
-                    Some(v) => v,
-                    None if empty => 0.0,
-                    None => medium.sigma_t_range(&medium.bounds)?.hi,
-                };
-                (
-                    MajorantGrid::constant(bounds, UVec3::ONE, v),
-                    format!("global {v}"),
-                    None,
-                )
-            }
-            Kind::Grid if empty => (
-                MajorantGrid::constant(bounds, UVec3::ONE, 0.0),
-                "grid (empty medium)".into(),
+        let (grid, label, learner): Built = match spec.kind {
+            _ if empty => (
+                MajorantGrid::constant(Aabb::new(Vec3::ZERO, Vec3::ONE), UVec3::ONE, 0.0),
+                "empty medium".into(),
                 None,
             ),
+            Kind::Global => global(spec, medium)?,
             Kind::Grid => {
                 let res = resolution(spec, medium)?;
                 let label = |what: &str| format!("grid {}x{}x{} {what}", res.x, res.y, res.z);
                 match spec.source {
                     Source::Bound => (bound_grid(medium, res)?, label("bound"), None),
                     Source::Bake => {
-                        let extent = (medium.bounds.max - medium.bounds.min).max_element();
-                        let h = spec.voxel_size.or(finest).unwrap_or(extent / 256.0);
-                        check(
-                            h > 0.0 && h.is_finite() && extent / h < 4096.0,
-                            "render.majorant.voxel_size",
-                            "positive, and at most 4096 voxels across the medium",
-                            h,
-                        )?;
-                        (
-                            bake_grid(medium, res, h),
-                            label(&format!("bake at voxel size {h}")),
-                            None,
-                        )
+                        let (g, what) = bake(spec, medium, res)?;
+                        (g, label(&what), None)
                     }
-                    Source::Progressive | Source::Fixed => {
-                        let cap = if spec.cap {
-                            bound_grid(medium, res)?.values
+                    Source::Fixed => (
+                        learned(spec, medium, res)?.0,
+                        label(&format!("fixed {}", spec.initial)),
+                        None,
+                    ),
+                    Source::Progressive => {
+                        let (g, learner, pilot) = learned(spec, medium, res)?;
+                        let l = learner.as_ref().expect("a learner");
+                        let from = if pilot > 0 {
+                            format!("pilot of {pilot} lookups per cell")
+                        } else if medium.field.is_pure_vdb() && spec.cap {
+                            "the tree's range".to_string()
                         } else {
-                            vec![f32::INFINITY; (res.x * res.y * res.z) as usize]
+                            format!("{}", spec.initial)
                         };
-                        // A cell whose bound is 0 is provably empty: it stays at 0, skipped.
-                        let mut g = MajorantGrid::constant(bounds, res, spec.initial);
-                        for (v, c) in g.values.iter_mut().zip(&cap) {
-                            *v = v.min(*c);
-                        }
-                        if spec.source == Source::Fixed {
-                            (g, label(&format!("fixed {}", spec.initial)), None)
-                        } else {
-                            let rule = match spec.rule {
-                                RuleKind::Relative => Rule::Relative(spec.eps),
-                                RuleKind::Margin => Rule::Margin(spec.margin),
-                            };
-                            let snap = spec.snap.unwrap_or(if medium.field.is_pure_vdb() {
-                                0.25
-                            } else {
-                                1.0
-                            });
-                            let what = format!(
-                                "progressive from {} ({rule:?}, learn rate {}, grow {}, snap {snap})",
-                                spec.initial, spec.learn_rate, spec.grow
-                            );
-                            (
-                                g,
-                                label(&what),
-                                Some(Learner::new(
-                                    rule,
-                                    spec.learn_rate,
-                                    spec.initial,
-                                    spec.grow,
-                                    snap,
-                                    cap,
-                                )),
-                            )
-                        }
+                        let what = format!(
+                            "progressive from {from} ({:?}, learn rate {}, grow {}, snap {})",
+                            l.rule, spec.learn_rate, spec.grow, l.snap
+                        );
+                        (g, label(&what), learner)
                     }
                 }
             }
@@ -300,7 +372,7 @@ impl Majorant {
         if let Some(path) = &spec.load {
             m.load(path)?;
         }
-        let lattice = finest.unwrap_or((bounds.max - bounds.min).max_element() / 256.0);
+        let lattice = medium.field.bake_voxel();
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
             (Reference::Auto, true) | (Reference::Exact, _) => {

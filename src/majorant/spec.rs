@@ -15,7 +15,13 @@
 //! - `resolution`: cells along the longest axis, or [x, y, z] [4 voxels of the finest VDB
 //!   input per cell, at most 128; 64 without VDB inputs];
 //! - `voxel_size`: for `bake` [the field's default bake voxel size, `Field::bake_voxel`];
-//! - `initial`: `progressive` and `fixed`: every cell's starting sigma_t (> 0) [0.01];
+//! - `initial`: `fixed`: every cell's sigma_t; `progressive`: the start of a cell where the
+//!   pilot finds nothing (> 0: a cell at 0 is never sampled and never learns) [0.01];
+//! - `pilot`: `progressive`: density lookups per cell before the first pass, whose maximum,
+//!   raised by the rule and capped, is the cell's start; a pure VDB medium starts from its
+//!   tree's range instead (exact); 0: every cell starts at `initial`, as in the paper [64,
+//!   fewer where the grid has many non-empty cells, so that the pilot takes at most about
+//!   2M lookups in all, and at least 4];
 //! - `rule`: `relative` (`observed * (1 + eps)`) or `margin` (`observed + margin`)
 //!   [`relative`]; `eps` [0.1]; `margin` [0.2];
 //! - `learn_rate`: probability of a learning lookup per traversed cell still at its
@@ -97,6 +103,8 @@ pub struct MajorantSpec {
     pub voxel_size: Option<f32>,
     #[serde(default = "initial")]
     pub initial: f32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pilot: Option<u32>,
     #[serde(default)]
     pub rule: RuleKind,
     #[serde(default = "eps")]
@@ -189,6 +197,14 @@ impl MajorantSpec {
             "positive (a cell at 0 is never sampled and never learns)",
             self.initial,
         )?;
+        if let Some(p) = self.pilot {
+            check(
+                p <= 4096,
+                &format!("{K}.pilot"),
+                "at most 4096 lookups per cell",
+                p,
+            )?;
+        }
         for (key, v) in [("eps", self.eps), ("margin", self.margin)] {
             check(
                 v >= 0.0 && v.is_finite(),
