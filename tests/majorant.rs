@@ -412,11 +412,54 @@ fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
     let other = Renderer::new(&load(
         "plume_vdb.toml",
         [24, 24],
-        &[sets[0], sets[1], sets[2], &load_set, "render.majorant.resolution=5"],
+        &[
+            sets[0],
+            sets[1],
+            sets[2],
+            &load_set,
+            "render.majorant.resolution=5",
+        ],
     ));
     let err = format!("{:#}", other.err().expect("a mismatched grid is refused"));
     assert!(
         err.contains("learned.maj") && err.contains("does not match"),
         "{err}"
     );
+}
+
+#[test]
+fn the_bake_majorant_bounds_a_vdb_under_any_transform() {
+    // Every shipped asset, the smoke moved by each kind of placement, and a file whose own
+    // transform is rotated: the bake source bounds every lookup, in dense samples per cell
+    // and in a render's tentative collisions.
+    let placed = |key: &str, value: &str| vec![format!("density.nodes.density.{key}={value}")];
+    let cases: Vec<(std::path::PathBuf, &str, Vec<String>)> = vec![
+        (asset(SMOKE), "density", vec![]),
+        (asset("smoke_plume_res128_f60.vdb"), "density", vec![]),
+        (asset(CLOUD), "density", vec![]),
+        (
+            asset(SMOKE),
+            "density",
+            placed("translate", "[0.37, -0.21, 0.13]"),
+        ),
+        (asset(SMOKE), "density", placed("rotate", "[20, 35, 10]")),
+        (asset(SMOKE), "density", placed("scale", "[1.3, 0.7, 1.1]")),
+        (test_data("pyopenvdb_fixtures.vdb"), "linear_half", vec![]),
+    ];
+    for (file, grid, mut sets) in cases {
+        sets.extend([
+            GRID.to_string(),
+            "render.majorant.source=\"bake\"".into(),
+            "camera.resolution=[32, 32]".into(),
+        ]);
+        let what = format!("{} {grid} {sets:?}", file.display());
+        let s = Scene::for_vdb(&file, Some(grid), nulltrack::scene::Up::Z, &sets).unwrap();
+        let mut r = Renderer::new(&s).unwrap();
+        assert_bounds(&r, &r.majorant.grid.values.clone(), &what);
+        for _ in 0..2 {
+            let stats = r.pass(4).stats;
+            assert!(stats.lookups > 1000, "{what}: the camera sees the medium");
+            assert_eq!(stats.above, 0, "{what}: lookups above the majorant");
+        }
+    }
 }

@@ -1,0 +1,71 @@
+//! The progressive render at the samples users render: within noise of the exact-majorant
+//! render at 64 spp, in passes of 4 and in one pass of 64, on a pure VDB scene (the
+//! translated Blender cloud) and on the multi-grid + noise scene.
+
+mod common;
+
+use common::*;
+use nulltrack::compare::{Agreement, agreement};
+use nulltrack::converge::Method;
+use nulltrack::render::Renderer;
+use nulltrack::scene::Scene;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+const SPP: u32 = 64;
+/// 8x8-pixel blocks of a 128x128 image: 256 blocks, whose mean z^2 has a relative standard
+/// deviation of about sqrt(2 / 256) = 0.09 for an unbiased render.
+const BLOCK: u32 = 8;
+
+fn render(name: &str, method: Method, seed: u64, pass_spp: u32) -> Renderer {
+    let base = Scene::load_with(&scene(name), &["camera.resolution=[128, 128]".into()]).unwrap();
+    let mut s = method.scene(&base, 0.0, Path::new("")).unwrap();
+    s.file.render.seed = seed;
+    let mut r = Renderer::new(&s).unwrap();
+    r.render(SPP, pass_spp, &AtomicBool::new(false), |_, _, _| Ok(()))
+        .unwrap();
+    r
+}
+
+/// Asserts that the progressive render agrees with the exact one as well as a second exact
+/// render does: its mean within 0.1% (plus 4 standard errors of the measured ratio: a test
+/// of "the bias is at most 0.1%"), and its block z^2 at most 1.5 times the exact pair's (the
+/// ratio of two such means has a relative standard deviation of about 0.13 here, so 1.5 is
+/// about 4 of them).
+fn assert_within_noise(name: &str) {
+    let exact = render(name, Method::Bound, 1, SPP);
+    let noise: Agreement = agreement(
+        render(name, Method::Bound, 2, SPP).film(),
+        exact.film(),
+        BLOCK,
+    );
+    for pass_spp in [4, 64] {
+        let p = agreement(
+            render(name, Method::Progressive, 2, pass_spp).film(),
+            exact.film(),
+            BLOCK,
+        );
+        assert!(
+            (p.mean_ratio - 1.0).abs() <= 1e-3 + 4.0 * p.mean_ratio_se,
+            "{name}, passes of {pass_spp}: mean ratio {} ± {}",
+            p.mean_ratio,
+            p.mean_ratio_se
+        );
+        assert!(
+            p.block_z2 <= 1.5 * noise.block_z2,
+            "{name}, passes of {pass_spp}: block z^2 {} against {} between exact renders",
+            p.block_z2,
+            noise.block_z2
+        );
+    }
+}
+
+#[test]
+fn a_pure_vdb_renders_within_noise_of_the_exact_majorant_at_64_spp() {
+    assert_within_noise("cloud_vdb.toml");
+}
+
+#[test]
+fn multi_grid_noise_renders_within_noise_of_the_exact_majorant_at_64_spp() {
+    assert_within_noise("plume_detail.toml");
+}
