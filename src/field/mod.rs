@@ -152,6 +152,17 @@ impl Field {
             .unwrap_or((s.max - s.min).max_element() / 256.0)
     }
 
+    /// The voxel lattice of the finest axis-aligned VDB input.
+    pub fn voxel_lattice(&self) -> Option<vdb::Lattice> {
+        self.nodes
+            .iter()
+            .filter_map(|n| match &n.op {
+                Op::Vdb(v) => v.lattice,
+                _ => None,
+            })
+            .min_by(|a, b| a.spacing.min_element().total_cmp(&b.spacing.min_element()))
+    }
+
     /// Whether the graph is one VDB grid, read as is (its tree maxima are exact majorants).
     pub fn is_pure_vdb(&self) -> bool {
         self.nodes.len() == 1 && matches!(self.nodes[0].op, Op::Vdb(_))

@@ -78,6 +78,7 @@ impl VdbSpec {
             .fold(0.0f32, |a, m| a.max(m.abs()));
         let (lo, hi) = info.world_bounds();
         let slot = loader.add_grid(scalar, v.min_element() * stretch);
+        let lattice = Lattice::of(&info.index_to_world, &to_scene);
         let identity = to_scene.abs_diff_eq(Affine3A::IDENTITY, 0.0);
         Ok(VdbNode {
             slot,
@@ -86,7 +87,87 @@ impl VdbSpec {
             grid_bounds: Aabb::new(lo, hi).expand(v * 0.5),
             value_scale: self.value_scale,
             value_offset: self.value_offset,
+            lattice,
         })
+    }
+}
+
+/// The voxel centres of a grid in the scene, `origin + i * spacing` per axis, where the
+/// grid's transform and its placement are axis-aligned (no rotation or shear): the points
+/// at which its trilinear field's extremes over a box can be found (with the box's faces).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lattice {
+    pub origin: Vec3,
+    pub spacing: Vec3,
+}
+
+impl Lattice {
+    /// From OpenVDB's index-to-world matrix (row-major, acting on row vectors) and the
+    /// node's placement; `None` if either rotates or shears.
+    fn of(index_to_world: &[f64], to_scene: &Affine3A) -> Option<Lattice> {
+        let m = |r: usize, c: usize| index_to_world[4 * r + c] as f32;
+        let p = to_scene.matrix3;
+        let off_diagonal = [
+            m(0, 1),
+            m(0, 2),
+            m(1, 0),
+            m(1, 2),
+            m(2, 0),
+            m(2, 1),
+            p.x_axis.y,
+            p.x_axis.z,
+            p.y_axis.x,
+            p.y_axis.z,
+            p.z_axis.x,
+            p.z_axis.y,
+        ];
+        if index_to_world.len() != 16 || off_diagonal.iter().any(|v| *v != 0.0) {
+            return None;
+        }
+        let scale = Vec3::new(p.x_axis.x, p.y_axis.y, p.z_axis.z);
+        Some(Lattice {
+            origin: to_scene.transform_point3(Vec3::new(m(3, 0), m(3, 1), m(3, 2))),
+            spacing: (Vec3::new(m(0, 0), m(1, 1), m(2, 2)) * scale).abs(),
+        })
+    }
+
+    /// Along axis `a`, the interval `[lo, hi]`'s ends and the lattice planes between them.
+    pub fn planes(&self, a: usize, lo: f32, hi: f32) -> Vec<f32> {
+        let (o, h) = (self.origin[a], self.spacing[a]);
+        let first = ((lo - o) / h).floor() as i64 + 1;
+        let last = ((hi - o) / h).ceil() as i64 - 1;
+        std::iter::once(lo)
+            .chain(
+                (first..=last)
+                    .map(|i| o + i as f32 * h)
+                    .filter(|x| *x > lo && *x < hi),
+            )
+            .chain(std::iter::once(hi))
+            .collect()
+    }
+
+    /// The tensor grid of the box's faces and the lattice planes inside it.
+    pub fn points(&self, b: &Aabb) -> Vec<Vec3> {
+        let (px, py, pz) = (
+            self.planes(0, b.min.x, b.max.x),
+            self.planes(1, b.min.y, b.max.y),
+            self.planes(2, b.min.z, b.max.z),
+        );
+        let mut points = Vec::with_capacity(px.len() * py.len() * pz.len());
+        for &x in &px {
+            for &y in &py {
+                for &z in &pz {
+                    points.push(Vec3::new(x, y, z));
+                }
+            }
+        }
+        points
+    }
+
+    /// How many points `points` gives for a box of size `size` (at most).
+    pub fn points_per_box(&self, size: Vec3) -> usize {
+        let n = (size / self.spacing).ceil() + 2.0;
+        (n.x * n.y * n.z) as usize
     }
 }
 
@@ -138,6 +219,7 @@ pub struct VdbNode {
     grid_bounds: Aabb,
     value_scale: f32,
     value_offset: f32,
+    pub(super) lattice: Option<Lattice>,
 }
 
 impl Node for VdbNode {

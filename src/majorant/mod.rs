@@ -17,11 +17,12 @@ pub mod spec;
 
 use crate::bbox::Aabb;
 use crate::check::check;
+use crate::field::vdb::Lattice;
 use crate::medium::Medium;
 use crate::rng::Rng;
 use crate::scene::Estimator;
 use anyhow::{Context, Result, bail};
-use glam::{IVec3, UVec3, Vec3};
+use glam::{UVec3, Vec3};
 use grid::{Dda, MajorantGrid};
 use learn::{Learner, Rule};
 use spec::{Kind, MajorantSpec, Reference, ResolutionSpec, RuleKind, Source};
@@ -138,63 +139,39 @@ fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
     )
 }
 
-/// Per cell, the supremum of the trilinear field through the density sampled on the lattice
-/// `i * h`: the piecewise-trilinear field peaks on the tensor grid of the lattice planes
-/// inside the cell and the cell's faces, so it is evaluated exactly there. This is the exact
-/// majorant of the baked twin, and of a VDB input whose voxels lie on the lattice.
-fn sup_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
-    MajorantGrid::from_fn(
+/// The points at which a cell's density is taken for its exact majorant: the tensor grid of
+/// the cell's faces and the lattice planes inside it. On a VDB input's own voxel lattice, its
+/// trilinear field is trilinear between the planes, so its supremum over the cell is the
+/// maximum at these points; for a graph the maximum there is a lower bound of the supremum
+/// (the noise between the points is not seen). Without an axis-aligned VDB input, the lattice
+/// of the default bake.
+fn exact_lattice(medium: &Medium) -> Lattice {
+    medium.field.voxel_lattice().unwrap_or(Lattice {
+        origin: Vec3::ZERO,
+        spacing: Vec3::splat(medium.field.bake_voxel()),
+    })
+}
+
+/// Per cell, the maximum of sigma_t at the exact lattice's points (see `exact_lattice`): the
+/// exact majorant of a pure VDB medium on an axis-aligned grid, a near one for graphs. A
+/// rotated pure VDB takes its tree's range instead.
+fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
+    if medium.field.is_pure_vdb() && medium.field.voxel_lattice().is_none() {
+        return bound_grid(medium, res);
+    }
+    let lattice = exact_lattice(medium);
+    Ok(MajorantGrid::from_fn(
         medium.bounds,
         res,
         || medium.sampler(),
         |sampler, _, b| {
-            let (lo, hi) = (
-                (b.min / h).floor().as_ivec3(),
-                (b.max / h).floor().as_ivec3() + 1,
-            );
-            let n = hi - lo + 1;
-            let lattice = sampler.lattice(lo, hi, h);
-            let at = |i: IVec3| {
-                lattice[(((i.x - lo.x) * n.y + (i.y - lo.y)) * n.z + (i.z - lo.z)) as usize]
-            };
-            // Per axis: the cell's faces and the lattice planes between them, in lattice units.
-            let planes = |a: usize| -> Vec<f32> {
-                let (p0, p1) = (b.min[a] / h, b.max[a] / h);
-                std::iter::once(p0)
-                    .chain((p0.floor() as i32 + 1..=p1.ceil() as i32 - 1).map(|i| i as f32))
-                    .chain(std::iter::once(p1))
-                    .collect()
-            };
-            let (px, py, pz) = (planes(0), planes(1), planes(2));
-            let mut m = 0.0f32;
-            for &x in &px {
-                for &y in &py {
-                    for &z in &pz {
-                        let p = Vec3::new(x, y, z);
-                        let i = p.floor().as_ivec3().clamp(lo, hi - 1);
-                        let t = (p - i.as_vec3()).clamp(Vec3::ZERO, Vec3::ONE);
-                        let c = |dx: i32, dy: i32, dz: i32| at(i + IVec3::new(dx, dy, dz));
-                        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-                        let v = lerp(
-                            lerp(
-                                lerp(c(0, 0, 0), c(0, 0, 1), t.z),
-                                lerp(c(0, 1, 0), c(0, 1, 1), t.z),
-                                t.y,
-                            ),
-                            lerp(
-                                lerp(c(1, 0, 0), c(1, 0, 1), t.z),
-                                lerp(c(1, 1, 0), c(1, 1, 1), t.z),
-                                t.y,
-                            ),
-                            t.x,
-                        );
-                        m = m.max(v);
-                    }
-                }
-            }
-            m
+            lattice
+                .points(&b)
+                .into_iter()
+                .map(|p| sampler.sigma_t(p))
+                .fold(0.0f32, f32::max)
         },
-    )
+    ))
 }
 
 /// What a builder makes: the grid, its label, and a learner for learned grids.
@@ -231,40 +208,89 @@ fn bake(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGri
     Ok((bake_grid(medium, res, h), format!("bake at voxel size {h}")))
 }
 
-/// The learned grid's start: for a pure VDB medium, the tree's range per cell (exact, so
-/// nothing is left to learn); otherwise `pilot` lookups at random points of each cell whose
-/// cap is not 0, raised by the rule and capped, or `initial` where they all find 0 (a cell
-/// at 0 would never learn). Each cell's points are drawn from its own seeded stream.
+/// How the pilot looks at each cell before the first pass.
+enum Pilot {
+    /// None: every cell starts at `initial` (the paper's cold start).
+    Cold,
+    /// A pure VDB medium: its tree's range (exact, nothing left to learn).
+    Tree,
+    /// The exact lattice's points of each cell (see `exact_lattice`).
+    Lattice(Lattice),
+    /// This many lookups at random points of each cell.
+    Random(u32),
+}
+
+/// The pilot's budget of lookups over the whole grid, where `pilot` is not given.
+const PILOT_LOOKUPS: usize = 1 << 22;
+
+impl Pilot {
+    /// `pilot` lookups at random points if given; else the tree for a pure VDB medium, the
+    /// lattice of an axis-aligned VDB input if that fits the budget, or random points, 64 per
+    /// cell or as many as the budget allows (at least 4).
+    fn choose(spec: &MajorantSpec, medium: &Medium, cap: &[f32], cell: Vec3) -> Pilot {
+        let cells = cap.iter().filter(|c| **c > 0.0).count().max(1);
+        match spec.pilot {
+            Some(0) => Pilot::Cold,
+            Some(n) => Pilot::Random(n),
+            None if medium.field.is_pure_vdb() && spec.cap => Pilot::Tree,
+            None => match medium.field.voxel_lattice() {
+                Some(l) if l.points_per_box(cell) * cells <= PILOT_LOOKUPS => Pilot::Lattice(l),
+                _ => Pilot::Random((PILOT_LOOKUPS / cells).clamp(4, 64) as u32),
+            },
+        }
+    }
+
+    fn describe(&self, initial: f32) -> String {
+        match self {
+            Pilot::Cold => format!("{initial}"),
+            Pilot::Tree => "the tree's range".into(),
+            Pilot::Lattice(l) => format!("a pilot at the voxel lattice {}", l.spacing),
+            Pilot::Random(n) => format!("a pilot of {n} lookups per cell"),
+        }
+    }
+}
+
+/// The learned grid's start, from the pilot: per cell whose cap is not 0, the maximum the
+/// pilot found, raised by the rule and capped, or `initial` where it found 0 (a cell at 0
+/// would never learn). Random points come from each cell's own seeded stream.
 fn start(
+    pilot: &Pilot,
     spec: &MajorantSpec,
     medium: &Medium,
     rule: Rule,
     cap: &[f32],
     res: UVec3,
-) -> (Vec<f32>, u32) {
-    let lookups = spec.pilot.unwrap_or_else(|| {
-        let cells = cap.iter().filter(|c| **c > 0.0).count().max(1);
-        (PILOT_LOOKUPS / cells).clamp(4, 64) as u32
-    });
-    if medium.field.is_pure_vdb() && spec.cap && lookups > 0 {
-        return (cap.to_vec(), 0);
-    }
-    let pilot = MajorantGrid::from_fn(
-        medium.bounds,
-        res,
-        || medium.sampler(),
-        |sampler, cell, b| {
-            if cap[cell as usize] == 0.0 {
-                return 0.0;
-            }
-            let mut rng = Rng::new(0x70696c6f74, cell as u64);
-            (0..lookups)
-                .map(|_| sampler.sigma_t(rng.in_box(b.min, b.max)))
-                .fold(0.0f32, f32::max)
-        },
-    );
-    let start = pilot
-        .values
+) -> Vec<f32> {
+    let found = match pilot {
+        Pilot::Tree => return cap.to_vec(),
+        Pilot::Cold => vec![0.0; cap.len()],
+        Pilot::Lattice(_) | Pilot::Random(_) => {
+            MajorantGrid::from_fn(
+                medium.bounds,
+                res,
+                || medium.sampler(),
+                |sampler, cell, b| {
+                    if cap[cell as usize] == 0.0 {
+                        return 0.0;
+                    }
+                    let points = match pilot {
+                        Pilot::Lattice(l) => l.points(&b),
+                        Pilot::Random(n) => {
+                            let mut rng = Rng::new(0x70696c6f74, cell as u64);
+                            (0..*n).map(|_| rng.in_box(b.min, b.max)).collect()
+                        }
+                        Pilot::Tree | Pilot::Cold => Vec::new(),
+                    };
+                    points
+                        .into_iter()
+                        .map(|p| sampler.sigma_t(p))
+                        .fold(0.0f32, f32::max)
+                },
+            )
+            .values
+        }
+    };
+    found
         .iter()
         .zip(cap)
         .map(|(p, c)| {
@@ -275,19 +301,15 @@ fn start(
             };
             v.min(*c)
         })
-        .collect();
-    (start, lookups)
+        .collect()
 }
 
-/// The pilot's budget of lookups over the whole grid, where `pilot` is not given.
-const PILOT_LOOKUPS: usize = 1 << 21;
-
-/// A learned (or fixed) grid, its learner, and the pilot's lookups per cell.
+/// A learned (or fixed) grid, its learner, and how it started.
 fn learned(
     spec: &MajorantSpec,
     medium: &Medium,
     res: UVec3,
-) -> Result<(MajorantGrid, Option<Learner>, u32)> {
+) -> Result<(MajorantGrid, Option<Learner>, String)> {
     let cap = if spec.cap {
         bound_grid(medium, res)?.values
     } else {
@@ -299,7 +321,7 @@ fn learned(
         for (v, c) in g.values.iter_mut().zip(&cap) {
             *v = v.min(*c);
         }
-        return Ok((g, None, 0));
+        return Ok((g, None, String::new()));
     }
     let rule = match spec.rule {
         RuleKind::Relative => Rule::Relative(spec.eps),
@@ -310,10 +332,11 @@ fn learned(
     } else {
         1.0
     });
-    let (values, pilot) = start(spec, medium, rule, &cap, res);
-    g.values = values;
+    let cell = g.cell_box(0);
+    let pilot = Pilot::choose(spec, medium, &cap, cell.max - cell.min);
+    g.values = start(&pilot, spec, medium, rule, &cap, res);
     let learner = Learner::new(rule, spec.learn_rate, spec.initial, spec.grow, snap, cap);
-    Ok((g, Some(learner), pilot))
+    Ok((g, Some(learner), pilot.describe(spec.initial)))
 }
 
 impl Majorant {
@@ -343,15 +366,8 @@ impl Majorant {
                         None,
                     ),
                     Source::Progressive => {
-                        let (g, learner, pilot) = learned(spec, medium, res)?;
+                        let (g, learner, from) = learned(spec, medium, res)?;
                         let l = learner.as_ref().expect("a learner");
-                        let from = if pilot > 0 {
-                            format!("pilot of {pilot} lookups per cell")
-                        } else if medium.field.is_pure_vdb() && spec.cap {
-                            "the tree's range".to_string()
-                        } else {
-                            format!("{}", spec.initial)
-                        };
                         let what = format!(
                             "progressive from {from} ({:?}, learn rate {}, grow {}, snap {})",
                             l.rule, spec.learn_rate, spec.grow, l.snap
@@ -372,11 +388,10 @@ impl Majorant {
         if let Some(path) = &spec.load {
             m.load(path)?;
         }
-        let lattice = medium.field.bake_voxel();
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
             (Reference::Auto, true) | (Reference::Exact, _) => {
-                Some(sup_grid(medium, m.grid.res, lattice).values)
+                Some(exact_grid(medium, m.grid.res)?.values)
             }
             (Reference::Bound, _) => Some(bound_grid(medium, m.grid.res)?.values),
             (Reference::Auto, false) | (Reference::None, _) => None,

@@ -17,11 +17,12 @@
 //! - `voxel_size`: for `bake` [the field's default bake voxel size, `Field::bake_voxel`];
 //! - `initial`: `fixed`: every cell's sigma_t; `progressive`: the start of a cell where the
 //!   pilot finds nothing (> 0: a cell at 0 is never sampled and never learns) [0.01];
-//! - `pilot`: `progressive`: density lookups per cell before the first pass, whose maximum,
-//!   raised by the rule and capped, is the cell's start; a pure VDB medium starts from its
-//!   tree's range instead (exact); 0: every cell starts at `initial`, as in the paper [64,
-//!   fewer where the grid has many non-empty cells, so that the pilot takes at most about
-//!   2M lookups in all, and at least 4];
+//! - `pilot`: `progressive`: density lookups per cell at random points before the first
+//!   pass, whose maximum, raised by the rule and capped, is the cell's start; 0: every cell
+//!   starts at `initial`, as in the paper [a pure VDB medium starts from its tree's range
+//!   (exact); a graph with an axis-aligned VDB input from its maxima at that grid's voxel
+//!   lattice and the cells' faces, if that takes at most about 4M lookups in all; otherwise
+//!   64 random lookups per cell, fewer within that budget, at least 4];
 //! - `rule`: `relative` (`observed * (1 + eps)`) or `margin` (`observed + margin`)
 //!   [`relative`]; `eps` [0.1]; `margin` [0.2];
 //! - `learn_rate`: probability of a learning lookup per traversed cell still at its
