@@ -245,12 +245,36 @@ impl FractalNoise {
             .sum()
     }
 
-    /// A range over the box with centre `c` and half-size `h`: the value at the centre
-    /// widened by the slope bound, within the global bound.
+    /// A range over the box with centre `c` and half-size `h`, octave by octave: each
+    /// octave's base noise at the centre widened by its slope bound and kept within [-1, 1],
+    /// mapped through the octave's shape (|n|, (1 - |n|)^2) and amplitude, and summed. An
+    /// octave whose wavelength is far below the box contributes its whole range, one far
+    /// above it nearly a point: much tighter than widening the sum by the total slope.
     pub fn range_over_box(&self, c: Vec3, h: Vec3) -> Interval {
-        let v = self.eval(c);
-        let r = self.slope() * (h.x + h.y + h.z);
-        Interval::new(v - r, v + r).intersect(self.bound())
+        let (mut lo, mut hi) = (self.offset, self.offset);
+        let (mut amp, mut freq) = (self.amplitude, self.frequency);
+        for o in 0..self.octaves {
+            let n = self.perlin.noise(c * freq + OCTAVE_SHIFT * o as f32);
+            let r = SLOPE * freq * (h.x + h.y + h.z);
+            let n = Interval::new((n - r).max(-1.0), (n + r).min(1.0));
+            // |n| over the interval.
+            let a = if n.lo <= 0.0 && n.hi >= 0.0 {
+                Interval::new(0.0, n.lo.abs().max(n.hi.abs()))
+            } else {
+                Interval::new(n.lo.abs().min(n.hi.abs()), n.lo.abs().max(n.hi.abs()))
+            };
+            let shaped = match self.fractal {
+                Fractal::Fbm => n,
+                Fractal::Ridged => Interval::new((1.0 - a.hi).powi(2), (1.0 - a.lo).powi(2)),
+                Fractal::Turbulence => a,
+            };
+            let scaled = shaped.map_monotonic(|v| amp * v);
+            lo += scaled.lo;
+            hi += scaled.hi;
+            amp *= self.gain;
+            freq *= self.lacunarity;
+        }
+        Interval::new(lo, hi).intersect(self.bound())
     }
 }
 
