@@ -109,13 +109,18 @@ pub struct Agreement {
     pub block_z2: f64,
 }
 
-/// Per block (and the whole image as one more): the mean over its pixels and channels of
-/// radiance, and that mean's variance (channels taken as fully correlated).
-fn block_means(f: &Film, block: u32) -> Vec<(f64, f64)> {
-    let (bw, bh) = (f.width / block, f.height / block);
-    let mut out = vec![(0.0, 0.0); (bw * bh) as usize];
-    for y in 0..bh * block {
-        for x in 0..bw * block {
+/// The mean radiance over the pixels `(x, y)` with `x < w`, `y < h` that `block_of` maps
+/// to each of `blocks` blocks (and channels), and that mean's variance (channels taken as
+/// fully correlated, which can only overstate it).
+fn block_means(
+    f: &Film,
+    (w, h): (u32, u32),
+    blocks: usize,
+    block_of: impl Fn(u32, u32) -> usize,
+) -> Vec<(f64, f64)> {
+    let mut out = vec![(0.0, 0.0, 0.0); blocks];
+    for y in 0..h {
+        for x in 0..w {
             let p = &f.pixels[(y * f.width + x) as usize];
             let sd: f64 = p
                 .variance_of_mean()
@@ -123,30 +128,23 @@ fn block_means(f: &Film, block: u32) -> Vec<(f64, f64)> {
                 .iter()
                 .map(|v| v.sqrt())
                 .sum();
-            let b = &mut out[((y / block) * bw + x / block) as usize];
-            b.0 += p.mean().element_sum();
-            b.1 += sd * sd;
+            let b = &mut out[block_of(x, y)];
+            (b.0, b.1, b.2) = (b.0 + p.mean().element_sum(), b.1 + sd * sd, b.2 + 3.0);
         }
     }
-    let n = (3 * block * block) as f64;
-    out.iter().map(|(m, v)| (m / n, v / (n * n))).collect()
+    out.iter().map(|(m, v, n)| (m / n, v / (n * n))).collect()
 }
 
 pub fn agreement(a: &Film, b: &Film, block: u32) -> Agreement {
-    let whole = |f: &Film| {
-        let n = f.pixels.len() as f64 * 3.0;
-        f.pixels.iter().fold((0.0, 0.0), |(m, v), p| {
-            let sd: f64 = p
-                .variance_of_mean()
-                .to_array()
-                .iter()
-                .map(|v| v.sqrt())
-                .sum();
-            (m + p.mean().element_sum() / n, v + sd * sd / (n * n))
+    let whole = |f: &Film| block_means(f, (f.width, f.height), 1, |_, _| 0)[0];
+    let blocks = |f: &Film| {
+        let (bw, bh) = (f.width / block, f.height / block);
+        block_means(f, (bw * block, bh * block), (bw * bh) as usize, |x, y| {
+            ((y / block) * bw + x / block) as usize
         })
     };
     let ((ma, va), (mb, vb)) = (whole(a), whole(b));
-    let (ba, bb) = (block_means(a, block), block_means(b, block));
+    let (ba, bb) = (blocks(a), blocks(b));
     let (mut rel, mut z2) = (0.0, 0.0);
     for ((ma, va), (mb, vb)) in ba.iter().zip(&bb) {
         let d = ma - mb;
