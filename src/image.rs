@@ -3,7 +3,7 @@
 //! atomically; and reading EXR back for comparisons.
 
 use crate::output::write_atomic;
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Result, anyhow, bail};
 use exr::prelude::*;
 use glam::Vec3;
 use std::path::Path;
@@ -55,10 +55,7 @@ impl RgbImage {
             AnyChannels::sort(SmallVec::from_vec(channels)),
         );
         write_atomic(path, |tmp| {
-            Image::from_layer(layer)
-                .write()
-                .to_file(tmp)
-                .with_context(|| format!("cannot write {}", path.display()))
+            Ok(Image::from_layer(layer).write().to_file(tmp)?)
         })
     }
 
@@ -125,8 +122,7 @@ impl RgbImage {
             .flat_map(|p| [encode(p.x), encode(p.y), encode(p.z)])
             .collect();
         write_atomic(path, |tmp| {
-            let file = std::fs::File::create(tmp)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            let file = std::fs::File::create(tmp)?;
             let mut enc = png::Encoder::new(
                 std::io::BufWriter::new(file),
                 self.width as u32,

@@ -277,7 +277,7 @@ fn render(args: RenderArgs) -> Result<()> {
         exposure: args.exposure,
         write_every: args.write_every,
         stats_csv: args.stats.clone(),
-        ..Output::for_scene(&scene, args.output.as_deref(), !args.no_png)
+        ..Output::for_scene(&scene, args.output.as_deref(), !args.no_png)?
     };
     output.check_writable()?;
     if let Some(n) = args.threads.filter(|n| *n > 1024) {

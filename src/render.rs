@@ -228,33 +228,41 @@ pub struct Output {
 
 impl Output {
     /// The output policy: the EXR is `exr` if given, else `render.output` (relative to the
-    /// scene file), else the scene's name with `.exr`; the PNG preview sits beside it.
-    pub fn for_scene(scene: &Scene, exr: Option<&Path>, png: bool) -> Output {
+    /// scene file), else the scene's name with `.exr`; the PNG preview sits beside it, with
+    /// the EXR's name and `.png`. An EXR named `.png` would be overwritten by its preview: it
+    /// is refused.
+    pub fn for_scene(scene: &Scene, exr: Option<&Path>, png: bool) -> Result<Output> {
         let exr = exr.map_or_else(|| scene.output_path(), Path::to_path_buf);
-        Output {
+        if exr
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+        {
+            anyhow::bail!(
+                "the output {} is the image itself, an EXR: name it .exr (the PNG preview is written beside it)",
+                exr.display()
+            );
+        }
+        Ok(Output {
             png: png.then(|| exr.with_extension("png")),
             exr,
             exposure: 0.0,
             write_every: None,
             stats_csv: None,
-        }
+        })
     }
 
-    /// Fails now, not after the render, if the EXR's directory cannot be written.
+    /// Fails now, not after the render, if an output cannot be written: each must be a
+    /// regular file or not exist, in a directory that can be written.
     pub fn check_writable(&self) -> Result<()> {
-        let dir = self
-            .exr
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        for path in [Some(&self.exr), self.png.as_ref(), self.stats_csv.as_ref()]
+            .into_iter()
+            .flatten()
+        {
+            crate::output::check_target(path)?;
+        }
         let probe = crate::output::temp_path(&self.exr);
-        std::fs::write(&probe, b"").map_err(|e| {
-            anyhow::anyhow!(
-                "cannot write {} (in {}): {e}",
-                self.exr.display(),
-                dir.display()
-            )
-        })?;
+        std::fs::write(&probe, b"")
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", self.exr.display()))?;
         let _ = std::fs::remove_file(probe);
         Ok(())
     }

@@ -256,6 +256,12 @@ impl Scene {
     }
 
     pub fn load_with(path: &Path, overrides: &[String]) -> Result<Scene> {
+        if path.exists() && !path.is_file() {
+            bail!(
+                "cannot read scene {}: not a regular file (a directory, pipe or device)",
+                path.display()
+            );
+        }
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read scene {}", path.display()))?;
         Scene::parse(&text, path, overrides)

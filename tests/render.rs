@@ -517,3 +517,104 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
         ],
     );
 }
+
+/// Runs nulltrack, killing it (and failing) if it runs longer than `limit` seconds.
+fn nulltrack_within(limit: u64, args: &[&str]) -> std::process::Output {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_nulltrack"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed().as_secs() >= limit {
+            child.kill().unwrap();
+            panic!("nulltrack {args:?} hung");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn outputs_that_would_clobber_or_hang_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_path = dir.path().join("plume.toml");
+    std::fs::write(
+        &scene_path,
+        small_plume(1).replace("assets/", &format!("{}/", asset("").display())),
+    )
+    .unwrap();
+    let s = scene_path.to_str().unwrap();
+    let fifo = dir.path().join("fifo.exr");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a NUL-terminated path; mkfifo only creates a file.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+    let png = dir.path().join("o.png");
+    let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        // The EXR named .png would be overwritten by its own preview.
+        (
+            vec!["render", s, "-o", png.to_str().unwrap()],
+            vec!["o.png", ".exr"],
+        ),
+        // A directory, and a pipe, are not files to replace.
+        (
+            vec!["render", s, "-o", dir.path().to_str().unwrap()],
+            vec!["not a regular file"],
+        ),
+        (
+            vec!["render", s, "-o", fifo.to_str().unwrap()],
+            vec!["fifo.exr", "not a regular file"],
+        ),
+        // A pipe as input would block for ever.
+        (
+            vec!["render", fifo.to_str().unwrap()],
+            vec!["fifo.exr", "not a regular file"],
+        ),
+        (
+            vec!["info", fifo.to_str().unwrap()],
+            vec!["fifo.exr", "not a regular file"],
+        ),
+    ];
+    for (args, needles) in cases {
+        assert_clean_failure(&nulltrack_within(20, &args), &needles);
+    }
+    assert!(!png.exists(), "nothing written under the refused name");
+    let meta = std::fs::metadata(&fifo).unwrap();
+    assert!(!meta.is_file(), "the pipe is still a pipe");
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    // A smaller --spp than the scene's pass size just renders: the passes shrink to it.
+    let exr = dir.path().join("one.exr");
+    let out = nulltrack(&["render", s, "--spp", "1", "-o", exr.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("1 spp in passes of 1"), "{err}");
+}
+
+#[test]
+fn a_graph_deeper_than_the_limit_is_refused_not_a_stack_overflow() {
+    let mut text = String::from(
+        "[camera]\neye = [0, -5, 0]\ntarget = [0, 0, 0]\nup = [0, 0, 1]\n[medium]\ndensity_scale = 1.0\n[density]\noutput = \"n10000\"\n[density.nodes.n0]\nkind = \"sphere\"\nradius = 1.0\n",
+    );
+    for i in 1..=10_000 {
+        text += &format!(
+            "[density.nodes.n{i}]\nkind = \"affine\"\ninput = \"n{}\"\n",
+            i - 1
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("deep.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = nulltrack_within(60, &["render", path.to_str().unwrap(), "--res", "8x8"]);
+    assert_clean_failure(&out, &["256 nodes deep", "deep.toml"]);
+}

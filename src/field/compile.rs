@@ -9,12 +9,26 @@ use anyhow::{Result, bail};
 use std::collections::HashMap;
 use std::path::Path;
 
+/// The longest chain of inputs a graph may have: evaluation recurses along it, and a thread's
+/// stack must hold that.
+pub const MAX_DEPTH: usize = 256;
+
 impl GraphSpec {
     /// Every check that needs no file: the graph's shape (the output exists, every input
-    /// names a node, no cycles) and every node's keys.
+    /// names a node, no cycles, at most `MAX_DEPTH` nodes deep) and every node's keys.
     pub fn validate(&self) -> Result<()> {
+        let mut depth: HashMap<&str, usize> = HashMap::new();
         for name in topological_order(self)? {
-            self.nodes[name].validate(name)?;
+            let node = &self.nodes[name];
+            let d = 1 + node.inputs().iter().map(|i| depth[i]).max().unwrap_or(0);
+            if d > MAX_DEPTH {
+                bail!(
+                    "density node '{name}' ends a chain of {d} nodes; \
+                     a density graph may be at most {MAX_DEPTH} nodes deep"
+                );
+            }
+            depth.insert(name, d);
+            node.validate(name)?;
         }
         Ok(())
     }
@@ -76,6 +90,7 @@ fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
 impl Field {
     /// Compiles a graph; `base` is the directory that relative `file` paths start from.
     pub fn compile(spec: &GraphSpec, base: &Path) -> Result<Field> {
+        spec.validate()?;
         let order = topological_order(spec)?;
         let mut index: HashMap<&str, usize> = HashMap::new();
         let mut loader = Loader::new(base);

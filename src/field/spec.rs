@@ -23,7 +23,8 @@
 //! `constant`, `add`, `sub`, `mul`, `min`, `max`, `clamp`, `affine`, `remap`, `smoothstep`,
 //! `pow` in [`super::arith`]; `fbm`, `ridged`, `turbulence` in [`super::noise`]; `sphere`,
 //! `box` in [`super::shapes`]; `warp`, `transform` in [`super::warp`]. A new kind is a
-//! variant here and a line in each match below.
+//! variant here and a line in each match below. A graph may be at most 256 nodes deep (the
+//! longest chain of inputs; `compile::MAX_DEPTH`).
 
 use super::Op;
 use super::arith::{
@@ -124,10 +125,9 @@ impl NodeSpec {
         }
     }
 
-    /// The compiled node, its inputs already compiled at `inputs` (validated first).
+    /// The compiled node, its inputs already compiled at `inputs` (its keys validated).
     pub(super) fn compile(&self, name: &str, inputs: &[usize], loader: &mut Loader) -> Result<Op> {
         use NodeSpec::*;
-        self.validate(name)?;
         let map = |op| {
             Op::Map(Map {
                 op,

@@ -70,6 +70,13 @@ impl VdbFile {
         if path.is_dir() {
             bail!("{}: is a directory, expected a .vdb file", path.display());
         }
+        // A pipe or a device would block or never end.
+        if !path.is_file() {
+            bail!(
+                "{}: not a regular file (a pipe or a device), expected a .vdb file",
+                path.display()
+            );
+        }
         initialize();
         let inner =
             bridge::open_vdb(path_str(path)?).map_err(|e| anyhow::anyhow!("{}", e.what()))?;
@@ -223,12 +230,11 @@ impl VdbWriter {
 
     /// Writes atomically: to a temporary file beside `path`, then renamed over it.
     pub fn write(mut self, path: &Path) -> Result<()> {
-        let tmp = crate::output::temp_path(path);
-        let result = self
-            .inner
-            .pin_mut()
-            .write(path_str(&tmp)?)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.what()));
-        crate::output::finish_temp(result, &tmp, path)
+        crate::output::write_atomic(path, |tmp| {
+            self.inner
+                .pin_mut()
+                .write(path_str(tmp)?)
+                .map_err(|e| anyhow::anyhow!("{}", e.what()))
+        })
     }
 }
