@@ -362,20 +362,28 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
             g.range.max
         );
     }
+    // Frame what has density, not the active box (a grid stored dense holds its smoke in a
+    // part of it).
     let (lo, hi) = g.world_bounds();
+    let (lo, hi) = crate::vdb::VdbFile::open(path)?
+        .scalar_grid(&g.name)?
+        .positive_bounds(lo, hi)?
+        .unwrap_or((lo, hi));
     let (center, extent) = ((lo + hi) * 0.5, hi - lo);
     let fov: f32 = 35.0;
     let distance = 0.5 * extent.length() / (fov.to_radians() * 0.5).sin() * 1.05;
+    // A key light from the camera's right and above, so that the asset's form shows in its
+    // shadows, under a darker, bluer sky.
     let (view, up_v, sun) = match up {
         Up::Z => (
             glam::Vec3::new(0.35, -1.0, 0.3),
             [0.0, 0.0, 1.0],
-            [-0.5, 0.3, -1.0],
+            [-1.0, -0.05, -0.7],
         ),
         Up::Y => (
             glam::Vec3::new(0.35, 0.3, 1.0),
             [0.0, 1.0, 0.0],
-            [-0.5, -1.0, 0.3],
+            [-1.0, -0.7, 0.05],
         ),
     };
     let eye = center + view.normalize() * distance;
@@ -396,18 +404,22 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         },
         sun: Some(SunSpec {
             direction: sun,
-            irradiance: [3.0, 2.85, 2.6],
+            irradiance: [4.0, 3.8, 3.4],
             angular_radius: 0.0,
         }),
         environment: Some(EnvironmentSpec {
-            radiance: [0.25, 0.3, 0.4],
+            radiance: [0.08, 0.11, 0.18],
         }),
         medium: MediumSpec {
             density_scale: 60.0 / (max_value * extent.max_element()),
             albedo: crate::medium::default_albedo(),
             g: 0.3,
         },
-        render: RenderSpec::default(),
+        // The fast default: a progressive grid, which for a VDB starts from its tree's range.
+        render: RenderSpec {
+            majorant: MajorantSpec::grid(crate::majorant::spec::Source::Progressive),
+            ..RenderSpec::default()
+        },
         density,
     })
 }

@@ -618,3 +618,41 @@ fn a_graph_deeper_than_the_limit_is_refused_not_a_stack_overflow() {
     let out = nulltrack_within(60, &["render", path.to_str().unwrap(), "--res", "8x8"]);
     assert_clean_failure(&out, &["256 nodes deep", "deep.toml"]);
 }
+
+#[test]
+fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
+    // 64^3 active voxels (all negative: no density) holding a 6^3 blob of density 1 near a
+    // corner: the camera aims at the blob, not at the middle of the active box.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dense.vdb");
+    let mut w = nulltrack::vdb::VdbWriter::default();
+    w.add_grid(
+        "density",
+        glam::DMat4::from_scale(glam::DVec3::splat(0.1)),
+        nulltrack::vdb::Storage::Float,
+    )
+    .unwrap();
+    let n = 64;
+    let blob = |i: i32| (50..56).contains(&i);
+    let (mut values, mut blob_voxels) = (Vec::new(), 0);
+    for x in 0..n {
+        for y in 0..n {
+            for z in 0..n {
+                let inside = blob(x) && blob(y + 45) && blob(z + 30);
+                blob_voxels += inside as u32;
+                values.push(if inside { 1.0 } else { -1e-3 });
+            }
+        }
+    }
+    assert_eq!(blob_voxels, 216);
+    w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(n), &values)
+        .unwrap();
+    w.write(&path).unwrap();
+    let scene = nulltrack::scene::scene_for_vdb(&path, None, nulltrack::scene::Up::Y).unwrap();
+    let target = Vec3::from(scene.camera.target);
+    let centre = Vec3::new(5.25, 0.75, 2.25);
+    assert!(
+        (target - centre).abs().max_element() < 0.2,
+        "the camera aims at {target}, the blob is at {centre}"
+    );
+}

@@ -145,6 +145,47 @@ impl ScalarGrid {
             .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok((r.min as f32, r.max as f32))
     }
+
+    /// The part of the world box `lo..hi` that holds positive values (to the nearest
+    /// thousandth of the box, widened by the trilinear stencil), `None` if none does: each
+    /// face moved in by bisection on the tree's range over the slab it leaves behind. A grid
+    /// stored dense (every voxel active) with its smoke in a corner frames the smoke.
+    pub fn positive_bounds(&self, lo: Vec3, hi: Vec3) -> Result<Option<(Vec3, Vec3)>> {
+        if self.range_over_box(lo, hi)?.1 <= 0.0 {
+            return Ok(None);
+        }
+        let (mut a, mut b) = (lo, hi);
+        for axis in 0..3 {
+            for from_low in [true, false] {
+                // The face's position t: the slab between the face and t holds nothing.
+                let (mut empty, mut full) = if from_low {
+                    (lo[axis], hi[axis])
+                } else {
+                    (hi[axis], lo[axis])
+                };
+                for _ in 0..10 {
+                    let t = 0.5 * (empty + full);
+                    let (mut s0, mut s1) = (lo, hi);
+                    if from_low {
+                        s1[axis] = t;
+                    } else {
+                        s0[axis] = t;
+                    }
+                    if self.range_over_box(s0, s1)?.1 > 0.0 {
+                        full = t;
+                    } else {
+                        empty = t;
+                    }
+                }
+                if from_low {
+                    a[axis] = empty;
+                } else {
+                    b[axis] = empty;
+                }
+            }
+        }
+        Ok(Some((a, b)))
+    }
 }
 
 /// One thread's trilinear sampler (world space) over a [`ScalarGrid`].
