@@ -43,6 +43,9 @@ pub struct CameraSpec {
     pub resolution: [u32; 2],
 }
 
+/// Positions farther from the origin than this are refused: an f32 step there exceeds 1.
+pub const MAX_COORDINATE: f32 = 1e7;
+
 /// Resolutions above this are refused as absurd.
 const MAX_RESOLUTION: u32 = 32768;
 
@@ -59,6 +62,14 @@ impl Camera {
             ("camera.up", up),
         ] {
             check(v.is_finite(), key, "finite", v)?;
+        }
+        for (key, v) in [("camera.eye", eye), ("camera.target", target)] {
+            check(
+                v.abs().max_element() <= MAX_COORDINATE,
+                key,
+                "within 1e7 of the origin (float positions are too coarse beyond)",
+                v,
+            )?;
         }
         let view = target - eye;
         check(

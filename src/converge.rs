@@ -129,12 +129,14 @@ fn scene_key(scene: &Scene) -> Result<String> {
 }
 
 /// The reference: given, or rendered with an exact majorant (the conservative grid, which
-/// bounds, with the clamp a no-op) and cached beside the scene with its sample count.
+/// bounds, with the clamp a no-op) and cached beside the scene with its sample count. When
+/// `cancel` is set it stops after the pass in flight, an error, and caches nothing.
 pub fn reference(
     scene_path: &Path,
     overrides: &[String],
     given: Option<&Path>,
     spp: u32,
+    cancel: &AtomicBool,
 ) -> Result<RgbImage> {
     if let Some(path) = given {
         return RgbImage::read_exr(path);
@@ -161,7 +163,12 @@ pub fn reference(
     }
     let mut r = Renderer::new(&scene)?;
     let start = Instant::now();
-    r.render(spp, 8, &AtomicBool::new(false), |_, _, _| Ok(()))?;
+    if r.render(spp, 8, cancel, |_, _, _| Ok(()))? {
+        bail!(
+            "interrupted while rendering the reference, after {} passes; nothing was cached",
+            r.passes_done()
+        );
+    }
     let film = r.film();
     let img = RgbImage {
         width: film.width as usize,

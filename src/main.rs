@@ -245,8 +245,21 @@ fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Stora
     Ok(())
 }
 
-/// Set by Ctrl-C: the pass in flight finishes, what is rendered is written, the command stops.
+/// Set by Ctrl-C once passes render: the pass in flight finishes, what is rendered is
+/// written, the command stops.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// Whether passes have started. Before that (loading, baking, building majorants, the
+/// pilot) nothing is rendered yet, and Ctrl-C ends the process at once.
+static RENDERING: AtomicBool = AtomicBool::new(false);
+
+fn on_interrupt() {
+    if RENDERING.load(Ordering::SeqCst) {
+        INTERRUPTED.store(true, Ordering::SeqCst);
+    } else {
+        eprintln!("error: interrupted before the first pass; nothing was rendered");
+        std::process::exit(1);
+    }
+}
 
 fn render(args: RenderArgs) -> Result<()> {
     use nulltrack::render::{Output, Renderer, run};
@@ -374,7 +387,16 @@ fn converge(args: ConvergeArgs) -> Result<()> {
     opts.validate()?;
     std::fs::create_dir_all(&output)
         .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", output.display()))?;
-    let reference = make_reference(&scene, &opts.overrides, reference.as_deref(), reference_spp)?;
+    // From here on Ctrl-C stops after the pass in flight (an interrupted reference is not
+    // cached).
+    RENDERING.store(true, Ordering::SeqCst);
+    let reference = make_reference(
+        &scene,
+        &opts.overrides,
+        reference.as_deref(),
+        reference_spp,
+        &INTERRUPTED,
+    )?;
     let (rows, error_seconds) = run(&scene, &reference, &opts, &INTERRUPTED)?;
     let title = scene
         .file_stem()
@@ -426,7 +448,7 @@ fn converge(args: ConvergeArgs) -> Result<()> {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+    let _ = ctrlc::set_handler(on_interrupt);
     match cli.command {
         Command::Info { file, json } => {
             let info = VdbFile::open(&file)?.info()?;

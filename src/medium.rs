@@ -66,6 +66,16 @@ impl Medium {
         } else {
             field.support()
         };
+        let far = bounds.min.abs().max(bounds.max.abs()).max_element();
+        if !bounds.is_empty() && far > crate::camera::MAX_COORDINATE {
+            anyhow::bail!(
+                "the medium reaches {far:e} scene units from the origin (its box is {:?} .. {:?}): \
+                 beyond 1e7, float positions are too coarse to render; check the density \
+                 nodes' sizes and placements and the grids' transforms",
+                bounds.min,
+                bounds.max
+            );
+        }
         Ok(Medium {
             density_scale: s,
             albedo: Vec3::from(spec.albedo),

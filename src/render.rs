@@ -16,7 +16,7 @@ use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::rng::Rng;
 use crate::scene::Scene;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -89,8 +89,10 @@ impl Renderer {
     pub fn new(scene: &Scene) -> Result<Renderer> {
         let f = &scene.file;
         let camera = Camera::new(&f.camera)?;
-        let medium = Medium::new(&f.medium, scene.field()?)?;
-        let majorant = Majorant::new(&f.render.majorant, f.render.estimator, &medium)?;
+        let in_scene = || format!("scene {}", scene.path.display());
+        let medium = Medium::new(&f.medium, scene.field()?).with_context(in_scene)?;
+        let majorant = Majorant::new(&f.render.majorant, f.render.estimator, &medium)
+            .with_context(in_scene)?;
         let r = &f.render;
         Ok(Renderer {
             medium,

@@ -462,6 +462,15 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
             vec!["render.max_depth"],
         ),
         (
+            base.replace("eye = [4.2, -6.4, 3.2]", "eye = [1e30, 1e30, 1e30]"),
+            vec!["camera.eye", "within 1e7"],
+        ),
+        (
+            base.replace("output = \"detailed\"", "output = \"far\"")
+                + "\n[density.nodes.far]\nkind = \"transform\"\ninput = \"detailed\"\ntranslate = [1e30, 0, 0]\n",
+            vec!["bad.toml", "1e30 scene units from the origin", "placements"],
+        ),
+        (
             base.replace("max_depth = 64", "max_depth = 64\nestimator = \"fast\""),
             vec!["render.estimator", "`clamped` or `unclamped`", "line "],
         ),
@@ -654,5 +663,37 @@ fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
     assert!(
         (target - centre).abs().max_element() < 0.2,
         "the camera aims at {target}, the blob is at {centre}"
+    );
+}
+
+#[test]
+fn ctrl_c_before_the_first_pass_ends_the_render_at_once() {
+    // A pilot of 4096 lookups in each of 64^3 cells takes minutes: Ctrl-C during it ends the
+    // process within a second or so, with a clear message and no file.
+    let dir = tempfile::tempdir().unwrap();
+    let exr = dir.path().join("out.exr");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_nulltrack"))
+        .args([
+            "render",
+            scene("procedural_cloud.toml").to_str().unwrap(),
+            "--set",
+            "render.majorant.pilot=4096",
+            "-o",
+            exr.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // SAFETY: signalling our own child process.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let start = std::time::Instant::now();
+    let out = child.wait_with_output().unwrap();
+    assert!(start.elapsed().as_secs_f64() < 5.0, "it kept building");
+    assert_clean_failure(&out, &["interrupted before the first pass"]);
+    assert!(
+        std::fs::read_dir(dir.path()).unwrap().next().is_none(),
+        "no file"
     );
 }
