@@ -315,6 +315,7 @@ fn render(args: RenderArgs) -> Result<()> {
     bar.set_style(indicatif::ProgressStyle::with_template(
         "{bar:30} pass {pos}/{len} {msg} ETA {eta}",
     )?);
+    RENDERING.store(true, Ordering::SeqCst);
     let outcome = pool.install(|| {
         run(
             &scene,
