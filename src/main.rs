@@ -67,6 +67,11 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Read a .vdb file and exit 0, or 1 on an error: run by nulltrack itself in a child
+    /// process before it reads a file, so that a file that crashes OpenVDB cannot take the
+    /// renderer down.
+    #[command(hide = true)]
+    CheckVdb { file: PathBuf },
     /// Benchmarks, printed with their baselines from the same run.
     Bench {
         #[command(subcommand)]
@@ -450,7 +455,16 @@ fn converge(args: ConvergeArgs) -> Result<()> {
 
 fn run(cli: Cli) -> Result<()> {
     let _ = ctrlc::set_handler(on_interrupt);
+    if !matches!(cli.command, Command::CheckVdb { .. }) {
+        match std::env::current_exe() {
+            Ok(exe) => nulltrack::vdb::check_files_with(exe),
+            Err(e) => bail!("cannot find this program's own file, to read VDB files safely: {e}"),
+        }
+    }
     match cli.command {
+        Command::CheckVdb { file } => {
+            VdbFile::open(&file)?;
+        }
         Command::Info { file, json } => {
             let info = VdbFile::open(&file)?.info()?;
             if json {

@@ -450,3 +450,42 @@ fn info_prints_every_grid_and_json_for_scripts() {
     );
     assert_eq!(density["voxel_size"][0], 0.0625);
 }
+
+/// Offsets of the blosc chunks' stored sizes in a VDB file: a little-endian i64 `n` followed
+/// by a blosc header (version 2, type size 4 or 2) whose compressed size is `n` again.
+fn blosc_chunk_sizes(bytes: &[u8]) -> Vec<usize> {
+    let u32_at = |j: usize| u32::from_le_bytes(bytes[j..j + 4].try_into().unwrap());
+    (0..bytes.len().saturating_sub(24))
+        .filter(|&j| {
+            let n = i64::from_le_bytes(bytes[j..j + 8].try_into().unwrap());
+            (17..1 << 24).contains(&n)
+                && bytes[j + 8] == 2
+                && matches!(bytes[j + 11], 2 | 4)
+                && u32_at(j + 20) as i64 == n
+        })
+        .collect()
+}
+
+#[test]
+fn a_file_whose_chunk_sizes_crash_openvdb_is_refused_and_the_process_lives() {
+    // A stored chunk size patched to -1 MiB makes OpenVDB copy a megabyte into a small
+    // buffer: glibc aborts or the read segfaults. Each such file is an error naming it.
+    let bytes = std::fs::read(asset(SMOKE)).unwrap();
+    let chunks = blosc_chunk_sizes(&bytes);
+    assert!(chunks.len() > 10, "found {} chunks", chunks.len());
+    let dir = tempfile::tempdir().unwrap();
+    let mut refused = 0;
+    for (k, at) in chunks.iter().take(6).enumerate() {
+        let mut b = bytes.clone();
+        b[*at..*at + 8].copy_from_slice(&(-(1i64 << 20)).to_le_bytes());
+        let path = dir.path().join(format!("patched{k}.vdb"));
+        std::fs::write(&path, &b).unwrap();
+        let p = path.to_str().unwrap();
+        for args in [vec!["info", p], vec!["render", p, "--res", "8x8", "--spp", "1"]] {
+            let out = nulltrack(&args);
+            let err = assert_clean_failure(&out, &[p]);
+            refused += err.contains("the file is corrupted") as u32;
+        }
+    }
+    assert!(refused >= 2, "some patched files crash OpenVDB: {refused} refused as such");
+}

@@ -3,6 +3,9 @@
 //! Nothing outside this module sees a C++ type.
 
 mod ffi;
+mod guard;
+
+pub use guard::check_files_with;
 
 use anyhow::{Context, Result, bail};
 use cxx::UniquePtr;
@@ -78,6 +81,7 @@ impl VdbFile {
             );
         }
         initialize();
+        guard::check_in_child(path)?;
         let inner =
             bridge::open_vdb(path_str(path)?).map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(Self {
