@@ -481,11 +481,17 @@ fn a_file_whose_chunk_sizes_crash_openvdb_is_refused_and_the_process_lives() {
         let path = dir.path().join(format!("patched{k}.vdb"));
         std::fs::write(&path, &b).unwrap();
         let p = path.to_str().unwrap();
-        for args in [vec!["info", p], vec!["render", p, "--res", "8x8", "--spp", "1"]] {
+        for args in [
+            vec!["info", p],
+            vec!["render", p, "--res", "8x8", "--spp", "1"],
+        ] {
             let out = nulltrack(&args);
             let err = assert_clean_failure(&out, &[p]);
             refused += err.contains("the file is corrupted") as u32;
         }
     }
-    assert!(refused >= 2, "some patched files crash OpenVDB: {refused} refused as such");
+    assert!(
+        refused >= 2,
+        "some patched files crash OpenVDB: {refused} refused as such"
+    );
 }
