@@ -393,6 +393,7 @@ fn bad_graphs_are_clear_errors_naming_the_node_and_key() {
         ("output = \"a\"\n[nodes.a]\nkind = \"vdb\"\nfile = \"assets/smoke_plume_res64_f60_full.vdb\"\ngrid = \"velocity\"\n".into(), vec!["'a'", "vec3s"]),
         ("output = \"x\"\n[nodes.a]\nkind = \"constant\"\nvalue = 1.0\n".into(), vec!["density.output", "'x'", "nodes: a"]),
         ("output = \"m\"\n[nodes.n]\nkind = \"fbm\"\n[nodes.m]\nkind = \"affine\"\ninput = \"n\"\n".into(), vec!["nonzero everywhere", "'n'", "shape"]),
+        ("output = \"r\"\n[nodes.s]\nkind = \"sphere\"\nradius = 1.0\n[nodes.r]\nkind = \"remap\"\ninput = \"s\"\nfrom = [1.0, 0.0]\n".into(), vec!["'r'", "maps 0 to 1"]),
         ("output = \"s\"\n[nodes.s]\nkind = \"sphere\"\nradius = 0.0\n".into(), vec!["'s'", "radius", "positive"]),
         ("output = \"s\"\n[nodes.s]\nkind = \"pow\"\ninput = \"s2\"\nexponent = -1.0\n[nodes.s2]\nkind = \"box\"\nsize = [1, 1, 1]\n".into(), vec!["'s'", "exponent"]),
     ];

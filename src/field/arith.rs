@@ -326,12 +326,19 @@ pub struct Map {
     pub input: usize,
 }
 
+impl Map {
+    /// The value where the input is 0 (a map that keeps 0 at 0 keeps its input's support).
+    pub fn zero_maps_to(&self) -> f32 {
+        self.op.apply(0.0)
+    }
+}
+
 impl Node for Map {
     fn inputs(&self) -> Vec<usize> {
         vec![self.input]
     }
     fn support(&self, f: &Field) -> Aabb {
-        keeps_zero(f.support_of(self.input), self.op.apply(0.0))
+        keeps_zero(f.support_of(self.input), self.zero_maps_to())
     }
     fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
         self.op.apply(ev.node(self.input, p))

@@ -4,7 +4,7 @@
 
 use super::spec::GraphSpec;
 use super::vdb::Loader;
-use super::{Field, NodeEntry};
+use super::{Field, NodeEntry, Op};
 use anyhow::{Result, bail};
 use std::collections::HashMap;
 use std::path::Path;
@@ -129,8 +129,18 @@ impl Field {
         {
             culprit = i;
         }
+        let why = match &self.nodes[culprit].op {
+            Op::Map(m) => format!(
+                " (it maps 0 to {}, so it is nonzero wherever its input is 0)",
+                m.zero_maps_to()
+            ),
+            Op::Constant(_) => " (a constant)".into(),
+            Op::Noise(_) => " (noise is nonzero almost everywhere)".into(),
+            Op::Vdb(_) => " (its value_offset is added everywhere)".into(),
+            _ => String::new(),
+        };
         bail!(
-            "the density is nonzero everywhere: node '{}' is unbounded and reaches the output '{}'; \
+            "the density is nonzero everywhere: node '{}' is unbounded{why} and reaches the output '{}'; \
              multiply it by a shape (sphere, box) or a vdb node to bound the medium",
             self.nodes[culprit].name,
             self.nodes[self.output()].name
