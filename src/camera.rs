@@ -46,6 +46,9 @@ pub struct CameraSpec {
 /// Positions farther from the origin than this are refused: an f32 step there exceeds 1.
 pub const MAX_COORDINATE: f32 = 1e7;
 
+/// Images of more pixels than this are refused before the film is allocated.
+const MAX_PIXELS: u64 = 1 << 26;
+
 /// Resolutions above this are refused as absurd.
 const MAX_RESOLUTION: u32 = 32768;
 
@@ -102,6 +105,13 @@ impl Camera {
             w <= MAX_RESOLUTION && h <= MAX_RESOLUTION,
             "camera.resolution",
             "at most 32768 on each axis",
+            spec.resolution,
+        )?;
+        // The film holds 56 bytes a pixel.
+        check(
+            w as u64 * h as u64 <= MAX_PIXELS,
+            "camera.resolution",
+            "at most 67M pixels in all (8192x8192; the film needs 56 bytes a pixel)",
             spec.resolution,
         )?;
         let right = forward.cross(up).normalize();

@@ -465,6 +465,25 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
             base.replace("eye = [4.2, -6.4, 3.2]", "eye = [1e30, 1e30, 1e30]"),
             vec!["camera.eye", "within 1e7"],
         ),
+        // Sizes computed from input are checked before anything is allocated.
+        (
+            base.replace("resolution = [24, 20]", "resolution = [20000, 20000]"),
+            vec!["camera.resolution", "67M pixels"],
+        ),
+        (
+            base.replace(
+                "source = \"progressive\"",
+                "source = \"progressive\"\nresolution = [1024, 1024, 1024]",
+            ),
+            vec!["render.majorant.resolution", "67M cells"],
+        ),
+        (
+            base.replace(
+                "source = \"progressive\"",
+                "source = \"bake\"\nresolution = 1\nvoxel_size = 0.01",
+            ),
+            vec!["render.majorant.voxel_size", "lattice points per cell"],
+        ),
         (
             base.replace("output = \"detailed\"", "output = \"far\"")
                 + "\n[density.nodes.far]\nkind = \"transform\"\ninput = \"detailed\"\ntranslate = [1e30, 0, 0]\n",

@@ -100,6 +100,13 @@ fn resolution(spec: &MajorantSpec, medium: &Medium) -> Result<UVec3> {
         "between 1 and 1024 cells per axis",
         res,
     )?;
+    // A learned grid holds about 16 bytes a cell.
+    check(
+        res.as_u64vec3().element_product() <= MAX_CELLS,
+        "render.majorant.resolution",
+        "at most 67M cells in all (about 400^3)",
+        res,
+    )?;
     Ok(res)
 }
 
@@ -156,10 +163,14 @@ fn exact_lattice(medium: &Medium) -> Lattice {
 /// exact majorant of a pure VDB medium on an axis-aligned grid, a near one for graphs. A
 /// rotated pure VDB takes its tree's range instead.
 fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
-    if medium.field.is_pure_vdb() && medium.field.voxel_lattice().is_none() {
+    let lattice = exact_lattice(medium);
+    let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
+    let rotated = medium.field.is_pure_vdb() && medium.field.voxel_lattice().is_none();
+    // Cells far coarser than the lattice (a global majorant) would gather too many points:
+    // the bound stands in, an upper bound of the exact value.
+    if rotated || lattice.points_per_box(cell) > MAX_POINTS_PER_CELL {
         return bound_grid(medium, res);
     }
-    let lattice = exact_lattice(medium);
     Ok(MajorantGrid::from_fn(
         medium.bounds,
         res,
@@ -173,6 +184,11 @@ fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
         },
     ))
 }
+
+/// Majorant grids of more cells than this are refused before they are allocated.
+const MAX_CELLS: u64 = 1 << 26;
+/// The most lattice points a cell gathers at once (the bake source and the exact reference).
+const MAX_POINTS_PER_CELL: usize = 1 << 18;
 
 /// What a builder makes: the grid, its label, and a learner for learned grids.
 type Built = (MajorantGrid, String, Option<Learner>);
@@ -200,6 +216,15 @@ fn bake(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGri
         h.is_finite() && extent / h < 4096.0,
         "render.majorant.voxel_size",
         "at most 4096 voxels across the medium",
+        h,
+    )?;
+    // Each cell evaluates its widened lattice at once.
+    let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
+    let per_cell = (cell / h + 3.0).ceil().as_dvec3().element_product();
+    check(
+        per_cell <= MAX_POINTS_PER_CELL as f64,
+        "render.majorant.voxel_size",
+        "at least 1/64 of a majorant cell (at most 262144 lattice points per cell)",
         h,
     )?;
     if medium.field.is_pure_vdb() && spec.voxel_size.is_none() {
