@@ -546,25 +546,6 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
     );
 }
 
-/// Runs nulltrack, killing it (and failing) if it runs longer than `limit` seconds.
-fn nulltrack_within(limit: u64, args: &[&str]) -> std::process::Output {
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_nulltrack"))
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = std::time::Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed().as_secs() >= limit {
-            child.kill().unwrap();
-            panic!("nulltrack {args:?} hung");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    child.wait_with_output().unwrap()
-}
-
 #[test]
 fn outputs_that_would_clobber_or_hang_are_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();

@@ -54,3 +54,22 @@ pub fn assert_clean_failure(out: &Output, needles: &[&str]) -> String {
     }
     err
 }
+
+/// Runs nulltrack, killing it (and failing) if it runs longer than `limit` seconds.
+pub fn nulltrack_within(limit: u64, args: &[&str]) -> std::process::Output {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_nulltrack"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed().as_secs() >= limit {
+            child.kill().unwrap();
+            panic!("nulltrack {args:?} hung");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
