@@ -9,7 +9,6 @@ mod common;
 use common::*;
 use nulltrack::image::RgbImage;
 use nulltrack::rng::Rng;
-use std::path::Path;
 use std::process::Output;
 
 /// Seconds a case may take before it counts as a hang.
@@ -59,6 +58,16 @@ fn mutate(bytes: &[u8], kind: usize, rng: &mut Rng) -> Vec<u8> {
     b
 }
 
+/// Renders `input` at 8x8, 1 spp, into `exr`, within the time limit.
+fn render_tiny(input: &str, exr: &std::path::Path, extra: &[&str]) -> Output {
+    let exr = exr.to_str().unwrap();
+    let mut args = vec![
+        "render", input, "--res", "8x8", "--spp", "1", "--no-png", "-o", exr,
+    ];
+    args.extend(extra);
+    nulltrack_within(LIMIT, &args)
+}
+
 /// Checks one run: a clean failure naming `names` (any of them), or success.
 fn check(out: &Output, what: &str, names: &[&str]) -> bool {
     let err = String::from_utf8_lossy(&out.stderr);
@@ -74,15 +83,6 @@ fn check(out: &Output, what: &str, names: &[&str]) -> bool {
         }
         other => panic!("{what}: ended with {other:?} (a signal?): {err}"),
     }
-}
-
-fn assert_no_stray_files(dir: &Path) {
-    let stray: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(stray.is_empty(), "temporary files left: {stray:?}");
 }
 
 #[test]
@@ -104,20 +104,7 @@ fn mutated_vdb_files_are_clear_errors_or_render_finite_images() {
             let exr = dir.path().join("out.exr");
             let what = format!("{} mutation {k} (kind {})", source.display(), k % 5);
             check(&nulltrack_within(LIMIT, &["info", p]), &what, &[p]);
-            let out = nulltrack_within(
-                LIMIT,
-                &[
-                    "render",
-                    p,
-                    "--res",
-                    "8x8",
-                    "--spp",
-                    "1",
-                    "--no-png",
-                    "-o",
-                    exr.to_str().unwrap(),
-                ],
-            );
+            let out = render_tiny(p, &exr, &[]);
             if check(&out, &what, &[p]) {
                 let img = RgbImage::read_exr(&exr).unwrap();
                 assert!(
@@ -130,7 +117,7 @@ fn mutated_vdb_files_are_clear_errors_or_render_finite_images() {
             cases += 1;
         }
     }
-    assert_no_stray_files(dir.path());
+    assert_no_temp_files(dir.path());
     assert_eq!(cases, 300);
     eprintln!("{cases} mutated files, {rendered} rendered, the rest refused");
 }
@@ -196,22 +183,7 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
         let value = values[below(&mut rng, values.len())];
         let set = format!("{key}={value}");
         let exr = dir.path().join("out.exr");
-        let out = nulltrack_within(
-            LIMIT,
-            &[
-                "render",
-                scene_path.to_str().unwrap(),
-                "--res",
-                "8x8",
-                "--spp",
-                "1",
-                "--no-png",
-                "-o",
-                exr.to_str().unwrap(),
-                "--set",
-                &set,
-            ],
-        );
+        let out = render_tiny(scene_path.to_str().unwrap(), &exr, &["--set", &set]);
         let what = format!("case {case}: --set {set}");
         let last = key.rsplit('.').next().unwrap();
         if check(&out, &what, &[key, last, "fuzz.toml"]) {
@@ -224,7 +196,7 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
             failed += 1;
         }
     }
-    assert_no_stray_files(dir.path());
+    assert_no_temp_files(dir.path());
     assert!(
         failed > 60,
         "most of these values are bad: {failed} of 120 refused"

@@ -229,6 +229,11 @@ fn small_plume(spp: u32) -> String {
     s.replace("spp = 64", &format!("spp = {spp}"))
 }
 
+/// `small_plume` with its asset paths absolute, to be written anywhere.
+fn small_plume_here(spp: u32) -> String {
+    small_plume(spp).replace("assets/", &format!("{}/", asset("").display()))
+}
+
 #[test]
 fn the_same_seed_gives_the_same_image_for_any_number_of_threads() {
     let scene = scene_from(&small_plume(4));
@@ -285,11 +290,7 @@ fn exr_round_trips_with_variance_samples_and_settings() {
 fn render_writes_exr_and_png_with_its_settings() {
     let dir = tempfile::tempdir().unwrap();
     let scene_path = dir.path().join("plume.toml");
-    std::fs::write(
-        &scene_path,
-        small_plume(4).replace("assets/", &format!("{}/", asset("").display())),
-    )
-    .unwrap();
+    std::fs::write(&scene_path, small_plume_here(4)).unwrap();
     let exr = dir.path().join("out.exr");
     let out = nulltrack(&[
         "render",
@@ -366,11 +367,7 @@ fn render_of_a_bare_vdb_frames_it_and_writes_its_scene() {
 fn an_interrupted_render_keeps_its_finished_passes() {
     let dir = tempfile::tempdir().unwrap();
     let scene_path = dir.path().join("plume.toml");
-    std::fs::write(
-        &scene_path,
-        small_plume(100000).replace("assets/", &format!("{}/", asset("").display())),
-    )
-    .unwrap();
+    std::fs::write(&scene_path, small_plume_here(100000)).unwrap();
     let exr = dir.path().join("out.exr");
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_nulltrack"))
         .args([
@@ -415,17 +412,12 @@ fn an_interrupted_render_keeps_its_finished_passes() {
         img.samples.unwrap().iter().all(|n| *n == passes),
         "every finished pass is in the image"
     );
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    assert_no_temp_files(dir.path());
 }
 
 #[test]
 fn bad_scenes_are_clear_errors_and_write_nothing() {
-    let base = small_plume(1).replace("assets/", &format!("{}/", asset("").display()));
+    let base = small_plume_here(1);
     let cases: Vec<(String, Vec<&str>)> = vec![
         ("[camera\n".to_string(), vec!["line 1"]),
         (
@@ -550,11 +542,7 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
 fn outputs_that_would_clobber_or_hang_are_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
     let scene_path = dir.path().join("plume.toml");
-    std::fs::write(
-        &scene_path,
-        small_plume(1).replace("assets/", &format!("{}/", asset("").display())),
-    )
-    .unwrap();
+    std::fs::write(&scene_path, small_plume_here(1)).unwrap();
     let s = scene_path.to_str().unwrap();
     let fifo = dir.path().join("fifo.exr");
     let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
@@ -592,12 +580,7 @@ fn outputs_that_would_clobber_or_hang_are_refused_by_name() {
     assert!(!png.exists(), "nothing written under the refused name");
     let meta = std::fs::metadata(&fifo).unwrap();
     assert!(!meta.is_file(), "the pipe is still a pipe");
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
-        .collect();
-    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    assert_no_temp_files(dir.path());
     // A smaller --spp than the scene's pass size just renders: the passes shrink to it.
     let exr = dir.path().join("one.exr");
     let out = nulltrack(&["render", s, "--spp", "1", "-o", exr.to_str().unwrap()]);

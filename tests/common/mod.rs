@@ -73,3 +73,13 @@ pub fn nulltrack_within(limit: u64, args: &[&str]) -> std::process::Output {
     }
     child.wait_with_output().unwrap()
 }
+
+/// Asserts that no temporary file of an atomic write is left in `dir`.
+pub fn assert_no_temp_files(dir: &std::path::Path) {
+    let stray: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(stray.is_empty(), "temporary files left: {stray:?}");
+}
