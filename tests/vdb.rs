@@ -415,6 +415,11 @@ fn grids_that_are_not_densities_are_refused_by_name() {
     let e = err(&fixtures, "sphere_sdf");
     assert!(e.contains("level set") && e.contains("fog volume"), "{e}");
     assert!(smoke.scalar_grid("density").is_ok());
+    // Rendered bare, the message names the file the user gave, not a scene made for it.
+    let p = test_data("pyopenvdb_fixtures.vdb");
+    let out = nulltrack(&["render", p.to_str().unwrap(), "--grid", "sphere_sdf"]);
+    let e = assert_clean_failure(&out, &["pyopenvdb_fixtures.vdb", "level set"]);
+    assert!(!e.contains(".toml"), "{e}");
 }
 
 #[test]
