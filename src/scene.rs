@@ -369,6 +369,15 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         .scalar_grid(&g.name)?
         .positive_bounds(lo, hi)?
         .unwrap_or((lo, hi));
+    let far = lo.abs().max(hi.abs()).max_element();
+    if !(far <= crate::camera::MAX_COORDINATE) {
+        bail!(
+            "{}: grid '{}' lies {far:e} scene units from the origin (its box is {lo:?} .. {hi:?}): \
+             beyond 1e7, float positions are too coarse to render; check its transform (voxel size)",
+            path.display(),
+            g.name
+        );
+    }
     let (center, extent) = ((lo + hi) * 0.5, hi - lo);
     let fov: f32 = 35.0;
     let distance = 0.5 * extent.length() / (fov.to_radians() * 0.5).sin() * 1.05;

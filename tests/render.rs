@@ -680,3 +680,24 @@ fn ctrl_c_before_the_first_pass_ends_the_render_at_once() {
         "no file"
     );
 }
+
+#[test]
+fn a_bare_vdb_beyond_float_precision_is_refused_naming_the_file() {
+    // Voxels of 1e30 (a zeroed or corrupted transform looks like this): the error is about
+    // the file's transform, not about a camera the user never wrote.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("huge.vdb");
+    let mut w = nulltrack::vdb::VdbWriter::default();
+    w.add_grid(
+        "density",
+        glam::DMat4::from_scale(glam::DVec3::splat(1e30)),
+        nulltrack::vdb::Storage::Float,
+    )
+    .unwrap();
+    w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(2), &[1.0; 8])
+        .unwrap();
+    w.write(&path).unwrap();
+    let p = path.to_str().unwrap();
+    let err = assert_clean_failure(&nulltrack(&["render", p]), &[p, "1e7", "transform"]);
+    assert!(!err.contains("camera"), "{err}");
+}
