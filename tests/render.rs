@@ -701,3 +701,38 @@ fn a_bare_vdb_beyond_float_precision_is_refused_naming_the_file() {
     let err = assert_clean_failure(&nulltrack(&["render", p]), &[p, "1e7", "transform"]);
     assert!(!err.contains("camera"), "{err}");
 }
+
+#[test]
+fn tiles_declaring_huge_regions_render_in_time_proportional_to_what_is_stored() {
+    // tests/data/tiles.vdb (make_fixtures.py): 4.4e12 voxels of one active tile value in a
+    // 1.7 KB grid, and 6.9e10 voxels of NaN tiles around a 64^3 block. Both render (the NaN
+    // read as 0, and counted), within a limit that work per declared voxel would blow.
+    let dir = tempfile::tempdir().unwrap();
+    let file = test_data("tiles.vdb");
+    for grid in ["huge_tile", "nan_tile"] {
+        let exr = dir.path().join(format!("{grid}.exr"));
+        let out = nulltrack_within(
+            60,
+            &[
+                "render",
+                file.to_str().unwrap(),
+                "--grid",
+                grid,
+                "--res",
+                "16x16",
+                "--spp",
+                "2",
+                "--no-png",
+                "-o",
+                exr.to_str().unwrap(),
+            ],
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{grid}: {err}");
+        let img = RgbImage::read_exr(&exr).unwrap();
+        assert!(img.rgb.iter().all(|c| c.is_finite()), "{grid}");
+        if grid == "nan_tile" {
+            assert!(err.contains("NaN/inf densities read as 0"), "{err}");
+        }
+    }
+}

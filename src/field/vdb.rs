@@ -236,6 +236,11 @@ impl Node for VdbNode {
     fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
         let g = self.to_grid.map_or(*b, |m| b.transformed(&m));
         let (lo, hi) = f.grid(self.slot).range_over_box(g.min, g.max)?;
+        if lo > hi {
+            // Nothing finite there (a NaN tile): lookups read NaN, which the medium reads as
+            // 0 — not an unbounded range.
+            return Ok(Interval::point(0.0));
+        }
         Ok(Interval::new(lo, hi).map_monotonic(|v| self.value_scale * v + self.value_offset))
     }
 }

@@ -166,9 +166,12 @@ fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     let lattice = exact_lattice(medium);
     let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
     let rotated = medium.field.is_pure_vdb() && medium.field.voxel_lattice().is_none();
-    // Cells far coarser than the lattice (a global majorant) would gather too many points:
-    // the bound stands in, an upper bound of the exact value.
-    if rotated || lattice.points_per_box(cell) > MAX_POINTS_PER_CELL {
+    // Cells far coarser than the lattice (a global majorant), or a grid whose declared
+    // voxels outnumber what statistics are worth (a huge active tile), would gather too many
+    // points: the bound stands in, an upper bound of the exact value.
+    let points = lattice.points_per_box(cell);
+    let total = points as f64 * res.as_dvec3().element_product();
+    if rotated || points > MAX_POINTS_PER_CELL || total > REFERENCE_LOOKUPS {
         return bound_grid(medium, res);
     }
     Ok(MajorantGrid::from_fn(
@@ -189,6 +192,8 @@ fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
 const MAX_CELLS: u64 = 1 << 26;
 /// The most lattice points a cell gathers at once (the bake source and the exact reference).
 const MAX_POINTS_PER_CELL: usize = 1 << 18;
+/// The most lookups the statistics' exact reference may take in all (about 3 s here).
+const REFERENCE_LOOKUPS: f64 = (1u64 << 25) as f64;
 
 /// What a builder makes: the grid, its label, and a learner for learned grids.
 type Built = (MajorantGrid, String, Option<Learner>);

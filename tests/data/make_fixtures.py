@@ -54,3 +54,19 @@ bad.transform = vdb.createLinearTransform(voxelSize=0.1)
 grids.append(bad)
 
 vdb.write("pyopenvdb_fixtures.vdb", grids=grids, metadata={"creator": "make_fixtures.py"})
+
+# Tiles that declare far more voxels than the file stores: a renderer's work must follow the
+# stored data. A 16384^3 active tile region of 0.5 (4.4e12 voxels in a file of under 2 KB),
+# and a 4096^3 region of NaN tiles (6.9e10 voxels) holding a 64^3 block of 0.5.
+huge = vdb.FloatGrid()
+huge.name = "huge_tile"
+huge.gridClass = vdb.GridClass.FOG_VOLUME
+huge.fill((0, 0, 0), (16383, 16383, 16383), 0.5)
+huge.transform = vdb.createLinearTransform(voxelSize=0.001)
+nan = vdb.FloatGrid()
+nan.name = "nan_tile"
+nan.gridClass = vdb.GridClass.FOG_VOLUME
+nan.fill((0, 0, 0), (4095, 4095, 4095), float("nan"))
+nan.fill((0, 0, 0), (63, 63, 63), 0.5)
+nan.transform = vdb.createLinearTransform(voxelSize=0.01)
+vdb.write("tiles.vdb", grids=[huge, nan], metadata={"creator": "make_fixtures.py"})
