@@ -39,7 +39,7 @@
 //! Every value can be overridden on the command line with `--set key.path=value`.
 
 pub use crate::camera::CameraSpec;
-pub use crate::check::check;
+use crate::check::check;
 use crate::field::spec::GraphSpec;
 pub use crate::light::{EnvironmentSpec, SunSpec};
 pub use crate::majorant::spec::MajorantSpec;
@@ -322,7 +322,8 @@ pub enum Up {
 /// A scene made for a bare `.vdb` file: its density grid (`grid`, else `density`, else the
 /// first float fog volume), framed by the camera, lit by a default sun and sky.
 pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFile> {
-    let info = crate::vdb::VdbFile::open(path)?.info()?;
+    let vdb = crate::vdb::VdbFile::open(path)?;
+    let info = vdb.info()?;
     let chosen = match grid {
         Some(name) => info.grids.iter().find(|g| g.name == name),
         None => info
@@ -365,7 +366,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
     // Frame what has density, not the active box (a grid stored dense holds its smoke in a
     // part of it).
     let (lo, hi) = g.world_bounds();
-    let (lo, hi) = crate::vdb::VdbFile::open(path)?
+    let (lo, hi) = vdb
         .scalar_grid(&g.name)?
         .positive_bounds(lo, hi)?
         .unwrap_or((lo, hi));

@@ -611,19 +611,27 @@ fn a_graph_deeper_than_the_limit_is_refused_not_a_stack_overflow() {
     assert_clean_failure(&out, &["256 nodes deep", "deep.toml"]);
 }
 
+/// Writes a "density" grid of voxel size `voxel` holding the `n^3` block `values` (z
+/// fastest) at the origin.
+fn write_block(path: &std::path::Path, voxel: f64, n: i32, values: &[f32]) {
+    let mut w = nulltrack::vdb::VdbWriter::default();
+    w.add_grid(
+        "density",
+        glam::DMat4::from_scale(glam::DVec3::splat(voxel)),
+        nulltrack::vdb::Storage::Float,
+    )
+    .unwrap();
+    w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(n), values)
+        .unwrap();
+    w.write(path).unwrap();
+}
+
 #[test]
 fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
     // 64^3 active voxels (all negative: no density) holding a 6^3 blob of density 1 near a
     // corner: the camera aims at the blob, not at the middle of the active box.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("dense.vdb");
-    let mut w = nulltrack::vdb::VdbWriter::default();
-    w.add_grid(
-        "density",
-        glam::DMat4::from_scale(glam::DVec3::splat(0.1)),
-        nulltrack::vdb::Storage::Float,
-    )
-    .unwrap();
     let n = 64;
     let blob = |i: i32| (50..56).contains(&i);
     let (mut values, mut blob_voxels) = (Vec::new(), 0);
@@ -637,9 +645,7 @@ fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
         }
     }
     assert_eq!(blob_voxels, 216);
-    w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(n), &values)
-        .unwrap();
-    w.write(&path).unwrap();
+    write_block(&path, 0.1, n, &values);
     let scene = nulltrack::scene::scene_for_vdb(&path, None, nulltrack::scene::Up::Y).unwrap();
     let target = Vec3::from(scene.camera.target);
     let centre = Vec3::new(5.25, 0.75, 2.25);
@@ -687,16 +693,7 @@ fn a_bare_vdb_beyond_float_precision_is_refused_naming_the_file() {
     // the file's transform, not about a camera the user never wrote.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("huge.vdb");
-    let mut w = nulltrack::vdb::VdbWriter::default();
-    w.add_grid(
-        "density",
-        glam::DMat4::from_scale(glam::DVec3::splat(1e30)),
-        nulltrack::vdb::Storage::Float,
-    )
-    .unwrap();
-    w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(2), &[1.0; 8])
-        .unwrap();
-    w.write(&path).unwrap();
+    write_block(&path, 1e30, 2, &[1.0; 8]);
     let p = path.to_str().unwrap();
     let err = assert_clean_failure(&nulltrack(&["render", p]), &[p, "1e7", "transform"]);
     assert!(!err.contains("camera"), "{err}");

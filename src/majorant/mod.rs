@@ -215,6 +215,9 @@ fn global(spec: &MajorantSpec, medium: &Medium) -> Result<Built> {
 /// its tree's range there, at any transform (a lattice of ours would miss the voxels of a
 /// translated or rotated grid): that is what it takes.
 fn bake(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGrid, String)> {
+    if medium.field.is_pure_vdb() && spec.voxel_size.is_none() {
+        return Ok((bound_grid(medium, res)?, "bake (the tree's range)".into()));
+    }
     let extent = (medium.bounds.max - medium.bounds.min).max_element();
     let h = spec.voxel_size.unwrap_or(medium.field.bake_voxel());
     check(
@@ -232,9 +235,6 @@ fn bake(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGri
         "at least 1/64 of a majorant cell (at most 262144 lattice points per cell)",
         h,
     )?;
-    if medium.field.is_pure_vdb() && spec.voxel_size.is_none() {
-        return Ok((bound_grid(medium, res)?, "bake (the tree's range)".into()));
-    }
     Ok((bake_grid(medium, res, h), format!("bake at voxel size {h}")))
 }
 
@@ -334,25 +334,31 @@ fn start(
         .collect()
 }
 
-/// A learned (or fixed) grid, its learner, and how it started.
+/// The highest value each cell may take: the bound, or no limit.
+fn caps(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<Vec<f32>> {
+    Ok(if spec.cap {
+        bound_grid(medium, res)?.values
+    } else {
+        vec![f32::INFINITY; (res.x * res.y * res.z) as usize]
+    })
+}
+
+/// `initial` everywhere, except where the bound is 0 (provably empty: skipped).
+fn fixed(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
+    let mut g = MajorantGrid::constant(medium.bounds, res, spec.initial);
+    for (v, c) in g.values.iter_mut().zip(caps(spec, medium, res)?) {
+        *v = v.min(c);
+    }
+    Ok(g)
+}
+
+/// A learned grid from its pilot, its learner, and how it started.
 fn learned(
     spec: &MajorantSpec,
     medium: &Medium,
     res: UVec3,
-) -> Result<(MajorantGrid, Option<Learner>, String)> {
-    let cap = if spec.cap {
-        bound_grid(medium, res)?.values
-    } else {
-        vec![f32::INFINITY; (res.x * res.y * res.z) as usize]
-    };
-    let mut g = MajorantGrid::constant(medium.bounds, res, spec.initial);
-    if spec.source == Source::Fixed {
-        // A cell whose bound is 0 is provably empty: it stays at 0, skipped.
-        for (v, c) in g.values.iter_mut().zip(&cap) {
-            *v = v.min(*c);
-        }
-        return Ok((g, None, String::new()));
-    }
+) -> Result<(MajorantGrid, Learner, String)> {
+    let cap = caps(spec, medium, res)?;
     let rule = match spec.rule {
         RuleKind::Relative => Rule::Relative(spec.eps),
         RuleKind::Margin => Rule::Margin(spec.margin),
@@ -362,11 +368,12 @@ fn learned(
     } else {
         1.0
     });
+    let mut g = MajorantGrid::constant(medium.bounds, res, spec.initial);
     let cell = g.cell_box(0);
     let pilot = Pilot::choose(spec, medium, &cap, cell.max - cell.min);
     g.values = start(&pilot, spec, medium, rule, &cap, res);
     let learner = Learner::new(rule, spec.learn_rate, spec.initial, spec.grow, snap, cap);
-    Ok((g, Some(learner), pilot.describe(spec.initial)))
+    Ok((g, learner, pilot.describe(spec.initial)))
 }
 
 impl Majorant {
@@ -391,18 +398,17 @@ impl Majorant {
                         (g, label(&what), None)
                     }
                     Source::Fixed => (
-                        learned(spec, medium, res)?.0,
+                        fixed(spec, medium, res)?,
                         label(&format!("fixed {}", spec.initial)),
                         None,
                     ),
                     Source::Progressive => {
-                        let (g, learner, from) = learned(spec, medium, res)?;
-                        let l = learner.as_ref().expect("a learner");
+                        let (g, l, from) = learned(spec, medium, res)?;
                         let what = format!(
                             "progressive from {from} ({:?}, learn rate {}, grow {}, snap {})",
                             l.rule, spec.learn_rate, spec.grow, l.snap
                         );
-                        (g, label(&what), learner)
+                        (g, label(&what), Some(l))
                     }
                 }
             }
