@@ -34,21 +34,31 @@ std::string str(rust::Str s) { return std::string(s.data(), s.size()); }
     throw std::runtime_error(where + ": " + e.what());
 }
 
+// What we refuse ourselves, as opposed to what OpenVDB throws.
+struct Refusal : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+// Names and metadata come from the file: bytes that are not UTF-8 become U+FFFD instead of
+// failing the whole read.
+rust::String text(const std::string& s) { return rust::String::lossy(s); }
+
 rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
     rust::Vec<MetaEntry> out;
     for (auto it = meta.beginMeta(); it != meta.endMeta(); ++it) {
         if (!it->second) continue;
-        out.push_back(MetaEntry{it->first, it->second->typeName(), it->second->str()});
+        out.push_back(
+            MetaEntry{text(it->first), text(it->second->typeName()), text(it->second->str())});
     }
     return out;
 }
 
 GridInfo info_of(const GridBase& grid) {
     GridInfo g;
-    g.name = grid.getName();
-    g.value_type = grid.valueType();
+    g.name = text(grid.getName());
+    g.value_type = text(grid.valueType());
     g.stored_as_half = grid.saveFloatAsHalf();
-    g.grid_class = GridBase::gridClassToString(grid.getGridClass());
+    g.grid_class = text(GridBase::gridClassToString(grid.getGridClass()));
     const auto& xf = grid.transform();
     const auto vs = xf.voxelSize();
     g.voxel_size = Vec3d{vs.x(), vs.y(), vs.z()};
@@ -284,15 +294,17 @@ void initialize() { openvdb::initialize(); }
 
 std::unique_ptr<VdbFile> open_vdb(rust::Str path_str) {
     const std::string path = str(path_str);
+    const char* too_big =
+        ": corrupt VDB file: it declares more data than memory holds (a damaged count or size)";
     try {
         // Read through a stream that throws on a short read, so a truncated file is an
         // error rather than a file with fewer grids.
         std::ifstream in(path, std::ios::binary);
-        if (!in) throw std::runtime_error("cannot open file");
+        if (!in) throw Refusal("cannot open file");
         char magic[8] = {};
         in.read(magic, 8);
         if (in.gcount() != 8 || std::memcmp(magic, "\x20\x42\x44\x56\0\0\0\0", 8) != 0)
-            throw std::runtime_error("not a VDB file (it does not start with OpenVDB's magic number)");
+            throw Refusal("not a VDB file (it does not start with OpenVDB's magic number)");
         in.seekg(0);
         in.exceptions(std::ios::failbit | std::ios::badbit);
         openvdb::io::Stream stream(in, /*delayLoad=*/false);
@@ -302,21 +314,34 @@ std::unique_ptr<VdbFile> open_vdb(rust::Str path_str) {
         impl->meta = stream.getMetadata();
         impl->grids = stream.getGrids();
         return std::make_unique<VdbFile>(std::move(impl));
+    } catch (const Refusal& e) {
+        fail(path, e);
     } catch (const std::ios_base::failure&) {
         throw std::runtime_error(path + ": file ends early (truncated or not a complete VDB file)");
+    } catch (const std::bad_alloc&) {
+        throw std::runtime_error(path + too_big);
+    } catch (const std::length_error&) {
+        throw std::runtime_error(path + too_big);
     } catch (const std::exception& e) {
-        fail(path, e);
+        // OpenVDB's own words (e.g. a grid type or map name read from damaged bytes) say what
+        // failed; the frame says that the file, not the renderer, is at fault.
+        throw std::runtime_error(path + ": corrupt or unreadable VDB file (OpenVDB: " +
+                                 e.what() + ")");
     }
 }
 
 FileInfo VdbFile::info() const {
-    FileInfo f;
-    f.path = impl->path;
-    f.version = impl->version;
-    if (impl->meta) f.metadata = metadata_of(*impl->meta);
-    for (const auto& g : *impl->grids)
-        if (g) f.grids.push_back(info_of(*g));
-    return f;
+    try {
+        FileInfo f;
+        f.path = text(impl->path);
+        f.version = text(impl->version);
+        if (impl->meta) f.metadata = metadata_of(*impl->meta);
+        for (const auto& g : *impl->grids)
+            if (g) f.grids.push_back(info_of(*g));
+        return f;
+    } catch (const std::exception& e) {
+        fail(impl->path, e);
+    }
 }
 
 std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {

@@ -254,14 +254,18 @@ fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Stora
 /// written, the command stops.
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 /// Whether passes have started. Before that (loading, baking, building majorants, the
-/// pilot) nothing is rendered yet, and Ctrl-C ends the process at once.
+/// pilot) nothing is rendered yet, and Ctrl-C ends the process at once, removing the
+/// temporary file of a write in progress (a bake's).
 static RENDERING: AtomicBool = AtomicBool::new(false);
 
 fn on_interrupt() {
     if RENDERING.load(Ordering::SeqCst) {
         INTERRUPTED.store(true, Ordering::SeqCst);
     } else {
-        eprintln!("error: interrupted before the first pass; nothing was rendered");
+        nulltrack::output::remove_unfinished();
+        eprintln!(
+            "error: interrupted before the first pass or the end of a bake; nothing was written"
+        );
         std::process::exit(1);
     }
 }

@@ -2,10 +2,24 @@
 //! target and is renamed over it only when complete, so a failed or interrupted write never
 //! leaves a half-written file under the target's name, nor a temporary file beside it. Only
 //! a regular file is ever replaced: a directory, a device (`/dev/null`) or a pipe is refused
-//! by name before anything is written.
+//! by name before anything is written. A process ended by Ctrl-C mid-write removes its
+//! temporary files first ([`remove_unfinished`]).
 
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Temporary files being written now.
+static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Removes the temporary files of writes in progress: for a process about to exit mid-write.
+pub fn remove_unfinished() {
+    if let Ok(paths) = UNFINISHED.lock() {
+        for p in paths.iter() {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
 
 /// A temporary path in the same directory as `path` (so the rename stays on one filesystem).
 pub fn temp_path(path: &Path) -> PathBuf {
@@ -57,6 +71,16 @@ pub fn finish_temp(written: Result<()>, tmp: &Path, path: &Path) -> Result<()> {
 pub fn write_atomic(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     check_target(path)?;
     let tmp = temp_path(path);
-    let written = write(&tmp);
-    finish_temp(written, &tmp, path)
+    let track = |add: bool| {
+        if let Ok(mut paths) = UNFINISHED.lock() {
+            paths.retain(|p| p != &tmp);
+            if add {
+                paths.push(tmp.clone());
+            }
+        }
+    };
+    track(true);
+    let done = finish_temp(write(&tmp), &tmp, path);
+    track(false);
+    done
 }

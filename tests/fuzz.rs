@@ -79,6 +79,13 @@ fn check(out: &Output, what: &str, names: &[&str]) -> bool {
                 names.iter().any(|n| err.contains(n)),
                 "{what}: the message names none of {names:?}: {err}"
             );
+            // The words of the C++ runtime or the bridge say nothing to a user.
+            for inner in ["bad_alloc", "vector::", "rust::String", "not registered"] {
+                assert!(
+                    !err.contains(inner) || err.contains("corrupt"),
+                    "{what}: {err}"
+                );
+            }
             false
         }
         other => panic!("{what}: ended with {other:?} (a signal?): {err}"),

@@ -427,12 +427,48 @@ fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
     );
 }
 
+/// `bytes` (a VDB file of one grid with a `ScaleTranslateMap`) with the map's x scale negated:
+/// the map stores translation, scale, voxel size, inverse scale, inverse scale squared and
+/// inverse twice the scale, three doubles each; all but the square change sign.
+fn flip_x_scale(bytes: &[u8]) -> Vec<u8> {
+    let name = b"ScaleTranslateMap";
+    let at = bytes
+        .windows(name.len())
+        .position(|w| w == name)
+        .expect("a ScaleTranslateMap")
+        + name.len();
+    let mut b = bytes.to_vec();
+    for k in [3, 6, 9, 15] {
+        let j = at + 8 * k;
+        let v = f64::from_le_bytes(b[j..j + 8].try_into().unwrap());
+        b[j..j + 8].copy_from_slice(&(-v).to_le_bytes());
+    }
+    b
+}
+
 #[test]
 fn the_bake_majorant_bounds_a_vdb_under_any_transform() {
     // Every shipped asset, the smoke moved by each kind of placement, and a file whose own
     // transform is rotated: the bake source bounds every lookup, in dense samples per cell
     // and in a render's tentative collisions.
     let placed = |key: &str, value: &str| vec![format!("density.nodes.density.{key}={value}")];
+    // The cloud with a mirrored voxel scale in its own transform (x voxel size -0.02), as a
+    // Blender export with a negative object scale writes it.
+    let dir = tempfile::tempdir().unwrap();
+    let flipped = dir.path().join("flipped_cloud.vdb");
+    std::fs::write(
+        &flipped,
+        flip_x_scale(&std::fs::read(asset(CLOUD)).unwrap()),
+    )
+    .unwrap();
+    let info = nulltrack::vdb::VdbFile::open(&flipped)
+        .unwrap()
+        .info()
+        .unwrap();
+    assert!(
+        info.grids[0].voxel_size.x < 0.0,
+        "the file's x scale is negative"
+    );
     let cases: Vec<(std::path::PathBuf, &str, Vec<String>)> = vec![
         (asset(SMOKE), "density", vec![]),
         (asset("smoke_plume_res128_f60.vdb"), "density", vec![]),
@@ -444,7 +480,9 @@ fn the_bake_majorant_bounds_a_vdb_under_any_transform() {
         ),
         (asset(SMOKE), "density", placed("rotate", "[20, 35, 10]")),
         (asset(SMOKE), "density", placed("scale", "[1.3, 0.7, 1.1]")),
+        (asset(SMOKE), "density", placed("scale", "[-1, 1, 1]")),
         (test_data("pyopenvdb_fixtures.vdb"), "linear_half", vec![]),
+        (flipped.clone(), "density", vec![]),
     ];
     for (file, grid, mut sets) in cases {
         sets.extend([

@@ -395,6 +395,48 @@ fn bad_files_are_clear_errors_naming_the_file() {
 }
 
 #[test]
+fn damaged_names_and_counts_read_as_the_files_fault() {
+    // A grid name that is not UTF-8 is shown with U+FFFD (it used to fail the read with the
+    // bridge's own words and no file); a grid count of 2^32 - 1 is a corrupt file, not
+    // `std::bad_alloc`.
+    let bytes = std::fs::read(asset(SMOKE)).unwrap();
+    let find = |b: &[u8], pat: &[u8]| b.windows(pat.len()).position(|w| w == pat);
+    let dir = tempfile::tempdir().unwrap();
+    let renamed = dir.path().join("renamed.vdb");
+    let mut b = bytes.clone();
+    while let Some(at) = find(&b, b"velocity") {
+        b[at + 7] = 0xff;
+    }
+    std::fs::write(&renamed, &b).unwrap();
+    let out = nulltrack(&["info", renamed.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("velocit\u{FFFD}"));
+    let counted = dir.path().join("counted.vdb");
+    let mut b = bytes.clone();
+    let at = find(&b, b"\x08\x00\x00\x00velocity").expect("the first grid's name") - 4;
+    b[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+    std::fs::write(&counted, &b).unwrap();
+    for args in [
+        vec!["info", counted.to_str().unwrap()],
+        vec![
+            "render",
+            counted.to_str().unwrap(),
+            "--res",
+            "8x8",
+            "--spp",
+            "1",
+        ],
+    ] {
+        let err = assert_clean_failure(&nulltrack(&args), &["counted.vdb", "corrupt VDB file"]);
+        assert!(!err.contains("bad_alloc"), "{err}");
+    }
+}
+
+#[test]
 fn grids_that_are_not_densities_are_refused_by_name() {
     let smoke = VdbFile::open(&asset(SMOKE)).unwrap();
     let fixtures = VdbFile::open(&test_data("pyopenvdb_fixtures.vdb")).unwrap();

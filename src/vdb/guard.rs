@@ -1,12 +1,14 @@
 //! Reading untrusted files where a crash cannot take the renderer down. OpenVDB trusts the
 //! sizes a file declares: a leaf buffer whose stored chunk size is patched to a negative
 //! number makes it copy past its buffers and corrupt its heap (glibc aborts, SIGSEGV), which
-//! no exception mapping can catch. So a program that sets a checker ([`check_files_with`]:
-//! the `nulltrack` command sets itself) first reads every file in a child process of that
-//! checker; if the child dies of a signal, the file is refused by name and the renderer lives
-//! on. If the child read it (or failed with an ordinary error, which the real read then
-//! reports), the file is read again here. (A forked child would be cheaper, but TBB's state
-//! does not survive a fork: the child can spin for ever.)
+//! no exception mapping can catch, and a damaged topology can make it allocate without end.
+//! So a program that sets a checker ([`check_files_with`]: the `nulltrack` command sets
+//! itself) first reads every file in a child process of that checker, whose address space is
+//! capped at three quarters of the machine's memory; if the child dies of a signal, the file
+//! is refused by name and the renderer lives on; if it fails with an ordinary error (running
+//! out of its memory is one), that error is the file's. If the child read it, the file is read
+//! again here. (A forked child would be cheaper, but TBB's state does not survive a fork: the
+//! child can spin for ever.)
 
 use anyhow::{Result, bail};
 use std::os::unix::process::ExitStatusExt;
@@ -26,7 +28,7 @@ pub fn check_files_with(program: PathBuf) {
 fn signal_name(sig: i32) -> &'static str {
     match sig {
         libc::SIGSEGV => "a segmentation fault",
-        libc::SIGABRT => "an abort (memory corruption detected)",
+        libc::SIGABRT => "an abort (memory corrupted or exhausted)",
         libc::SIGBUS => "a bus error",
         libc::SIGFPE => "an arithmetic fault",
         libc::SIGILL => "an illegal instruction",
@@ -34,34 +36,77 @@ fn signal_name(sig: i32) -> &'static str {
     }
 }
 
-/// Fails if reading `path` crashes OpenVDB (where a checker is set).
+/// The child's address-space limit: three quarters of physical memory (none if unknown).
+fn memory_cap() -> Option<u64> {
+    // SAFETY: sysconf has no preconditions.
+    let (pages, size) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    (pages > 0 && size > 0).then(|| pages as u64 * size as u64 / 4 * 3)
+}
+
+/// Fails if reading `path` crashes OpenVDB or fails (where a checker is set).
 pub(super) fn check_in_child(path: &Path) -> Result<()> {
+    use std::os::unix::process::CommandExt;
     let Some(program) = CHECKER.get() else {
         return Ok(());
     };
-    let status = Command::new(program)
+    let mut command = Command::new(program);
+    command
         .arg("check-vdb")
         .arg(path)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        // glibc's report of the corruption is ours to put in words.
-        .stderr(Stdio::null())
-        .status();
-    let status = match status {
-        Ok(s) => s,
+        .stderr(Stdio::piped());
+    if let Some(cap) = memory_cap() {
+        let limit = libc::rlimit {
+            rlim_cur: cap,
+            rlim_max: cap,
+        };
+        // SAFETY: setrlimit is async-signal-safe and touches only the child's own limits.
+        unsafe {
+            command.pre_exec(move || {
+                libc::setrlimit(libc::RLIMIT_AS, &limit);
+                Ok(())
+            });
+        }
+    }
+    let out = match command.output() {
+        Ok(out) => out,
         Err(e) => bail!(
             "{}: cannot start {} to check it: {e}",
             path.display(),
             program.display()
         ),
     };
-    if let Some(sig) = status.signal() {
+    if let Some(sig) = out.status.signal() {
         bail!(
             "{}: the file is corrupted: reading it made OpenVDB fail with {} (signal {sig}); \
              it was read in a separate process, so nothing else is affected",
             path.display(),
             signal_name(sig)
         );
+    }
+    if !out.status.success() {
+        // The child's own message (it names the file): glibc's words after a crash are not
+        // passed on, an ordinary error is.
+        let err = String::from_utf8_lossy(&out.stderr);
+        let line = err
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("");
+        match line.strip_prefix("error: ") {
+            Some(message) => bail!("{message}"),
+            None => bail!(
+                "{}: the file could not be read ({})",
+                path.display(),
+                out.status
+            ),
+        }
     }
     Ok(())
 }
