@@ -1,5 +1,5 @@
 //! Volumetric path tracing: free flights by delta tracking, the sun by next-event estimation
-//! with ratio-tracked transmittance, the environment by escaping paths, Russian roulette.
+//! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by escaping paths, Russian roulette.
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
 
 use crate::light::{Environment, Sun};
@@ -7,7 +7,7 @@ use crate::majorant::Majorant;
 use crate::majorant::along::LookupStats;
 use crate::medium::{Medium, MediumSampler};
 use crate::rng::Rng;
-use crate::tracking::{free_flight, ratio_tracking};
+use crate::tracking::{Transmittance, free_flight};
 use glam::Vec3;
 
 /// Counters of one pass (or one thread's share of it).
@@ -66,6 +66,8 @@ pub struct Integrator<'a> {
     /// Scattering events per path; 1 is single scattering (the path after its last event
     /// still sees the environment if it escapes).
     pub max_depth: u32,
+    /// The estimator of shadow rays' and last flights' transmittance.
+    pub transmittance: Transmittance,
 }
 
 /// Russian roulette starts after this many scattering events.
@@ -87,7 +89,8 @@ impl<'a> Integrator<'a> {
         let mut along = self
             .majorant
             .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
-        ratio_tracking(self.majorant.segments(o, d, t0, t1), rng, &mut along)
+        self.transmittance
+            .estimate(self.majorant.segments(o, d, t0, t1), rng, &mut along)
     }
 
     fn escaped(&self, throughput: Vec3) -> Vec3 {

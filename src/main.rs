@@ -196,6 +196,16 @@ enum BenchWhat {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// Ratio tracking against importance-sampled ratio tracking on 1D extinctions: variance
+    /// x lookups, and a chart of relMSE against lookups.
+    Transmittance {
+        /// Directory for the chart.
+        #[arg(short, long, default_value = "bench")]
+        output: PathBuf,
+        /// Repetitions per sample count.
+        #[arg(long, default_value_t = 64)]
+        runs: usize,
+    },
     /// The progressive render's bias at finite samples: against exact-majorant renders.
     Accuracy {
         /// A scene (default: scenes/plume_detail.toml).
@@ -564,6 +574,9 @@ fn run(cli: Cli) -> Result<()> {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
             nulltrack::bench::accuracy(&scene, &overrides, spp, &pass_spp, block)?;
         }
+        Command::Bench {
+            what: BenchWhat::Transmittance { output, runs },
+        } => nulltrack::bench::transmittance(&output, runs)?,
         Command::Bench {
             what: BenchWhat::Graph { scene, evals },
         } => {

@@ -30,6 +30,7 @@ pub struct Renderer {
     pub sun: Option<Sun>,
     pub environment: Option<Environment>,
     pub max_depth: u32,
+    pub transmittance: crate::tracking::Transmittance,
     pub seed: u64,
     film: Film,
     passes_done: u32,
@@ -100,6 +101,7 @@ impl Renderer {
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
             environment: f.environment.as_ref().map(Environment::new).transpose()?,
             max_depth: r.max_depth,
+            transmittance: r.transmittance,
             seed: r.seed,
             film: Film::new(camera.width, camera.height),
             passes_done: 0,
@@ -175,6 +177,7 @@ impl Renderer {
             sun: self.sun.as_ref(),
             environment: self.environment.as_ref(),
             max_depth: self.max_depth,
+            transmittance: self.transmittance,
         }
     }
 

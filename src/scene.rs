@@ -29,6 +29,7 @@
 //! output = "plume.exr"        # relative to the scene file [scene name + .exr]
 //!
 //! estimator = "clamped"       # or "unclamped"
+//! transmittance = "ratio"     # shadow rays; or "importance" (importance-sampled ratio tracking)
 //!
 //! [render.majorant]           # see majorant::spec
 //! kind = "global"
@@ -75,6 +76,8 @@ pub struct RenderSpec {
     pub majorant: MajorantSpec,
     #[serde(default)]
     pub estimator: Estimator,
+    #[serde(default)]
+    pub transmittance: crate::tracking::Transmittance,
 }
 
 /// How tracking treats density above the majorant.
@@ -99,6 +102,7 @@ impl Default for RenderSpec {
             output: None,
             majorant: MajorantSpec::default(),
             estimator: Estimator::default(),
+            transmittance: Default::default(),
         }
     }
 }

@@ -1,11 +1,13 @@
 //! Null-collision tracking over majorant segments: one driver samples tentative collisions
 //! with each segment's majorant; free-flight sampling (weighted delta tracking) and
-//! transmittance (ratio tracking) are small estimators over it. What tracking sees of the
+//! transmittance (ratio tracking, and importance-sampled ratio tracking, which walks at rates
+//! it chooses) are small estimators over it. What tracking sees of the
 //! medium is an [`Extinction`]: sigma_t at a tentative collision (clamped to the majorant or
 //! not), and a hook as the walk enters each segment (where learning lookups happen).
 
 use crate::majorant::Segment;
 use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
 
 pub trait Extinction {
     /// sigma_t as tracking sees it at distance `t`, inside `seg`.
@@ -21,15 +23,24 @@ pub struct Walk {
     pub collisions: u32,
 }
 
-/// Walks `segments`, calling `collide(ext, t, segment, rng)` at each tentative collision,
-/// until it returns true (stop). Exponential distances are memoryless, so each segment starts
-/// afresh at its `t0`.
+/// What a walk at chosen rates tells its estimator: a tentative collision at `t`, `dt` after
+/// the previous event, sampled at `rate`; or the walk leaving `seg` `dt` after its last event.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum At {
+    Collision { t: f32, dt: f32, rate: f32 },
+    Leave { dt: f32, rate: f32 },
+}
+
+/// Walks `segments`, sampling tentative collisions at a rate the estimator chooses: each
+/// segment starts at its majorant, and `on` answers each collision with the rate of the next
+/// step (`None`: stop here); its answer to a `Leave` is ignored. Exponential distances are
+/// memoryless, so each segment starts afresh at its `t0`.
 #[inline]
-pub fn walk<E: Extinction>(
+pub fn walk_at_rates<E: Extinction>(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut E,
-    mut collide: impl FnMut(&mut E, f32, &Segment, &mut Rng) -> bool,
+    mut on: impl FnMut(&mut E, At, &Segment, &mut Rng) -> Option<f32>,
 ) -> Walk {
     let mut collisions = 0;
     for seg in segments {
@@ -37,19 +48,33 @@ pub fn walk<E: Extinction>(
             continue;
         }
         ext.enter(&seg, rng);
-        let mut t = seg.t0;
+        let (mut t, mut rate) = (seg.t0, seg.maj);
         loop {
             // At least one float further: a step below t's precision must not stall.
-            t = (t - (1.0 - rng.next_f32()).ln() / seg.maj).max(t.next_up());
-            if t >= seg.t1 {
+            let next = (t - (1.0 - rng.next_f32()).ln() / rate).max(t.next_up());
+            if next >= seg.t1 {
+                on(
+                    ext,
+                    At::Leave {
+                        dt: seg.t1 - t,
+                        rate,
+                    },
+                    &seg,
+                    rng,
+                );
                 break;
             }
             collisions += 1;
-            if collide(ext, t, &seg, rng) {
-                return Walk {
-                    stop: Some(t),
-                    collisions,
-                };
+            let dt = next - t;
+            t = next;
+            match on(ext, At::Collision { t, dt, rate }, &seg, rng) {
+                Some(r) => rate = r,
+                None => {
+                    return Walk {
+                        stop: Some(t),
+                        collisions,
+                    };
+                }
             }
         }
     }
@@ -57,6 +82,21 @@ pub fn walk<E: Extinction>(
         stop: None,
         collisions,
     }
+}
+
+/// Walks `segments` at each segment's majorant, calling `collide(ext, t, segment, rng)` at
+/// each tentative collision until it returns true (stop).
+#[inline]
+pub fn walk<E: Extinction>(
+    segments: impl Iterator<Item = Segment>,
+    rng: &mut Rng,
+    ext: &mut E,
+    mut collide: impl FnMut(&mut E, f32, &Segment, &mut Rng) -> bool,
+) -> Walk {
+    walk_at_rates(segments, rng, ext, |ext, at, seg, rng| match at {
+        At::Collision { t, .. } => (!collide(ext, t, seg, rng)).then_some(seg.maj),
+        At::Leave { .. } => None,
+    })
 }
 
 /// A free flight: the scattering collision (`None`: the ray left), the product of the
@@ -115,4 +155,73 @@ pub fn ratio_tracking(
         tr == 0.0
     });
     tr
+}
+
+/// The lowest rate importance-sampled ratio tracking samples at, as a fraction of the
+/// majorant (where the density reaches the majorant, steps stay finite).
+pub const IMPORTANCE_FLOOR: f32 = 0.1;
+
+/// Importance-sampled ratio tracking: after a tentative collision where the null density is
+/// `n = maj - sigma`, the next step is sampled at rate `lambda = max(n, 0.1 maj)` instead of
+/// the majorant (long steps where the medium is dense, ratio tracking's where it is thin),
+/// and the estimate carries the likelihood ratio of that Poisson process against the
+/// majorant's: `n / lambda` at each collision, `exp((lambda - maj) dt)` for each step.
+/// Unbiased wherever plain ratio tracking is.
+#[inline]
+pub fn importance_ratio_tracking(
+    segments: impl Iterator<Item = Segment>,
+    rng: &mut Rng,
+    ext: &mut impl Extinction,
+) -> f32 {
+    let mut tr = 1.0f32;
+    walk_at_rates(segments, rng, ext, |ext, at, seg, _| match at {
+        At::Leave { dt, rate } => {
+            tr *= ((rate - seg.maj) * dt).exp();
+            None
+        }
+        At::Collision { t, dt, rate } => {
+            let null = seg.maj - ext.sigma(t, seg);
+            tr *= null / rate * ((rate - seg.maj) * dt).exp();
+            (tr != 0.0).then(|| null.max(IMPORTANCE_FLOOR * seg.maj))
+        }
+    });
+    tr
+}
+
+/// The transmittance estimator of shadow rays and of a path's last flight
+/// (`render.transmittance`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transmittance {
+    /// Ratio tracking: the default. Under the learned grid majorant it beats importance
+    /// sampling on the shipped assets (`nulltrack bench transmittance` and the README).
+    #[default]
+    Ratio,
+    /// Importance-sampled ratio tracking: fewer lookups, a better cost x variance under loose
+    /// majorants.
+    Importance,
+}
+
+impl Transmittance {
+    pub const ALL: [Transmittance; 2] = [Transmittance::Ratio, Transmittance::Importance];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Transmittance::Ratio => "ratio",
+            Transmittance::Importance => "importance",
+        }
+    }
+
+    #[inline]
+    pub fn estimate(
+        self,
+        segments: impl Iterator<Item = Segment>,
+        rng: &mut Rng,
+        ext: &mut impl Extinction,
+    ) -> f32 {
+        match self {
+            Transmittance::Ratio => ratio_tracking(segments, rng, ext),
+            Transmittance::Importance => importance_ratio_tracking(segments, rng, ext),
+        }
+    }
 }

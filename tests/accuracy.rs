@@ -18,7 +18,13 @@ const SPP: u32 = 64;
 const BLOCK: u32 = 8;
 
 fn render(name: &str, method: Method, seed: u64, pass_spp: u32) -> Renderer {
-    let base = Scene::load_with(&scene(name), &["camera.resolution=[128, 128]".into()]).unwrap();
+    render_with(name, method, seed, pass_spp, &[])
+}
+
+fn render_with(name: &str, method: Method, seed: u64, pass_spp: u32, sets: &[&str]) -> Renderer {
+    let mut overrides = vec!["camera.resolution=[128, 128]".to_string()];
+    overrides.extend(sets.iter().map(|s| s.to_string()));
+    let base = Scene::load_with(&scene(name), &overrides).unwrap();
     let mut s = method.scene(&base, 0.0, Path::new("")).unwrap();
     s.file.render.seed = seed;
     let mut r = Renderer::new(&s).unwrap();
@@ -27,11 +33,27 @@ fn render(name: &str, method: Method, seed: u64, pass_spp: u32) -> Renderer {
     r
 }
 
-/// Asserts that the progressive render agrees with the exact one as well as a second exact
-/// render does: its mean within 0.1% (plus 4 standard errors of the measured ratio: a test
-/// of "the bias is at most 0.1%"), and its block z^2 at most 1.5 times the exact pair's (the
+/// Asserts that `p` agrees with the exact render as well as a second exact render does
+/// (`noise`): its mean within 0.1% (plus 4 standard errors of the measured ratio: a test of
+/// "the bias is at most 0.1%"), and its block z^2 at most 1.5 times the exact pair's (the
 /// ratio of two such means has a relative standard deviation of about 0.13 here, so 1.5 is
 /// about 4 of them).
+fn assert_agrees(p: &Agreement, noise: &Agreement, what: &str) {
+    assert!(
+        (p.mean_ratio - 1.0).abs() <= 1e-3 + 4.0 * p.mean_ratio_se,
+        "{what}: mean ratio {} ± {}",
+        p.mean_ratio,
+        p.mean_ratio_se
+    );
+    assert!(
+        p.block_z2 <= 1.5 * noise.block_z2,
+        "{what}: block z^2 {} against {} between exact renders",
+        p.block_z2,
+        noise.block_z2
+    );
+}
+
+/// Asserts that the progressive render agrees with the exact one, in passes of 4 and of 64.
 fn assert_within_noise(name: &str) {
     let exact = render(name, Method::Bound, 1, SPP);
     let noise: Agreement = agreement(
@@ -45,18 +67,7 @@ fn assert_within_noise(name: &str) {
             exact.film(),
             BLOCK,
         );
-        assert!(
-            (p.mean_ratio - 1.0).abs() <= 1e-3 + 4.0 * p.mean_ratio_se,
-            "{name}, passes of {pass_spp}: mean ratio {} ± {}",
-            p.mean_ratio,
-            p.mean_ratio_se
-        );
-        assert!(
-            p.block_z2 <= 1.5 * noise.block_z2,
-            "{name}, passes of {pass_spp}: block z^2 {} against {} between exact renders",
-            p.block_z2,
-            noise.block_z2
-        );
+        assert_agrees(&p, &noise, &format!("{name}, passes of {pass_spp}"));
     }
 }
 
@@ -68,4 +79,25 @@ fn a_pure_vdb_renders_within_noise_of_the_exact_majorant_at_64_spp() {
 #[test]
 fn multi_grid_noise_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     assert_within_noise("plume_detail.toml");
+}
+
+#[test]
+fn importance_sampled_shadow_rays_render_within_noise_of_ratio_tracking() {
+    // render.transmittance = "importance" changes every shadow ray's estimator: the image
+    // agrees with the ratio-tracked exact render as a second ratio-tracked one does.
+    let name = "cloud_vdb.toml";
+    let exact = render(name, Method::Bound, 1, SPP);
+    let noise = agreement(
+        render(name, Method::Bound, 2, SPP).film(),
+        exact.film(),
+        BLOCK,
+    );
+    let sets = ["render.transmittance=\"importance\""];
+    let importance = render_with(name, Method::Bound, 2, SPP, &sets);
+    assert_eq!(
+        importance.transmittance,
+        nulltrack::tracking::Transmittance::Importance
+    );
+    let p = agreement(importance.film(), exact.film(), BLOCK);
+    assert_agrees(&p, &noise, "importance-sampled ratio tracking");
 }

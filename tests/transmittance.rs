@@ -10,7 +10,7 @@ use nulltrack::majorant::Segment;
 use nulltrack::majorant::grid::MajorantGrid;
 use nulltrack::quadrature::{adaptive_simpson, optical_depth};
 use nulltrack::rng::Rng;
-use nulltrack::tracking::{Extinction, free_flight, ratio_tracking};
+use nulltrack::tracking::{Extinction, free_flight, importance_ratio_tracking, ratio_tracking};
 
 const Z: f64 = 4.5;
 
@@ -137,6 +137,9 @@ fn estimates(
     (0..n)
         .map(|_| match estimator {
             "ratio" => ratio_tracking(std::iter::once(seg), &mut rng, &mut ray) as f64,
+            "importance" => {
+                importance_ratio_tracking(std::iter::once(seg), &mut rng, &mut ray) as f64
+            }
             _ => {
                 // Escape indicator of (weighted) delta tracking, collisions absorbing.
                 let f = free_flight(std::iter::once(seg), &mut rng, &mut ray);
@@ -168,7 +171,7 @@ fn delta_and_ratio_tracking_with_a_bounding_majorant_estimate_exp_minus_tau() {
     let maj = max_sigma(&f, scale);
     for (i, c) in cases(&f).iter().enumerate() {
         let t = (-tau(&f, scale, c, None)).exp();
-        for est in ["delta", "ratio"] {
+        for est in ["delta", "ratio", "importance"] {
             let (m, se) = mean_se(&estimates(
                 &f,
                 scale,
@@ -211,6 +214,17 @@ fn ratio_tracking_over_dda_segments_of_a_bound_grid_estimates_exp_minus_tau() {
             .collect();
         let (m, se) = mean_se(&xs);
         assert!((m - t).abs() < Z * se, "ray {i}: {m} +- {se} vs T = {t}");
+        let xs: Vec<f64> = (0..60_000)
+            .map(|_| {
+                importance_ratio_tracking(grid.walk(c.o, c.d, c.t0, c.t1), &mut rng, &mut ray)
+                    as f64
+            })
+            .collect();
+        let (m, se) = mean_se(&xs);
+        assert!(
+            (m - t).abs() < Z * se,
+            "ray {i} importance: {m} +- {se} vs T = {t}"
+        );
     }
 }
 
@@ -224,7 +238,7 @@ fn clamped_tracking_with_a_non_bounding_majorant_keeps_the_clamped_mediums_bias(
         (-tau(&f, scale, c, None)).exp(),
         (-tau(&f, scale, c, Some(maj))).exp(),
     );
-    for est in ["delta", "ratio"] {
+    for est in ["delta", "ratio", "importance"] {
         let (m, se) = mean_se(&estimates(&f, scale, c, maj, true, (60_000, 60), est));
         assert!(
             (m - t_clamped).abs() < Z * se,
@@ -256,6 +270,19 @@ fn unclamped_estimators_are_unbiased_and_ratio_tracking_variance_follows_theory(
     assert!(
         (rel - predicted).abs() < Z * rel_se + 0.01 * predicted,
         "relative variance {rel} +- {rel_se} vs exp(int sigma^2/maj) - 1 = {predicted}"
+    );
+    let (m, se) = mean_se(&estimates(
+        &f,
+        scale,
+        c,
+        maj,
+        false,
+        (400_000, 72),
+        "importance",
+    ));
+    assert!(
+        (m - t).abs() < Z * se,
+        "unclamped importance-sampled ratio: {m} +- {se} vs T = {t}"
     );
     let (m, se) = mean_se(&estimates(&f, scale, c, maj, false, (200_000, 71), "delta"));
     assert!(
