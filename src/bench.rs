@@ -350,8 +350,8 @@ impl crate::tracking::Extinction for Line {
 pub fn transmittance(out: &Path, runs: usize) -> Result<()> {
     use crate::chart::Series;
     use crate::tracking::Transmittance;
-    type Extinction = (&'static str, fn(f32) -> f32);
-    let extinctions: [Extinction; 4] = [
+    type Profile = (&'static str, fn(f32) -> f32);
+    let extinctions: [Profile; 4] = [
         ("constant", |_| 2.0),
         ("linear", |t| 4.0 * t),
         ("gaussian", |t| 6.0 * (-((t - 0.5) / 0.12).powi(2)).exp()),

@@ -1,5 +1,6 @@
 //! Volumetric path tracing: free flights by delta tracking, the sun by next-event estimation
-//! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by escaping paths, Russian roulette.
+//! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by
+//! escaping paths, Russian roulette.
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
 
 use crate::light::{Environment, Sun};

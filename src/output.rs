@@ -71,16 +71,12 @@ pub fn finish_temp(written: Result<()>, tmp: &Path, path: &Path) -> Result<()> {
 pub fn write_atomic(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     check_target(path)?;
     let tmp = temp_path(path);
-    let track = |add: bool| {
-        if let Ok(mut paths) = UNFINISHED.lock() {
-            paths.retain(|p| p != &tmp);
-            if add {
-                paths.push(tmp.clone());
-            }
-        }
-    };
-    track(true);
+    if let Ok(mut paths) = UNFINISHED.lock() {
+        paths.push(tmp.clone());
+    }
     let done = finish_temp(write(&tmp), &tmp, path);
-    track(false);
+    if let Ok(mut paths) = UNFINISHED.lock() {
+        paths.retain(|p| p != &tmp);
+    }
     done
 }

@@ -1,9 +1,9 @@
 //! Null-collision tracking over majorant segments: one driver samples tentative collisions
 //! with each segment's majorant; free-flight sampling (weighted delta tracking) and
 //! transmittance (ratio tracking, and importance-sampled ratio tracking, which walks at rates
-//! it chooses) are small estimators over it. What tracking sees of the
-//! medium is an [`Extinction`]: sigma_t at a tentative collision (clamped to the majorant or
-//! not), and a hook as the walk enters each segment (where learning lookups happen).
+//! it chooses) are small estimators over it. What tracking sees of the medium is an
+//! [`Extinction`]: sigma_t at a tentative collision (clamped to the majorant or not), and a
+//! hook as the walk enters each segment (where learning lookups happen).
 
 use crate::majorant::Segment;
 use crate::rng::Rng;
@@ -159,7 +159,7 @@ pub fn ratio_tracking(
 
 /// The lowest rate importance-sampled ratio tracking samples at, as a fraction of the
 /// majorant (where the density reaches the majorant, steps stay finite).
-pub const IMPORTANCE_FLOOR: f32 = 0.1;
+const IMPORTANCE_FLOOR: f32 = 0.1;
 
 /// Importance-sampled ratio tracking: after a tentative collision where the null density is
 /// `n = maj - sigma`, the next step is sampled at rate `lambda = max(n, 0.1 maj)` instead of
