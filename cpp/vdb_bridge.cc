@@ -176,103 +176,15 @@ struct ScalarGrid::Impl {
     std::string where;
 };
 
-struct Sampler::Impl {
+// OpenVDB's own trilinear sampler through an accessor: the baseline of `bench lookups` and
+// the reference the flat tree's lookups are tested against.
+struct BoxSampler::Impl {
     FloatGrid::ConstPtr grid;
-    FloatGrid::ConstUnsafeAccessor acc;
-    FloatGrid::ConstAccessor box_acc;
+    FloatGrid::ConstAccessor acc;
     openvdb::tools::GridSampler<FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> box;
-    bool linear;
-    double w2i[12];  // world-to-index affine map, rows of a 3x4 matrix (column vectors)
-    float background;
 
     explicit Impl(FloatGrid::ConstPtr g)
-        : grid(g), acc(g->getConstUnsafeAccessor()), box_acc(g->getConstAccessor()),
-          box(box_acc, g->transform()), linear(g->transform().isLinear()),
-          background(g->background()), background_leaf(512, g->background()) {
-        const auto inv = g->transform().baseMap()->getAffineMap()->getMat4().inverse();
-        // OpenVDB matrices act on row vectors: index = [x y z 1] * inv.
-        for (int r = 0; r < 3; ++r)
-            for (int c = 0; c < 4; ++c) w2i[r * 4 + c] = inv(c, r);
-    }
-
-    openvdb::Vec3d to_index(float x, float y, float z) const {
-        if (!linear) return grid->transform().worldToIndex(openvdb::Vec3d(x, y, z));
-        const double* m = w2i;
-        return openvdb::Vec3d(m[0] * x + m[1] * y + m[2] * z + m[3],
-                              m[4] * x + m[5] * y + m[6] * z + m[7],
-                              m[8] * x + m[9] * y + m[10] * z + m[11]);
-    }
-
-    // The 2x2x2 block of leaves whose first leaf contains the current cell's first corner:
-    // a cell's 8 corners always lie in it. Each slot points at a leaf's buffer, or at a
-    // buffer holding a tile's value; slots are probed lazily and kept until the block moves,
-    // so lookups along a ray rarely walk the tree.
-    Coord block_origin{INT_MAX, INT_MAX, INT_MAX};
-    unsigned loaded = 0;
-    const float* slot[8] = {};
-    std::vector<float> tiles = std::vector<float>(8 * 512);
-    std::vector<float> background_leaf;
-
-    const float* leaf_buffer(unsigned sel) {
-        if (!(loaded & (1u << sel))) {
-            loaded |= 1u << sel;
-            const Coord c =
-                block_origin.offsetBy(8 * (sel >> 2), 8 * ((sel >> 1) & 1), 8 * (sel & 1));
-            if (const auto* leaf = acc.probeConstLeaf(c)) {
-                slot[sel] = leaf->buffer().data();
-            } else if (const float tile = acc.getValue(c); tile == background) {
-                slot[sel] = background_leaf.data();
-            } else {
-                std::fill_n(tiles.begin() + 512 * sel, 512, tile);
-                slot[sel] = tiles.data() + 512 * sel;
-            }
-        }
-        return slot[sel];
-    }
-
-    // The 8 corner values of the cell at (i, j, k), ordered by (dx << 2) | (dy << 1) | dz.
-    void corners(int i, int j, int k, float v[8]) {
-        const Coord origin(i & ~7, j & ~7, k & ~7);
-        if (origin != block_origin) {
-            block_origin = origin;
-            loaded = 0;
-        }
-        const int li = i & 7, lj = j & 7, lk = k & 7;
-        if (li != 7 && lj != 7 && lk != 7) {
-            // The common case: all 8 corners in the first leaf.
-            const float* d = leaf_buffer(0) + ((li << 6) | (lj << 3) | lk);
-            v[0] = d[0], v[1] = d[1], v[2] = d[8], v[3] = d[9];
-            v[4] = d[64], v[5] = d[65], v[6] = d[72], v[7] = d[73];
-            return;
-        }
-        // Straddling a leaf boundary: per axis, the second corner's leaf slot and offset.
-        const unsigned sx[2] = {0, unsigned(li == 7) << 2}, sy[2] = {0, unsigned(lj == 7) << 1},
-                       sz[2] = {0, unsigned(lk == 7)};
-        const int ox[2] = {li << 6, ((li + 1) & 7) << 6}, oy[2] = {lj << 3, ((lj + 1) & 7) << 3},
-                  oz[2] = {lk, (lk + 1) & 7};
-        for (unsigned n = 0; n < 8; ++n) {
-            const unsigned dx = n >> 2, dy = (n >> 1) & 1, dz = n & 1;
-            v[n] = leaf_buffer(sx[dx] | sy[dy] | sz[dz])[ox[dx] | oy[dy] | oz[dz]];
-        }
-    }
-
-    float sample(float x, float y, float z) {
-        const openvdb::Vec3d p = to_index(x, y, z);
-        // Non-finite or out-of-range points read the background (no int overflow).
-        constexpr double limit = 1.0e9;
-        if (!(std::abs(p.x()) < limit && std::abs(p.y()) < limit && std::abs(p.z()) < limit))
-            return background;
-        // floor by truncation: baseline x86-64 has no floor instruction, std::floor is a call.
-        auto ifloor = [](double a) { const int t = int(a); return t - (a < double(t)); };
-        const int i = ifloor(p.x()), j = ifloor(p.y()), k = ifloor(p.z());
-        const float tx = float(p.x() - i), ty = float(p.y() - j), tz = float(p.z() - k);
-        float v[8];
-        corners(i, j, k, v);
-        auto lerp = [](float a, float b, float t) { return a + (b - a) * t; };
-        const float c00 = lerp(v[0], v[1], tz), c01 = lerp(v[2], v[3], tz);
-        const float c10 = lerp(v[4], v[5], tz), c11 = lerp(v[6], v[7], tz);
-        return lerp(lerp(c00, c01, ty), lerp(c10, c11, ty), tx);
-    }
+        : grid(g), acc(g->getConstAccessor()), box(acc, g->transform()) {}
 };
 
 struct VdbWriter::Impl {
@@ -285,8 +197,8 @@ VdbFile::VdbFile(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
 VdbFile::~VdbFile() = default;
 ScalarGrid::ScalarGrid(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
 ScalarGrid::~ScalarGrid() = default;
-Sampler::Sampler(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
-Sampler::~Sampler() = default;
+BoxSampler::BoxSampler(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
+BoxSampler::~BoxSampler() = default;
 VdbWriter::VdbWriter(std::unique_ptr<Impl> i) : impl(std::move(i)) {}
 VdbWriter::~VdbWriter() = default;
 
@@ -387,8 +299,50 @@ std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
     return std::make_unique<ScalarGrid>(std::move(impl_out));
 }
 
-std::unique_ptr<Sampler> ScalarGrid::new_sampler() const {
-    return std::make_unique<Sampler>(std::make_unique<Sampler::Impl>(impl->grid));
+std::unique_ptr<BoxSampler> ScalarGrid::box_sampler() const {
+    return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(impl->grid));
+}
+
+TreeInventory ScalarGrid::inventory() const {
+    const FloatGrid& g = *impl->grid;
+    const float bg = g.background();
+    TreeInventory out;
+    out.background = bg;
+    const auto& xf = g.transform();
+    out.linear = xf.isLinear();
+    if (out.linear) {
+        // OpenVDB matrices act on row vectors: index = [x y z 1] * inverse.
+        const auto inv = xf.baseMap()->getAffineMap()->getMat4().inverse();
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 4; ++c) out.world_to_index.push_back(inv(c, r));
+    }
+    auto tile = [&](const Coord& c, int edge, float v) {
+        // NaN compares unequal, so a NaN tile is kept (and reads NaN, as OpenVDB's does).
+        if (v != bg) out.tiles.push_back(TileRef{Coord3{c.x(), c.y(), c.z()}, edge, v});
+    };
+    using Root = FloatGrid::TreeType::RootNodeType;
+    using Upper = Root::ChildNodeType;
+    using Lower = Upper::ChildNodeType;
+    const Root& root = g.tree().root();
+    for (auto t = root.cbeginValueAll(); t; ++t) tile(t.getCoord(), Upper::DIM, *t);
+    for (auto u = root.cbeginChildOn(); u; ++u) {
+        for (auto t = u->cbeginValueAll(); t; ++t) tile(t.getCoord(), Lower::DIM, *t);
+        for (auto l = u->cbeginChildOn(); l; ++l) {
+            for (auto t = l->cbeginValueAll(); t; ++t)
+                tile(t.getCoord(), Lower::ChildNodeType::DIM, *t);
+            for (auto leaf = l->cbeginChildOn(); leaf; ++leaf) {
+                const Coord o = leaf->origin();
+                out.leaves.push_back(LeafRef{Coord3{o.x(), o.y(), o.z()},
+                                             reinterpret_cast<size_t>(leaf->buffer().data())});
+            }
+        }
+    }
+    return out;
+}
+
+Vec3d ScalarGrid::world_to_index(Vec3d p) const {
+    const auto q = impl->grid->transform().worldToIndex(openvdb::Vec3d(p.x, p.y, p.z));
+    return Vec3d{q.x(), q.y(), q.z()};
 }
 
 ValueRange ScalarGrid::range_over_box(Vec3d wmin, Vec3d wmax) const {
@@ -418,16 +372,7 @@ ValueRange ScalarGrid::range_over_box(Vec3d wmin, Vec3d wmax) const {
     }
 }
 
-float Sampler::sample(float x, float y, float z) { return impl->sample(x, y, z); }
-
-void Sampler::sample_many(rust::Slice<const float> xyz, rust::Slice<float> out) {
-    const float* p = xyz.data();
-    float* o = out.data();
-    const size_t n = std::min(xyz.size() / 3, out.size());
-    for (size_t i = 0; i < n; ++i) o[i] = impl->sample(p[3 * i], p[3 * i + 1], p[3 * i + 2]);
-}
-
-float Sampler::sample_box_sampler(float x, float y, float z) {
+float BoxSampler::sample(float x, float y, float z) {
     return impl->box.wsSample(openvdb::Vec3d(x, y, z));
 }
 

@@ -10,6 +10,7 @@ namespace nulltrack {
 struct FileInfo;
 struct Vec3d;
 struct ValueRange;
+struct TreeInventory;
 
 // An opened, fully loaded .vdb file.
 class VdbFile {
@@ -28,20 +29,22 @@ public:
     struct Impl;
     explicit ScalarGrid(std::unique_ptr<Impl> impl);
     ~ScalarGrid();
-    std::unique_ptr<class Sampler> new_sampler() const;
+    std::unique_ptr<class BoxSampler> box_sampler() const;
     ValueRange range_over_box(Vec3d world_min, Vec3d world_max) const;
+    // The tree's leaves (origin, buffer address) and non-background tiles, its background
+    // and world-to-index map: what the Rust side's flat index is built from.
+    TreeInventory inventory() const;
+    Vec3d world_to_index(Vec3d world) const;
     std::unique_ptr<Impl> impl;
 };
 
-// One thread's trilinear sampler: an accessor and a cached leaf over a shared ScalarGrid.
-class Sampler {
+// One thread's OpenVDB BoxSampler (trilinear, world space) over a shared ScalarGrid.
+class BoxSampler {
 public:
     struct Impl;
-    explicit Sampler(std::unique_ptr<Impl> impl);
-    ~Sampler();
+    explicit BoxSampler(std::unique_ptr<Impl> impl);
+    ~BoxSampler();
     float sample(float x, float y, float z);
-    void sample_many(rust::Slice<const float> xyz, rust::Slice<float> out);
-    float sample_box_sampler(float x, float y, float z);
     std::unique_ptr<Impl> impl;
 };
 

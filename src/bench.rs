@@ -33,18 +33,13 @@ pub fn lookup_points(
 }
 
 /// Nanoseconds per lookup of `f` over `pts`, best of `reps` runs, on the calling thread.
-fn ns_per_lookup(
-    pts: &[Vec3],
-    reps: usize,
-    sampler: &mut Sampler,
-    mut f: impl FnMut(&mut Sampler, Vec3) -> f32,
-) -> f64 {
+fn ns_per_lookup(pts: &[Vec3], reps: usize, mut f: impl FnMut(Vec3) -> f32) -> f64 {
     let mut best = f64::INFINITY;
     for _ in 0..reps {
         let t = Instant::now();
         let mut sum = 0.0f32;
         for p in pts {
-            sum += f(sampler, *p);
+            sum += f(*p);
         }
         std::hint::black_box(sum);
         best = best.min(t.elapsed().as_nanos() as f64 / pts.len() as f64);
@@ -53,14 +48,14 @@ fn ns_per_lookup(
 }
 
 /// Wall nanoseconds per lookup with every rayon thread sampling its share.
-fn ns_all_threads(pts: &[Vec3], grid: &ScalarGrid, f: fn(&mut Sampler, Vec3) -> f32) -> f64 {
+fn ns_all_threads(pts: &[Vec3], grid: &ScalarGrid) -> f64 {
     let chunk = pts.len().div_ceil(rayon::current_num_threads() * 8).max(1);
     let t = Instant::now();
     let sum: f32 = pts
         .par_chunks(chunk)
         .map_init(
             || grid.sampler(),
-            |s, c| c.iter().map(|p| f(s, *p)).sum::<f32>(),
+            |s: &mut Sampler, c| c.iter().map(|p| s.sample(*p)).sum::<f32>(),
         )
         .sum();
     std::hint::black_box(sum);
@@ -68,32 +63,24 @@ fn ns_all_threads(pts: &[Vec3], grid: &ScalarGrid, f: fn(&mut Sampler, Vec3) -> 
 }
 
 pub fn lookups(grid: &ScalarGrid, lo: Vec3, hi: Vec3, voxel: f32, n: usize) -> Result<()> {
-    let ours: fn(&mut Sampler, Vec3) -> f32 = |s, p| s.sample(p);
     println!(
         "trilinear lookups, {n} points, ns per lookup (best of 5 single-threaded runs; {} threads)",
         rayon::current_num_threads()
     );
     println!(
-        "{:<10} {:>14} {:>14} {:>10} {:>14} {:>14}",
-        "points", "BoxSampler", "nulltrack", "speed-up", "batched", "all threads"
+        "{:<10} {:>14} {:>14} {:>10} {:>14}",
+        "points", "BoxSampler", "flat tree", "speed-up", "all threads"
     );
     for coherent in [true, false] {
         let pts = lookup_points(lo, hi, voxel, n, coherent, 7);
-        let mut sampler = grid.sampler();
-        let base = ns_per_lookup(&pts, 5, &mut sampler, |s, p| s.sample_openvdb(p));
-        let fast = ns_per_lookup(&pts, 5, &mut sampler, |s, p| s.sample(p));
-        let mut out = vec![0.0; pts.len()];
-        let batched = (0..5)
-            .map(|_| {
-                let t = Instant::now();
-                sampler.sample_many(&pts, &mut out);
-                t.elapsed().as_nanos() as f64 / pts.len() as f64
-            })
-            .fold(f64::INFINITY, f64::min);
-        let all = ns_all_threads(&pts, grid, ours);
+        let mut openvdb = grid.box_sampler();
+        let base = ns_per_lookup(&pts, 5, |p| openvdb.sample(p));
+        let mut ours = grid.sampler();
+        let fast = ns_per_lookup(&pts, 5, |p| ours.sample(p));
+        let all = ns_all_threads(&pts, grid);
         let label = if coherent { "coherent" } else { "random" };
         println!(
-            "{label:<10} {base:>14.1} {fast:>14.1} {:>9.1}x {batched:>14.1} {all:>14.1}",
+            "{label:<10} {base:>14.1} {fast:>14.1} {:>9.1}x {all:>14.1}",
             base / fast
         );
     }

@@ -174,7 +174,7 @@ fn parse_res(s: &str) -> Result<[u32; 2], String> {
 
 #[derive(Subcommand)]
 enum BenchWhat {
-    /// ns per trilinear lookup: OpenVDB's BoxSampler against the bridge's leaf-cached path.
+    /// ns per trilinear lookup: OpenVDB's BoxSampler against the flat tree's sampler
     Lookups {
         /// A .vdb file (default: the shipped Blender smoke plume).
         file: Option<PathBuf>,

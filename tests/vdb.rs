@@ -5,7 +5,7 @@ mod common;
 use common::*;
 use glam::{DMat4, DVec3, IVec3, Vec3};
 use nulltrack::rng::Rng;
-use nulltrack::vdb::{GridInfo, Storage, VdbFile, VdbWriter};
+use nulltrack::vdb::{GridInfo, ScalarGrid, Storage, VdbFile, VdbWriter};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -122,31 +122,64 @@ fn test_points(lo: Vec3, hi: Vec3, seed: u64) -> Vec<Vec3> {
     pts
 }
 
+/// The flat tree's lookups against OpenVDB's BoxSampler at `pts`; how many read non-zero.
+fn assert_flat_matches_openvdb(grid: &ScalarGrid, pts: &[Vec3], what: &str) -> usize {
+    let (mut ours, mut theirs) = (grid.sampler(), grid.box_sampler());
+    let mut nonzero = 0;
+    for p in pts {
+        let (a, b) = (ours.sample(*p), theirs.sample(*p));
+        assert!(
+            (a - b).abs() <= 1e-6 * b.abs().max(1.0) || (a.is_nan() && b.is_nan()),
+            "{what} at {p}: {a} vs {b}"
+        );
+        nonzero += (a != 0.0) as usize;
+    }
+    nonzero
+}
+
 #[test]
-fn the_leaf_cached_sampler_agrees_with_openvdbs_box_sampler() {
+fn the_flat_tree_samples_the_assets_as_openvdbs_box_sampler_does() {
     for (asset_name, grid) in [(SMOKE, "density"), (SMOKE, "shadow"), (CLOUD, "density")] {
         let file = VdbFile::open(&asset(asset_name)).unwrap();
         let (lo, hi) = grid_info(&file, grid).world_bounds();
-        let mut sampler = file.scalar_grid(grid).unwrap().sampler();
         let pts = test_points(lo, hi, 3);
-        let mut batch = vec![0.0; pts.len()];
-        sampler.sample_many(&pts, &mut batch);
-        let mut nonzero = 0;
-        for (p, b) in pts.iter().zip(&batch) {
-            let ours = sampler.sample(*p);
-            let theirs = sampler.sample_openvdb(*p);
-            assert!(
-                (ours - theirs).abs() <= 1e-6,
-                "{asset_name}/{grid} at {p}: {ours} vs {theirs}"
-            );
-            assert_eq!(ours, *b, "batched lookup differs at {p}");
-            nonzero += (ours != 0.0) as usize;
-        }
+        let g = file.scalar_grid(grid).unwrap();
+        let nonzero = assert_flat_matches_openvdb(&g, &pts, &format!("{asset_name}/{grid}"));
         assert!(
             nonzero > 1000,
             "{asset_name}/{grid}: the points missed the grid"
         );
     }
+}
+
+#[test]
+fn the_flat_tree_reads_every_kind_of_node_and_a_frustum_as_openvdb_does() {
+    // tests/data/tree.vdb (make_fixtures.py): leaves, an 8^3 tile, a 128^3 tile, a root tile,
+    // negative coordinates; and a grid under a frustum transform.
+    let file = VdbFile::open(&test_data("tree.vdb")).unwrap();
+    let tree = file.scalar_grid("tree").unwrap();
+    let h = 0.05;
+    let mut rng = Rng::new(11, 0);
+    // Boxes (index space) around each kind of node and across their borders.
+    let boxes = [
+        ([-10.0, -10.0, -10.0], [140.0, 140.0, 140.0]),
+        ([120.0, -25.0, -10.0], [170.0, 25.0, 35.0]),
+        ([-4100.0, -5.0, -5.0], [10.0, 4100.0, 4100.0]),
+        ([-20.0, -20.0, -20.0], [5.0, 5.0, 5.0]),
+    ];
+    let mut pts = Vec::new();
+    for (lo, hi) in boxes {
+        let (lo, hi) = (Vec3::from(lo) * h, Vec3::from(hi) * h);
+        pts.extend((0..20000).map(|_| rng.in_box(lo, hi)));
+    }
+    let nonzero = assert_flat_matches_openvdb(&tree, &pts, "tree");
+    assert!(nonzero > 40000, "the points missed the tiles and leaves");
+
+    let frustum = file.scalar_grid("frustum").unwrap();
+    let (lo, hi) = grid_info(&file, "frustum").world_bounds();
+    let pts = test_points(lo, hi, 5);
+    let nonzero = assert_flat_matches_openvdb(&frustum, &pts, "frustum");
+    assert!(nonzero > 1000, "the points missed the frustum grid");
 }
 
 #[test]

@@ -22,6 +22,31 @@ pub(super) mod bridge {
         max: f64,
     }
 
+    /// A leaf node: its origin (index space) and the address of its 512 values (z fastest).
+    #[derive(Clone, Copy, Debug)]
+    struct LeafRef {
+        origin: Coord3,
+        data: usize,
+    }
+
+    /// A tile whose value is not the background: its first voxel and edge (8, 128 or 4096).
+    #[derive(Clone, Copy, Debug)]
+    struct TileRef {
+        min: Coord3,
+        edge: i32,
+        value: f32,
+    }
+
+    #[derive(Clone, Debug)]
+    struct TreeInventory {
+        background: f32,
+        linear: bool,
+        /// Rows of the 3x4 world-to-index matrix (column vectors); empty if not linear.
+        world_to_index: Vec<f64>,
+        leaves: Vec<LeafRef>,
+        tiles: Vec<TileRef>,
+    }
+
     #[derive(Clone, Debug)]
     struct MetaEntry {
         key: String,
@@ -63,7 +88,7 @@ pub(super) mod bridge {
 
         type VdbFile;
         type ScalarGrid;
-        type Sampler;
+        type BoxSampler;
         type VdbWriter;
 
         fn initialize();
@@ -71,12 +96,12 @@ pub(super) mod bridge {
         fn info(self: &VdbFile) -> Result<FileInfo>;
         fn scalar_grid(self: &VdbFile, name: &str) -> Result<UniquePtr<ScalarGrid>>;
 
-        fn new_sampler(self: &ScalarGrid) -> UniquePtr<Sampler>;
+        fn box_sampler(self: &ScalarGrid) -> UniquePtr<BoxSampler>;
         fn range_over_box(self: &ScalarGrid, lo: Vec3d, hi: Vec3d) -> Result<ValueRange>;
+        fn inventory(self: &ScalarGrid) -> TreeInventory;
+        fn world_to_index(self: &ScalarGrid, world: Vec3d) -> Vec3d;
 
-        fn sample(self: Pin<&mut Sampler>, x: f32, y: f32, z: f32) -> f32;
-        fn sample_many(self: Pin<&mut Sampler>, xyz: &[f32], out: &mut [f32]);
-        fn sample_box_sampler(self: Pin<&mut Sampler>, x: f32, y: f32, z: f32) -> f32;
+        fn sample(self: Pin<&mut BoxSampler>, x: f32, y: f32, z: f32) -> f32;
 
         fn new_vdb_writer() -> UniquePtr<VdbWriter>;
         fn add_grid(
@@ -97,10 +122,10 @@ pub(super) mod bridge {
 }
 
 // SAFETY: a ScalarGrid is immutable after loading and only read through per-thread
-// accessors, so it may be shared. A Sampler owns its accessor and is used by one thread at a
-// time (it is Send, not Sync). A VdbFile is immutable after loading.
+// accessors, so it may be shared. A BoxSampler owns its accessor and is used by one thread
+// at a time (it is Send, not Sync). A VdbFile is immutable after loading.
 unsafe impl Send for bridge::ScalarGrid {}
 unsafe impl Sync for bridge::ScalarGrid {}
-unsafe impl Send for bridge::Sampler {}
+unsafe impl Send for bridge::BoxSampler {}
 unsafe impl Send for bridge::VdbFile {}
 unsafe impl Sync for bridge::VdbFile {}

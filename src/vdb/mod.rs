@@ -3,6 +3,7 @@
 //! Nothing outside this module sees a C++ type.
 
 mod ffi;
+mod flat;
 mod guard;
 
 pub use guard::check_files_with;
@@ -15,6 +16,8 @@ use std::sync::{Arc, Once};
 
 use ffi::bridge;
 pub use ffi::bridge::{Coord3, FileInfo, GridInfo, MetaEntry};
+use flat::FlatTree;
+pub use flat::Sampler;
 
 fn initialize() {
     static INIT: Once = Once::new();
@@ -116,9 +119,7 @@ impl VdbFile {
             .inner
             .scalar_grid(name)
             .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
-        Ok(ScalarGrid {
-            inner: Arc::new(inner),
-        })
+        Ok(ScalarGrid::new(inner))
     }
 }
 
@@ -126,12 +127,26 @@ impl VdbFile {
 #[derive(Clone)]
 pub struct ScalarGrid {
     inner: Arc<UniquePtr<bridge::ScalarGrid>>,
+    flat: Arc<FlatTree>,
 }
 
 impl ScalarGrid {
+    fn new(inner: UniquePtr<bridge::ScalarGrid>) -> ScalarGrid {
+        let inner = Arc::new(inner);
+        ScalarGrid {
+            flat: Arc::new(FlatTree::new(inner.clone())),
+            inner,
+        }
+    }
+
+    /// A sampler over the grid's flat tree, for one thread.
     pub fn sampler(&self) -> Sampler {
-        Sampler {
-            inner: self.inner.new_sampler(),
+        Sampler::new(self.flat.clone())
+    }
+
+    pub fn box_sampler(&self) -> BoxSampler {
+        BoxSampler {
+            inner: self.inner.box_sampler(),
         }
     }
 
@@ -192,28 +207,15 @@ impl ScalarGrid {
     }
 }
 
-/// One thread's trilinear sampler (world space) over a [`ScalarGrid`].
-pub struct Sampler {
-    inner: UniquePtr<bridge::Sampler>,
+/// OpenVDB's own `BoxSampler` through an accessor (one thread's): the baseline of `bench
+/// lookups` and the reference the flat tree's lookups match.
+pub struct BoxSampler {
+    inner: UniquePtr<bridge::BoxSampler>,
 }
 
-impl Sampler {
-    #[inline]
+impl BoxSampler {
     pub fn sample(&mut self, p: Vec3) -> f32 {
         self.inner.pin_mut().sample(p.x, p.y, p.z)
-    }
-
-    /// Samples every point of `points` into `out` (same length) in one bridge call.
-    pub fn sample_many(&mut self, points: &[Vec3], out: &mut [f32]) {
-        assert_eq!(points.len(), out.len(), "one output per point");
-        self.inner
-            .pin_mut()
-            .sample_many(bytemuck::cast_slice(points), out);
-    }
-
-    /// OpenVDB's own `BoxSampler` through an accessor: the reference the fast path matches.
-    pub fn sample_openvdb(&mut self, p: Vec3) -> f32 {
-        self.inner.pin_mut().sample_box_sampler(p.x, p.y, p.z)
     }
 }
 

@@ -70,3 +70,31 @@ nan.fill((0, 0, 0), (4095, 4095, 4095), float("nan"))
 nan.fill((0, 0, 0), (63, 63, 63), 0.5)
 nan.transform = vdb.createLinearTransform(voxelSize=0.01)
 vdb.write("tiles.vdb", grids=[huge, nan], metadata={"creator": "make_fixtures.py"})
+
+# Every kind of node the flat tree indexes: leaves of varied values, a leaf-sized tile (8^3),
+# a lower-node tile (128^3), a root tile (4096^3), negative coordinates, and a grid under a
+# frustum (non-affine) transform.
+import random
+rng = random.Random(5)
+tree = vdb.FloatGrid()
+tree.name = "tree"
+tree.gridClass = vdb.GridClass.FOG_VOLUME
+tree.transform = vdb.createLinearTransform(voxelSize=0.05)
+tree.fill((0, 0, 0), (127, 127, 127), 1.0)
+tree.fill((128, 0, 0), (135, 7, 7), 2.0)
+tree.fill((-8, -8, -8), (-1, -1, -1), 3.0)
+tree.fill((-4096, 0, 0), (-1, 4095, 4095), 0.25)
+acc = tree.getAccessor()
+for _ in range(3000):
+    ijk = (rng.randint(128, 160), rng.randint(-20, 20), rng.randint(-4, 30))
+    acc.setValueOn(ijk, rng.uniform(0.0, 4.0))
+frustum = vdb.FloatGrid()
+frustum.name = "frustum"
+frustum.gridClass = vdb.GridClass.FOG_VOLUME
+frustum.transform = vdb.createFrustumTransform((0, 0, 0), (15, 15, 15), 0.5, 2.0, 0.1)
+acc = frustum.getAccessor()
+for i in range(16):
+    for j in range(16):
+        for k in range(16):
+            acc.setValueOn((i, j, k), rng.uniform(0.0, 2.0))
+vdb.write("tree.vdb", grids=[tree, frustum], metadata={"creator": "make_fixtures.py"})
