@@ -1,6 +1,6 @@
 //! Volumetric path tracing: free flights by delta tracking, the sun by next-event estimation
 //! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by
-//! escaping paths, Russian roulette.
+//! escaping paths, Russian roulette below a throughput threshold.
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
 
 use crate::light::{Environment, Sun};
@@ -71,8 +71,12 @@ pub struct Integrator<'a> {
     pub transmittance: Transmittance,
 }
 
-/// Russian roulette starts after this many scattering events.
-const RR_DEPTH: u32 = 3;
+/// Russian roulette plays only on paths whose throughput has fallen below this, and the
+/// survivors carry it (a weight window). Playing on every path after a few events, at odds of
+/// its throughput (pbrt's and Mitsuba's rule), cuts paths that still carry most of the light
+/// in a bright medium: at albedo 0.92 it doubled the relMSE of the shipped smoke and cloud at
+/// equal samples for a few percent less time (the README's efficiency section).
+const RR_THRESHOLD: f32 = 0.25;
 
 impl<'a> Integrator<'a> {
     pub fn context(&self) -> PathContext<'a> {
@@ -144,13 +148,13 @@ impl<'a> Integrator<'a> {
                 }
                 break;
             }
-            if depth >= RR_DEPTH {
-                // abs: unclamped weights can be negative.
-                let q = throughput.abs().max_element().min(1.0);
-                if q <= 0.0 || rng.next_f32() >= q {
+            // abs: unclamped weights can be negative.
+            let m = throughput.abs().max_element();
+            if m < RR_THRESHOLD {
+                if rng.next_f32() * RR_THRESHOLD >= m {
                     break;
                 }
-                throughput /= q;
+                throughput *= RR_THRESHOLD / m;
             }
             d = self.medium.phase.sample(d, rng.next_f32(), rng.next_f32());
             o = p;
