@@ -1,0 +1,268 @@
+#!/usr/bin/env python3
+"""Efficiency against other renderers on the two shipped Blender assets (issue 11's table):
+nulltrack (default progressive majorant, the exact grid from a bake, one global majorant),
+Mitsuba 3 (scalar_rgb, volpath) and Cycles (null scattering and ray marching), each timed as
+a whole process, one after the other, --runs times; relMSE against a 1024-spp Mitsuba render.
+Efficiency = 1 / (relMSE x median wall seconds).
+
+    scripts/peers.sh [--runs 3] [--out DIR]      # sets up the Python it needs, then this
+
+Settings (as the README's efficiency section): 256x256, 64 spp, path depth 16 (nulltrack's
+max_depth; Mitsuba's max_depth 17, which counts the camera vertex; Cycles' volume bounces 15,
+which count after the first scattering), smoke plume at density scale 15, cloud at 10, the
+scenes' sun as a directional light (angular radius 0: Mitsuba has no sun disc) and constant
+environment, 2 threads, box pixel filter. Cycles: Principled Volume with a black absorption
+colour (sigma_t = density x value, albedo = its colour), Standard view transform, no adaptive
+sampling, denoising, light threshold or clamping. Mitsuba reads the grid as a dense .vol
+(`nulltrack export-vol`), Cycles reads the .vdb itself."""
+import argparse, json, math, os, statistics, subprocess, sys, time, tomllib
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+NT = os.path.join(ROOT, "target", "release", "nulltrack")
+ASSETS = {"smoke": ("plume_vdb", 15.0), "cloud": ("cloud_vdb", 10.0)}
+RES, SPP, DEPTH, REF_SPP = 256, 64, 16, 1024
+
+
+def scene_of(asset):
+    name, scale = ASSETS[asset]
+    path = os.path.join(ROOT, "scenes", name + ".toml")
+    with open(path, "rb") as f:
+        s = tomllib.load(f)
+    node = s["density"]["nodes"][s["density"]["output"]]
+    s["vdb"] = os.path.join(ROOT, "scenes", node["file"])
+    s["medium"]["density_scale"] = scale
+    s["path"] = path
+    return s
+
+
+# --- the renderers, each run in a process of its own: `peers.py RENDERER ASSET SPP SEED OUT`
+
+def render_mitsuba(s, spp, seed, out, vol):
+    import mitsuba as mi
+    mi.set_variant("scalar_rgb")
+    T = mi.ScalarTransform4f
+    with open(vol + ".json") as f:
+        lo, hi = json.load(f)
+    cam, med, sun = s["camera"], s["medium"], s["sun"]
+    scene = mi.load_dict({
+        "type": "scene",
+        "integrator": {"type": "volpath", "max_depth": DEPTH + 1},
+        "sensor": {
+            "type": "perspective", "fov": cam["fov"], "fov_axis": "y",
+            "to_world": T().look_at(origin=cam["eye"], target=cam["target"], up=cam["up"]),
+            "film": {"type": "hdrfilm", "width": RES, "height": RES,
+                     "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+            "sampler": {"type": "independent", "sample_count": spp, "seed": seed},
+        },
+        "sky": {"type": "constant",
+                "radiance": {"type": "rgb", "value": s["environment"]["radiance"]}},
+        "sun": {"type": "directional", "direction": sun["direction"],
+                "irradiance": {"type": "rgb", "value": sun["irradiance"]}},
+        "box": {
+            "type": "cube", "bsdf": {"type": "null"},
+            "to_world": T().translate([(a + b) / 2 for a, b in zip(lo, hi)])
+                           .scale([(b - a) / 2 for a, b in zip(lo, hi)]),
+            "interior": {
+                "type": "heterogeneous",
+                "sigma_t": {"type": "gridvolume", "filename": vol,
+                            "to_world": T().translate(lo).scale([b - a for a, b in zip(lo, hi)])},
+                "scale": med["density_scale"],
+                "albedo": {"type": "rgb", "value": med["albedo"]},
+                "phase": {"type": "hg", "g": med["g"]},
+            },
+        },
+    })
+    mi.util.write_bitmap(out, mi.render(scene), write_async=False)
+
+
+def render_cycles(s, spp, seed, out, biased):
+    import bpy
+    from mathutils import Vector
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    cam, med, sun = s["camera"], s["medium"], s["sun"]
+
+    volume = bpy.data.volumes.new("medium")
+    volume.filepath = s["vdb"]
+    obj = bpy.data.objects.new("medium", volume)
+    scene.collection.objects.link(obj)
+    mat = bpy.data.materials.new("medium")
+    mat.use_nodes = True
+    nodes = mat.node_tree.nodes
+    nodes.clear()
+    pv = nodes.new("ShaderNodeVolumePrincipled")
+    pv.inputs["Color"].default_value = (*med["albedo"], 1.0)
+    pv.inputs["Density"].default_value = med["density_scale"]
+    pv.inputs["Anisotropy"].default_value = med["g"]
+    pv.inputs["Absorption Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    output = nodes.new("ShaderNodeOutputMaterial")
+    mat.node_tree.links.new(pv.outputs["Volume"], output.inputs["Volume"])
+    volume.materials.append(mat)
+
+    world = bpy.data.worlds.new("environment")
+    world.use_nodes = True
+    bg = world.node_tree.nodes["Background"]
+    bg.inputs["Color"].default_value = (*s["environment"]["radiance"], 1.0)
+    bg.inputs["Strength"].default_value = 1.0
+    scene.world = world
+
+    # A sun lamp's strength is its irradiance; it shines along its local -Z.
+    e = max(sun["irradiance"])
+    lamp = bpy.data.lights.new("sun", "SUN")
+    lamp.energy = e
+    lamp.color = [c / e for c in sun["irradiance"]]
+    lamp.angle = 0.0
+    lamp_obj = bpy.data.objects.new("sun", lamp)
+    lamp_obj.rotation_euler = Vector(sun["direction"]).to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(lamp_obj)
+
+    camera = bpy.data.cameras.new("camera")
+    camera.lens_unit = "FOV"
+    camera.sensor_fit = "VERTICAL"
+    camera.angle = math.radians(cam["fov"])
+    cam_obj = bpy.data.objects.new("camera", camera)
+    cam_obj.location = cam["eye"]
+    look = Vector(cam["target"]) - Vector(cam["eye"])
+    cam_obj.rotation_euler = look.to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(cam_obj)
+    scene.camera = cam_obj
+
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device = "CPU"
+    c.samples = spp
+    c.seed = seed
+    c.use_adaptive_sampling = False
+    c.use_denoising = False
+    c.light_sampling_threshold = 0.0
+    c.sample_clamp_direct = 0.0
+    c.sample_clamp_indirect = 0.0
+    c.max_bounces = DEPTH
+    c.volume_bounces = DEPTH - 1
+    c.transparent_max_bounces = 64
+    c.volume_biased = biased
+    c.volume_step_rate = 1.0
+    c.pixel_filter_type = "BOX"
+    c.filter_width = 1.0
+    scene.render.threads_mode = "FIXED"
+    scene.render.threads = 2
+    scene.render.resolution_x = scene.render.resolution_y = RES
+    scene.render.resolution_percentage = 100
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    scene.render.image_settings.color_mode = "RGB"
+    scene.render.filepath = out
+    bpy.ops.render.render(write_still=True)
+
+
+def nulltrack_cmd(s, spp, seed, out, majorant):
+    cmd = [NT, "render", s["path"], "--res", f"{RES}x{RES}", "--spp", str(spp), "--seed",
+           str(seed), "--no-png", "-o", out, "--set", f"render.max_depth={DEPTH}",
+           "--set", f"medium.density_scale={s['medium']['density_scale']}",
+           "--set", "sun.angular_radius=0"]
+    return cmd + ["--set", f"render.majorant.{majorant}"]
+
+
+RENDERERS = {
+    "nulltrack default (progressive)": ("nulltrack", 'source="progressive"'),
+    "nulltrack, grid from the bake": ("nulltrack", 'source="bake"'),
+    "nulltrack, global majorant": ("nulltrack", 'kind="global"'),
+    "Mitsuba 3 scalar_rgb": ("mitsuba", None),
+    "Cycles unbiased (null scattering)": ("cycles", False),
+    "Cycles biased (ray marching)": ("cycles", True),
+}
+
+
+def command(renderer, asset, spp, seed, out, work):
+    kind, option = RENDERERS[renderer]
+    s = scene_of(asset)
+    if kind == "nulltrack":
+        return nulltrack_cmd(s, spp, seed, out, option)
+    return [sys.executable, os.path.abspath(__file__), kind, asset, str(spp), str(seed), out,
+            json.dumps(option), work]
+
+
+def relmse(img, ref):
+    line = subprocess.run([NT, "compare", img, ref], check=True, capture_output=True,
+                          text=True).stdout.splitlines()[0]
+    return float(line.split("relMSE ")[1].split()[0])
+
+
+def png(exrs, out):
+    """The images side by side, in sRGB."""
+    import mitsuba as mi
+    import numpy as np
+    mi.set_variant("scalar_rgb")
+    row = np.hstack([np.array(mi.Bitmap(p), dtype=np.float32)[..., :3] for p in exrs])
+    mi.Bitmap(row).convert(mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.UInt8, True).write(out)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--out", default="peers")
+    ap.add_argument("--png", help="write the 64-spp images side by side here (DIR/ASSET.png)")
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    rows = []
+    for asset in ASSETS:
+        s = scene_of(asset)
+        vol = os.path.join(args.out, f"{asset}.vol")
+        if not os.path.exists(vol):
+            log = subprocess.run([NT, "export-vol", s["vdb"], "-o", vol], check=True,
+                                 capture_output=True, text=True).stdout
+            box = log.split("filling the box [")[1]
+            lo, hi = (json.loads("[" + b.split("]")[0] + "]") for b in box.split(" .. ["))
+            with open(vol + ".json", "w") as f:
+                json.dump([lo, hi], f)
+        ref = os.path.join(args.out, f"ref_{asset}.exr")
+        if not os.path.exists(ref):
+            print(f"{asset}: Mitsuba reference, {REF_SPP} spp ...", flush=True)
+            subprocess.run(command("Mitsuba 3 scalar_rgb", asset, REF_SPP, 1000, ref, args.out),
+                           check=True)
+        shown = []
+        for renderer in RENDERERS:
+            walls, errs = [], []
+            for run in range(args.runs):
+                tag = "".join(ch for ch in renderer if ch.isalnum())
+                img = os.path.join(args.out, f"{asset}_{tag}_{run}.exr")
+                start = time.perf_counter()
+                subprocess.run(command(renderer, asset, SPP, run + 1, img, args.out),
+                               check=True, capture_output=True)
+                walls.append(time.perf_counter() - start)
+                errs.append(relmse(img, ref))
+            wall, err = statistics.median(walls), statistics.median(errs)
+            rows.append((asset, renderer, wall, err, 1.0 / (err * wall)))
+            shown.append(img)
+            print(f"{asset:6} {renderer:34} wall {wall:6.2f} s  relMSE {err:.3e}  "
+                  f"efficiency {1.0 / (err * wall):6.1f}", flush=True)
+        if args.png:
+            os.makedirs(args.png, exist_ok=True)
+            png([shown[0], shown[3], shown[4], shown[5], ref],
+                os.path.join(args.png, f"peers_{asset}.png"))
+    print("\n| renderer | smoke wall s | smoke relMSE | smoke efficiency | cloud wall s "
+          "| cloud relMSE | cloud efficiency |\n|---|---|---|---|---|---|---|")
+    for renderer in RENDERERS:
+        cells = [f"{w:.2f} | {e:.2e} | {f:.0f}" for a in ASSETS
+                 for (a2, r, w, e, f) in rows if a2 == a and r == renderer]
+        print(f"| {renderer} | " + " | ".join(cells) + " |")
+    best = {a: max(f for (a2, r, _, _, f) in rows if a2 == a and "nulltrack" not in r)
+            for a in ASSETS}
+    for a in ASSETS:
+        ours = next(f for (a2, r, _, _, f) in rows if a2 == a and r.endswith("(progressive)"))
+        print(f"{a}: nulltrack default / best peer = {ours / best[a]:.2f}x")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] in ("mitsuba", "cycles"):
+        kind, asset, spp, seed, out, option, work = sys.argv[1:8]
+        s = scene_of(asset)
+        if kind == "mitsuba":
+            render_mitsuba(s, int(spp), int(seed), out, os.path.join(work, f"{asset}.vol"))
+        else:
+            render_cycles(s, int(spp), int(seed), out, json.loads(option))
+    else:
+        main()

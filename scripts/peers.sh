@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The efficiency table against Mitsuba 3 and Cycles (scripts/peers.py): makes a Python 3.13
+# virtual environment with `bpy` (Blender as a module, ~400 MB) and `mitsuba` on first use.
+#   scripts/peers.sh [--runs 3] [--out DIR] [--png DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=${PEERS_VENV:-$HOME/.cache/nulltrack-peers}
+if [ ! -x "$venv/bin/python" ]; then
+    python=$(command -v python3.13 || ls "$HOME"/.pyenv/versions/3.13*/bin/python3.13 | head -1)
+    "$python" -m venv "$venv"
+    "$venv/bin/pip" install --quiet bpy mitsuba numpy
+fi
+exec "$venv/bin/python" scripts/peers.py "$@"
