@@ -6,7 +6,8 @@
 
 #include <openvdb/openvdb.h>
 #include <openvdb/io/File.h>
-#include <openvdb/io/Stream.h>
+#include <openvdb/io/Archive.h>
+#include <openvdb/io/GridDescriptor.h>
 #include <openvdb/tools/Count.h>
 #include <openvdb/tools/Interpolation.h>
 
@@ -14,6 +15,7 @@
 #include <climits>
 #include <cstring>
 #include <fstream>
+#include <set>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -167,7 +169,9 @@ struct RangeOverBox {
 struct VdbFile::Impl {
     std::string path;
     std::string version;
+    // The grids read (all, or those asked for), and the names of every grid in the file.
     openvdb::GridPtrVecPtr grids;
+    std::vector<std::string> names;
     openvdb::MetaMap::Ptr meta;
 };
 
@@ -204,7 +208,75 @@ VdbWriter::~VdbWriter() = default;
 
 void initialize() { openvdb::initialize(); }
 
-std::unique_ptr<VdbFile> open_vdb(rust::Str path_str) {
+namespace {
+
+// OpenVDB's stream reader (io::Stream's loop), reading only the grids asked for: the others
+// are skipped by seeking past them where the file says where they end (files written by
+// io::File do), so their trees are never in memory. An instance whose parent was skipped
+// has the parent read after all. A name asked for twice counts once.
+struct GridReader : openvdb::io::Archive {
+    void read(std::istream& is, const std::set<std::string>* wanted, VdbFile::Impl& out) {
+        readHeader(is);
+        auto stream_meta = std::make_shared<openvdb::io::StreamMetadata>();
+        openvdb::io::setStreamMetadataPtr(is, stream_meta, /*transfer=*/false);
+        openvdb::io::setVersion(is, libraryVersion(), fileVersion());
+        openvdb::io::setDataCompression(is, compression());
+        out.version = version();
+        out.meta = std::make_shared<openvdb::MetaMap>();
+        out.meta->readMeta(is);
+        const int32_t count = readGridCount(is);
+        if (count < 0) throw Refusal("corrupt VDB file: it declares a negative number of grids");
+        out.grids = std::make_shared<openvdb::GridPtrVec>();
+        std::vector<openvdb::io::GridDescriptor> read, skipped;
+        NamedGridMap named;
+        size_t found = 0;
+        for (int32_t i = 0; i < count; ++i) {
+            openvdb::io::GridDescriptor gd;
+            gd.read(is);
+            out.names.push_back(gd.gridName());
+            if (wanted && !wanted->count(gd.gridName()) && gd.getEndPos() > 0) {
+                gd.seekToEnd(is);
+                skipped.push_back(gd);
+                continue;
+            }
+            named[gd.uniqueName()] = load(gd, is, out);
+            read.push_back(gd);
+            // Once every grid asked for is in, the rest of the file is not looked at (not
+            // even its descriptors: damage there is not this scene's concern).
+            if (wanted && ++found == wanted->size()) break;
+        }
+        for (const auto& gd : read) {
+            if (!gd.isInstance() || named.count(gd.instanceParentName())) continue;
+            for (const auto& parent : skipped)
+                if (parent.uniqueName() == gd.instanceParentName()) {
+                    parent.seekToGrid(is);
+                    named[parent.uniqueName()] = load(parent, is, out);
+                }
+        }
+        for (const auto& gd : read) connectInstance(gd, named);
+    }
+
+    static GridBase::Ptr load(const openvdb::io::GridDescriptor& gd, std::istream& is,
+                              VdbFile::Impl& out) {
+        if (!GridBase::isRegistered(gd.gridType()))
+            throw std::runtime_error("grid '" + gd.gridName() + "' has type " + gd.gridType() +
+                                     ", which this OpenVDB does not know");
+        GridBase::Ptr grid = GridBase::createGrid(gd.gridType());
+        grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
+        readGrid(grid, gd, is);
+        out.grids->push_back(grid);
+        return grid;
+    }
+
+    openvdb::io::Archive::Ptr copy() const override {
+        return std::make_shared<GridReader>(*this);
+    }
+};
+
+} // namespace
+
+std::unique_ptr<VdbFile> open_vdb(rust::Str path_str, rust::Slice<const rust::String> only,
+                                  bool all) {
     const std::string path = str(path_str);
     const char* too_big =
         ": corrupt VDB file: it declares more data than memory holds (a damaged count or size)";
@@ -219,12 +291,11 @@ std::unique_ptr<VdbFile> open_vdb(rust::Str path_str) {
             throw Refusal("not a VDB file (it does not start with OpenVDB's magic number)");
         in.seekg(0);
         in.exceptions(std::ios::failbit | std::ios::badbit);
-        openvdb::io::Stream stream(in, /*delayLoad=*/false);
+        std::set<std::string> wanted;
+        for (const auto& name : only) wanted.insert(std::string(name));
         auto impl = std::make_unique<VdbFile::Impl>();
         impl->path = path;
-        impl->version = stream.version();
-        impl->meta = stream.getMetadata();
-        impl->grids = stream.getGrids();
+        GridReader().read(in, all ? nullptr : &wanted, *impl);
         return std::make_unique<VdbFile>(std::move(impl));
     } catch (const Refusal& e) {
         fail(path, e);
@@ -240,6 +311,13 @@ std::unique_ptr<VdbFile> open_vdb(rust::Str path_str) {
         throw std::runtime_error(path + ": corrupt or unreadable VDB file (OpenVDB: " +
                                  e.what() + ")");
     }
+}
+
+rust::Vec<rust::String> VdbFile::resident_grids() const {
+    rust::Vec<rust::String> out;
+    for (const auto& g : *impl->grids)
+        if (g) out.push_back(text(g->getName()));
+    return out;
 }
 
 FileInfo VdbFile::info() const {
@@ -260,13 +338,10 @@ std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
     const std::string name = str(name_str);
     const std::string where = impl->path + ", grid '" + name + "'";
     GridBase::ConstPtr found;
-    std::vector<std::string> names;
-    for (const auto& g : *impl->grids) {
-        if (!g) continue;
-        names.push_back(g->getName());
-        if (g->getName() == name && !found) found = g;
-    }
+    for (const auto& g : *impl->grids)
+        if (g && g->getName() == name && !found) found = g;
     if (!found) {
+        std::vector<std::string> names = impl->names;
         std::sort(names.begin(), names.end());
         std::string list;
         for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;

@@ -12,13 +12,14 @@ struct Vec3d;
 struct ValueRange;
 struct TreeInventory;
 
-// An opened, fully loaded .vdb file.
+// An opened .vdb file: every grid loaded, or only those asked for.
 class VdbFile {
 public:
     struct Impl;
     explicit VdbFile(std::unique_ptr<Impl> impl);
     ~VdbFile();
     FileInfo info() const;
+    rust::Vec<rust::String> resident_grids() const;
     std::unique_ptr<class ScalarGrid> scalar_grid(rust::Str name) const;
     std::unique_ptr<Impl> impl;
 };
@@ -63,7 +64,7 @@ public:
 };
 
 void initialize();
-std::unique_ptr<VdbFile> open_vdb(rust::Str path);
+std::unique_ptr<VdbFile> open_vdb(rust::Str path, rust::Slice<const rust::String> only, bool all);
 std::unique_ptr<VdbWriter> new_vdb_writer();
 
 } // namespace nulltrack

@@ -71,7 +71,12 @@ enum Command {
     /// process before it reads a file, so that a file that crashes OpenVDB cannot take the
     /// renderer down.
     #[command(hide = true)]
-    CheckVdb { file: PathBuf },
+    CheckVdb {
+        file: PathBuf,
+        /// Read only these grids (all if none is named).
+        #[arg(long = "grid")]
+        grids: Vec<String>,
+    },
     /// Benchmarks, printed with their baselines from the same run.
     Bench {
         #[command(subcommand)]
@@ -476,8 +481,12 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     match cli.command {
-        Command::CheckVdb { file } => {
-            VdbFile::open(&file)?;
+        Command::CheckVdb { file, grids } => {
+            if grids.is_empty() {
+                VdbFile::open(&file)?;
+            } else {
+                VdbFile::open_grids(&file, &grids)?;
+            }
         }
         Command::Info { file, json } => {
             let info = VdbFile::open(&file)?.info()?;

@@ -575,3 +575,73 @@ fn a_file_whose_chunk_sizes_crash_openvdb_is_refused_and_the_process_lives() {
         "some patched files crash OpenVDB: {refused} refused as such"
     );
 }
+
+#[test]
+fn a_file_opened_for_some_grids_reads_only_those_and_the_same_values() {
+    // The 128-cube plume holds velocity (three floats a voxel), density, shadow, temperature
+    // and flame.
+    let path = asset("smoke_plume_res128_f60.vdb");
+    let all = VdbFile::open(&path).unwrap();
+    let names = ["velocity", "density", "shadow", "temperature", "flame"];
+    assert_eq!(all.resident_grids(), names);
+    let one = VdbFile::open_grids(&path, &["density".into()]).unwrap();
+    assert_eq!(one.resident_grids(), ["density"]);
+    let two = VdbFile::open_grids(&path, &["temperature".into(), "density".into()]).unwrap();
+    assert_eq!(two.resident_grids(), ["density", "temperature"]);
+
+    let (lo, hi) = grid_info(&all, "density").world_bounds();
+    let pts = test_points(lo, hi, 9);
+    let (mut a, mut b) = (
+        all.scalar_grid("density").unwrap().sampler(),
+        one.scalar_grid("density").unwrap().sampler(),
+    );
+    assert!(pts.iter().all(|p| a.sample(*p) == b.sample(*p)));
+    // A name that is not there lists the file's grids.
+    let none = VdbFile::open_grids(&path, &["heat".into()]).unwrap();
+    assert!(none.resident_grids().is_empty());
+    let err = format!("{:#}", none.scalar_grid("heat").err().unwrap());
+    for n in names {
+        assert!(err.contains(n), "{err}");
+    }
+}
+
+#[test]
+fn damage_after_the_grids_a_scene_names_does_not_stop_it() {
+    // The 64-cube plume cut inside its later grids: reading every grid fails, a scene that
+    // names only the density (its second grid) renders; one that names the cut grid fails.
+    let dir = tempfile::tempdir().unwrap();
+    let whole = std::fs::read(asset("smoke_plume_res64_f60_full.vdb")).unwrap();
+    let cut = dir.path().join("cut.vdb");
+    std::fs::write(&cut, &whole[..whole.len() * 8 / 10]).unwrap();
+    let err = format!("{:#}", VdbFile::open(&cut).err().unwrap());
+    assert!(err.contains("file ends early"), "{err}");
+    let scene = |grid: &str| {
+        let path = dir.path().join(format!("{grid}.toml"));
+        std::fs::write(
+            &path,
+            format!(
+                "[camera]\neye = [1.2, -4.0, 1.6]\ntarget = [1.2, 1.2, 1.6]\nup = [0, 0, 1]\n\
+                 resolution = [16, 16]\n\
+                 [environment]\nradiance = [1, 1, 1]\n[medium]\ndensity_scale = 10\n\
+                 [render]\nspp = 1\n[density]\noutput = \"d\"\n\
+                 [density.nodes.d]\nkind = \"vdb\"\nfile = \"cut.vdb\"\ngrid = \"{grid}\"\n"
+            ),
+        )
+        .unwrap();
+        let out = dir.path().join(format!("{grid}.exr"));
+        nulltrack(&[
+            "render",
+            path.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--no-png",
+        ])
+    };
+    let ok = scene("density");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert_clean_failure(&scene("temperature"), &["cut.vdb", "file ends early"]);
+}

@@ -93,7 +93,11 @@ impl Field {
         spec.validate()?;
         let order = topological_order(spec)?;
         let mut index: HashMap<&str, usize> = HashMap::new();
-        let mut loader = Loader::new(base);
+        let vdb_nodes = spec.nodes.values().filter_map(|n| match n {
+            super::spec::NodeSpec::Vdb(s) => Some(s),
+            _ => None,
+        });
+        let mut loader = Loader::new(base, vdb_nodes);
         let mut field = Field {
             nodes: Vec::new(),
             grids: Vec::new(),

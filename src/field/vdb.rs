@@ -171,18 +171,29 @@ impl Lattice {
     }
 }
 
-/// What compiling loads: files (once each) and the grids the nodes sample.
+/// What compiling loads: files (once each, reading only the grids the graph's nodes name)
+/// and the grids the nodes sample.
 pub(super) struct Loader<'b> {
     base: &'b Path,
+    /// Per file (relative to `base`), the grids nodes name in it.
+    wanted: HashMap<PathBuf, Vec<String>>,
     files: HashMap<PathBuf, VdbFile>,
     grids: Vec<ScalarGrid>,
     finest_voxel: Option<f32>,
 }
 
 impl<'b> Loader<'b> {
-    pub fn new(base: &'b Path) -> Loader<'b> {
+    pub fn new(base: &'b Path, nodes: impl Iterator<Item = &'b VdbSpec>) -> Loader<'b> {
+        let mut wanted: HashMap<PathBuf, Vec<String>> = HashMap::new();
+        for n in nodes {
+            wanted
+                .entry(base.join(&n.file))
+                .or_default()
+                .push(n.grid.clone());
+        }
         Loader {
             base,
+            wanted,
             files: HashMap::new(),
             grids: Vec::new(),
             finest_voxel: None,
@@ -194,11 +205,13 @@ impl<'b> Loader<'b> {
         (self.grids, self.finest_voxel)
     }
 
-    /// The file at `path` (relative to the scene's directory), opened on first use.
+    /// The file at `path` (relative to the scene's directory), opened on first use with the
+    /// grids the graph names in it.
     pub fn file(&mut self, path: &Path) -> Result<&VdbFile> {
         let path = self.base.join(path);
         if !self.files.contains_key(&path) {
-            let opened = VdbFile::open(&path)?;
+            let grids = self.wanted.get(&path).map_or(&[][..], Vec::as_slice);
+            let opened = VdbFile::open_grids(&path, grids)?;
             self.files.insert(path.clone(), opened);
         }
         Ok(&self.files[&path])

@@ -92,8 +92,11 @@ pub(super) mod bridge {
         type VdbWriter;
 
         fn initialize();
-        fn open_vdb(path: &str) -> Result<UniquePtr<VdbFile>>;
+        /// Every grid if `all`, else only the grids named in `only`.
+        fn open_vdb(path: &str, only: &[String], all: bool) -> Result<UniquePtr<VdbFile>>;
         fn info(self: &VdbFile) -> Result<FileInfo>;
+        /// The names of the grids read into memory.
+        fn resident_grids(self: &VdbFile) -> Vec<String>;
         fn scalar_grid(self: &VdbFile, name: &str) -> Result<UniquePtr<ScalarGrid>>;
 
         fn box_sampler(self: &ScalarGrid) -> UniquePtr<BoxSampler>;

@@ -16,8 +16,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 
-/// The program that checks a file: run as `PROGRAM check-vdb FILE`, it reads the file and
-/// exits 0, or 1 on an ordinary error.
+/// The program that checks a file: run as `PROGRAM check-vdb FILE [--grid NAME]...`, it reads
+/// the file (the grids named, or all) and exits 0, or 1 on an ordinary error.
 static CHECKER: OnceLock<PathBuf> = OnceLock::new();
 
 /// From now on, every `VdbFile::open` first reads the file in a child process of `program`.
@@ -48,16 +48,19 @@ fn memory_cap() -> Option<u64> {
     (pages > 0 && size > 0).then(|| pages as u64 * size as u64 / 4 * 3)
 }
 
-/// Fails if reading `path` crashes OpenVDB or fails (where a checker is set).
-pub(super) fn check_in_child(path: &Path) -> Result<()> {
+/// Fails if reading `path` (its `grids`, or all) crashes OpenVDB or fails (where a checker is
+/// set).
+pub(super) fn check_in_child(path: &Path, grids: Option<&[String]>) -> Result<()> {
     use std::os::unix::process::CommandExt;
     let Some(program) = CHECKER.get() else {
         return Ok(());
     };
     let mut command = Command::new(program);
+    command.arg("check-vdb").arg(path);
+    for g in grids.unwrap_or(&[]) {
+        command.arg("--grid").arg(g);
+    }
     command
-        .arg("check-vdb")
-        .arg(path)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());

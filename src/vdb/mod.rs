@@ -62,14 +62,25 @@ impl GridInfo {
     }
 }
 
-/// An opened, fully loaded `.vdb` file.
+/// An opened `.vdb` file: every grid read, or only the grids asked for.
 pub struct VdbFile {
     path: PathBuf,
     inner: UniquePtr<bridge::VdbFile>,
 }
 
 impl VdbFile {
+    /// Opens the file and reads every grid.
     pub fn open(path: &Path) -> Result<Self> {
+        Self::read(path, None)
+    }
+
+    /// Opens the file and reads only the grids named (OpenVDB's other grids are skipped on
+    /// disk, never in memory); the rest are known by name.
+    pub fn open_grids(path: &Path, grids: &[String]) -> Result<Self> {
+        Self::read(path, Some(grids))
+    }
+
+    fn read(path: &Path, grids: Option<&[String]>) -> Result<Self> {
         if !path.exists() {
             bail!("{}: no such file", path.display());
         }
@@ -84,13 +95,18 @@ impl VdbFile {
             );
         }
         initialize();
-        guard::check_in_child(path)?;
-        let inner =
-            bridge::open_vdb(path_str(path)?).map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        guard::check_in_child(path, grids)?;
+        let inner = bridge::open_vdb(path_str(path)?, grids.unwrap_or(&[]), grids.is_none())
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(Self {
             path: path.to_path_buf(),
             inner,
         })
+    }
+
+    /// The names of the grids read into memory.
+    pub fn resident_grids(&self) -> Vec<String> {
+        self.inner.resident_grids()
     }
 
     pub fn path(&self) -> &Path {
