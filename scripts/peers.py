@@ -75,7 +75,9 @@ def render_mitsuba(s, spp, seed, out, vol):
     mi.util.write_bitmap(out, mi.render(scene), write_async=False)
 
 
-def render_cycles(s, spp, seed, out, biased):
+def render_cycles(s, spp, seed, out, biased, half_voxel=0.0):
+    """`half_voxel`: Blender 3.4 puts voxel ijk's value at index ijk + 0.5 (Cycles 5 at ijk,
+    as OpenVDB does), so its volume is moved back by that much."""
     import bpy
     from mathutils import Vector
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -85,6 +87,7 @@ def render_cycles(s, spp, seed, out, biased):
     volume = bpy.data.volumes.new("medium")
     volume.filepath = s["vdb"]
     obj = bpy.data.objects.new("medium", volume)
+    obj.location = [-half_voxel] * 3
     scene.collection.objects.link(obj)
     mat = bpy.data.materials.new("medium")
     mat.use_nodes = True
@@ -140,7 +143,8 @@ def render_cycles(s, spp, seed, out, biased):
     c.max_bounces = DEPTH
     c.volume_bounces = DEPTH - 1
     c.transparent_max_bounces = 64
-    c.volume_biased = biased
+    if hasattr(c, "volume_biased"):  # Blender 3.4 always ray-marches
+        c.volume_biased = biased
     c.volume_step_rate = 1.0
     c.pixel_filter_type = "BOX"
     c.filter_width = 1.0
@@ -172,6 +176,7 @@ RENDERERS = {
     "Mitsuba 3 scalar_rgb": ("mitsuba", None),
     "Cycles unbiased (null scattering)": ("cycles", False),
     "Cycles biased (ray marching)": ("cycles", True),
+    "Blender 3.4.1 Cycles (ray marching)": ("cycles34", None),
 }
 
 
@@ -180,6 +185,11 @@ def command(renderer, asset, spp, seed, out, work):
     s = scene_of(asset)
     if kind == "nulltrack":
         return nulltrack_cmd(s, spp, seed, out, option)
+    if kind == "cycles34":
+        # Debian's blender 3.4.1, running this file in its own Python.
+        return ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python",
+                os.path.abspath(__file__), "--", kind, asset, str(spp), str(seed), out,
+                "null", work]
     return [sys.executable, os.path.abspath(__file__), kind, asset, str(spp), str(seed), out,
             json.dumps(option), work]
 
@@ -256,13 +266,22 @@ def main():
         print(f"{a}: nulltrack default / best peer = {ours / best[a]:.2f}x")
 
 
+def voxel_size(vdb):
+    info = json.loads(subprocess.run([NT, "info", vdb, "--json"], check=True,
+                                     capture_output=True, text=True).stdout)
+    return next(g["voxel_size"][0] for g in info["grids"] if g["name"] == "density")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] in ("mitsuba", "cycles"):
-        kind, asset, spp, seed, out, option, work = sys.argv[1:8]
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
+    if argv and argv[0] in ("mitsuba", "cycles", "cycles34"):
+        kind, asset, spp, seed, out, option, work = argv[:7]
         s = scene_of(asset)
         if kind == "mitsuba":
             render_mitsuba(s, int(spp), int(seed), out, os.path.join(work, f"{asset}.vol"))
-        else:
+        elif kind == "cycles":
             render_cycles(s, int(spp), int(seed), out, json.loads(option))
+        else:
+            render_cycles(s, int(spp), int(seed), out, True, 0.5 * voxel_size(s["vdb"]))
     else:
         main()
