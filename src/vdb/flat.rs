@@ -1,16 +1,15 @@
-//! A read-only, flat copy of a loaded grid's tree, built once when the grid is opened, so
+//! A read-only, flat index over a loaded grid's tree, built once when the grid is opened, so
 //! that a trilinear lookup runs in Rust, inlined into tracking, with no call across the
-//! bridge and no tree walk. NanoVDB's idea (nodes found from coordinate bits, no pointers
-//! chased), with one change for trilinear lookups: each leaf is stored as a 9^3 brick, its
-//! 8^3 values plus the first layer of its +x, +y and +z neighbours, so a cell's 8 corners
-//! always lie in the brick of its first corner.
+//! bridge and no tree walk: NanoVDB's idea (nodes found from coordinate bits, no pointers
+//! chased) over OpenVDB's own leaf buffers, which it points at rather than copies. (Measured:
+//! leaves copied as 9^3 bricks padded with their neighbours, which spare a lookup its
+//! leaf-border cases, were no faster in renders, 0.97-1.00x, and doubled the peak memory of
+//! a 55M-voxel asset: a render's lookups wait on the cache, not on the arithmetic.)
 //!
 //! Layout: OpenVDB's lower internal nodes (128^3 voxels, 16^3 leaves) by their coordinates'
-//! high bits, in a sorted table; per node, 4096 brick ids (0: the background). Bricks are
-//! made for leaves, for leaf-sized tiles, and for the background leaves just below (in x, y
-//! or z) either, where a cell can straddle into them. A 128^3 tile is a node entry of its own
-//! and a root tile (4096^3) a box searched only where no node is; a cell that straddles out
-//! of those (or out of the background) reads its 8 corners one by one.
+//! high bits, in a sorted table; per node, 4096 leaf ids; per id, 512 values. Tiles become
+//! constant leaves (one per distinct value); a 128^3 tile is a node entry of its own, a root
+//! tile (4096^3) a box searched only where no node is.
 
 use super::ffi::bridge;
 use glam::{DVec3, IVec3, Vec3};
@@ -19,27 +18,14 @@ use std::sync::Arc;
 
 /// log2 of a lower internal node's edge in voxels.
 const NODE_LOG2: i32 = 7;
-/// A brick: a leaf's 8^3 values and one layer of its neighbours, x slowest, z fastest.
-const BRICK: usize = 9 * 9 * 9;
+const LEAF_VALUES: usize = 512;
 
-#[inline]
-fn brick_offset(x: usize, y: usize, z: usize) -> usize {
-    (x * 9 + y) * 9 + z
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Entry {
-    /// A node's block of brick ids in `slots`.
+    /// A node's block of leaf ids in `slots`.
     Node(u32),
-    /// A 128^3 tile of one value.
-    Tile(f32),
-}
-
-/// What covers a leaf-sized region: a brick, or one value (a tile or the background).
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Region {
-    Brick(u32),
-    Constant(f32),
+    /// A 128^3 tile: one constant leaf.
+    Tile(u32),
 }
 
 enum ToIndex {
@@ -53,15 +39,24 @@ pub(super) struct FlatTree {
     background: f32,
     /// (node coordinates >> 7, entry), sorted.
     nodes: Vec<([i32; 3], Entry)>,
-    /// Per node, 4096 brick ids (x, y, z leaf bits, z fastest); 0: the background.
+    /// Per node, 4096 leaf ids (x, y, z leaf bits, z fastest); id 0 is the background.
     slots: Vec<u32>,
-    /// BRICK values per brick id (brick 0 is unused).
-    bricks: Vec<f32>,
-    /// Root tiles: (first voxel, edge, value).
-    root_tiles: Vec<(IVec3, i32, f32)>,
-    /// Answers `ToIndex::Map`.
+    /// Per leaf id, its 512 values (z fastest): OpenVDB's buffers, or `constants`.
+    leaves: Vec<*const f32>,
+    /// Leaves of one value each (tiles and the background), owned here; boxed, since
+    /// `leaves` points into them and the vector's growth must not move them.
+    #[allow(clippy::vec_box)]
+    constants: Vec<Box<[f32; LEAF_VALUES]>>,
+    /// Root tiles: (first voxel, edge, leaf id).
+    root_tiles: Vec<(IVec3, i32, u32)>,
+    /// Keeps the leaf buffers alive (and answers `ToIndex::Map`).
     grid: Arc<cxx::UniquePtr<bridge::ScalarGrid>>,
 }
+
+// SAFETY: the tree is immutable once built; its pointers are into the grid it holds (a
+// loaded OpenVDB tree is never modified) or into its own boxes.
+unsafe impl Send for FlatTree {}
+unsafe impl Sync for FlatTree {}
 
 impl FlatTree {
     pub fn new(grid: Arc<cxx::UniquePtr<bridge::ScalarGrid>>) -> FlatTree {
@@ -74,61 +69,35 @@ impl FlatTree {
             background: inv.background,
             nodes: Vec::new(),
             slots: Vec::new(),
-            bricks: vec![inv.background; BRICK],
+            leaves: Vec::new(),
+            constants: Vec::new(),
             root_tiles: Vec::new(),
             grid,
         };
-        let mut build = Build {
-            nodes: HashMap::new(),
-            origins: vec![IVec3::MAX],
-        };
+        let mut build = Build::default();
+        build.constant(&mut tree, inv.background);
         for t in &inv.tiles {
             let c = IVec3::new(t.min.x, t.min.y, t.min.z);
+            let id = build.constant(&mut tree, t.value);
             match t.edge {
-                8 => build.brick(&mut tree, c, |b| b.fill(t.value)),
+                8 => build.put(&mut tree, c, id),
                 128 => {
-                    build.nodes.insert(node_key(c), Entry::Tile(t.value));
+                    build.nodes.insert(node_key(c), Entry::Tile(id));
                 }
-                edge => tree.root_tiles.push((c, edge, t.value)),
+                edge => tree.root_tiles.push((c, edge, id)),
             }
         }
         for l in &inv.leaves {
-            // SAFETY: a loaded leaf's buffer holds 512 floats, alive while `grid` is; it is
-            // only read here.
-            let data = unsafe { std::slice::from_raw_parts(l.data as *const f32, 512) };
-            let c = IVec3::new(l.origin.x, l.origin.y, l.origin.z);
-            build.brick(&mut tree, c, |b| {
-                for (x, row) in data.chunks_exact(64).enumerate() {
-                    for (y, col) in row.chunks_exact(8).enumerate() {
-                        let o = brick_offset(x, y, 0);
-                        b[o..o + 8].copy_from_slice(col);
-                    }
-                }
-            });
+            tree.leaves.push(l.data as *const f32);
+            let id = tree.leaves.len() as u32 - 1;
+            build.put(
+                &mut tree,
+                IVec3::new(l.origin.x, l.origin.y, l.origin.z),
+                id,
+            );
         }
-        // Background leaves below a brick (in x, y or z), where cells straddle into it.
-        for i in 1..build.origins.len() {
-            for n in 1..8 {
-                let below = build.origins[i] - 8 * IVec3::new(n >> 2, (n >> 1) & 1, n & 1);
-                build.brick(&mut tree, below, |_| {});
-            }
-        }
-        let origins = build.origins;
         tree.nodes = build.nodes.into_iter().collect();
         tree.nodes.sort_unstable_by_key(|(k, _)| *k);
-        // The bricks' neighbour layers, from the values just placed.
-        for (id, c) in origins.iter().enumerate().skip(1) {
-            for x in 0..9 {
-                for y in 0..9 {
-                    for z in 0..9 {
-                        if x == 8 || y == 8 || z == 8 {
-                            let v = tree.value(*c + IVec3::new(x as i32, y as i32, z as i32));
-                            tree.bricks[id * BRICK + brick_offset(x, y, z)] = v;
-                        }
-                    }
-                }
-            }
-        }
         tree
     }
 
@@ -148,72 +117,58 @@ impl FlatTree {
         }
     }
 
-    /// What covers the leaf-sized region of voxel `c`.
-    fn region(&self, c: IVec3) -> Region {
-        let key = node_key(c);
-        match self.nodes.binary_search_by_key(&key, |(k, _)| *k) {
-            Ok(i) => match self.nodes[i].1 {
-                Entry::Node(b) => match self.slots[slot_index(b, c)] {
-                    0 => Region::Constant(self.background),
-                    id => Region::Brick(id),
-                },
-                Entry::Tile(v) => Region::Constant(v),
-            },
-            Err(_) => Region::Constant(self.root_tile(c).unwrap_or(self.background)),
-        }
+    fn find(&self, key: [i32; 3]) -> Option<Entry> {
+        self.nodes
+            .binary_search_by_key(&key, |(k, _)| *k)
+            .ok()
+            .map(|i| self.nodes[i].1)
     }
 
-    /// The value of the root tile holding voxel `c`, if one does.
-    fn root_tile(&self, c: IVec3) -> Option<f32> {
-        self.root_tiles
-            .iter()
-            .find(|(min, edge, _)| {
-                let d = c - *min;
-                d.cmpge(IVec3::ZERO).all() && d.cmplt(IVec3::splat(*edge)).all()
-            })
-            .map(|t| t.2)
-    }
-
-    /// The value of voxel `c`.
-    fn value(&self, c: IVec3) -> f32 {
-        match self.region(c) {
-            Region::Brick(id) => {
-                let l = |v: i32| (v & 7) as usize;
-                self.bricks[id as usize * BRICK + brick_offset(l(c.x), l(c.y), l(c.z))]
-            }
-            Region::Constant(v) => v,
-        }
+    /// The values of the leaf holding voxel `c`, given its node's entry.
+    fn leaf(&self, entry: Option<Entry>, c: IVec3) -> *const f32 {
+        let id = match entry {
+            Some(Entry::Node(b)) => self.slots[slot_index(b, c)],
+            Some(Entry::Tile(id)) => id,
+            None => self
+                .root_tiles
+                .iter()
+                .find(|(min, edge, _)| {
+                    let d = c - *min;
+                    d.cmpge(IVec3::ZERO).all() && d.cmplt(IVec3::splat(*edge)).all()
+                })
+                .map_or(0, |t| t.2),
+        };
+        self.leaves[id as usize]
     }
 }
 
-/// The nodes by key while building, and the first voxel of each brick.
+/// What building looks things up in: leaf ids by constant value, node entries by key.
+#[derive(Default)]
 struct Build {
+    by_value: HashMap<u32, u32>,
     nodes: HashMap<[i32; 3], Entry>,
-    origins: Vec<IVec3>,
 }
 
 impl Build {
-    /// A brick for the leaf-sized region at `c` (its interior set by `fill`, else the
-    /// background), unless one is there, or the region lies in a tile (128^3 or root).
-    fn brick(&mut self, tree: &mut FlatTree, c: IVec3, fill: impl FnOnce(&mut [f32])) {
-        let key = node_key(c);
-        if !self.nodes.contains_key(&key) && tree.root_tile(c).is_some() {
-            return;
-        }
-        let entry = *self.nodes.entry(key).or_insert_with(|| {
+    /// The id of a leaf holding `v` everywhere, made on first use.
+    fn constant(&mut self, tree: &mut FlatTree, v: f32) -> u32 {
+        *self.by_value.entry(v.to_bits()).or_insert_with(|| {
+            let b = Box::new([v; LEAF_VALUES]);
+            tree.leaves.push(b.as_ptr());
+            tree.constants.push(b);
+            tree.leaves.len() as u32 - 1
+        })
+    }
+
+    /// Leaf `id` at the leaf holding voxel `c`, in a node block made on first use.
+    fn put(&mut self, tree: &mut FlatTree, c: IVec3, id: u32) {
+        let entry = *self.nodes.entry(node_key(c)).or_insert_with(|| {
             tree.slots.resize(tree.slots.len() + 4096, 0);
             Entry::Node((tree.slots.len() / 4096 - 1) as u32)
         });
-        let Entry::Node(b) = entry else { return };
-        let slot = &mut tree.slots[slot_index(b, c)];
-        if *slot != 0 {
-            return;
+        if let Entry::Node(b) = entry {
+            tree.slots[slot_index(b, c)] = id;
         }
-        *slot = self.origins.len() as u32;
-        self.origins.push(c);
-        let start = tree.bricks.len();
-        tree.bricks.resize(start + BRICK, tree.background);
-        fill(&mut tree.bricks[start..]);
     }
 }
 
@@ -229,20 +184,28 @@ fn slot_index(block: u32, c: IVec3) -> usize {
 }
 
 /// One thread's trilinear sampler (world space) over a grid's [`FlatTree`]: it keeps the
-/// region of the last cell's first corner, so lookups along a ray rarely search.
+/// 2x2x2 block of leaves around the last cell, so lookups along a ray rarely search.
 pub struct Sampler {
     tree: Arc<FlatTree>,
-    /// The leaf-sized region (voxel coordinates >> 3) last looked up, and what covers it.
-    key: IVec3,
-    region: Region,
+    /// The block's first leaf origin; `loaded` flags which of its 8 slots are found.
+    block_origin: IVec3,
+    loaded: u8,
+    slot: [*const f32; 8],
+    /// The last node searched for, and what was found.
+    node: ([i32; 3], Option<Entry>),
 }
+
+// SAFETY: the pointers are into the shared, immutable tree the sampler holds an Arc of.
+unsafe impl Send for Sampler {}
 
 impl Sampler {
     pub(super) fn new(tree: Arc<FlatTree>) -> Sampler {
         Sampler {
             tree,
-            key: IVec3::MAX,
-            region: Region::Constant(0.0),
+            block_origin: IVec3::MAX,
+            loaded: 0,
+            slot: [std::ptr::null(); 8],
+            node: ([i32::MAX; 3], None),
         }
     }
 
@@ -260,13 +223,13 @@ impl Sampler {
             let t = a as i32;
             t - (a < t as f64) as i32
         };
-        let c = IVec3::new(ifloor(q.x), ifloor(q.y), ifloor(q.z));
+        let (i, j, k) = (ifloor(q.x), ifloor(q.y), ifloor(q.z));
         let (tx, ty, tz) = (
-            (q.x - c.x as f64) as f32,
-            (q.y - c.y as f64) as f32,
-            (q.z - c.z as f64) as f32,
+            (q.x - i as f64) as f32,
+            (q.y - j as f64) as f32,
+            (q.z - k as f64) as f32,
         );
-        let v = self.corners(c);
+        let v = self.corners(i, j, k);
         let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
         let c00 = lerp(v[0], v[1], tz);
         let c01 = lerp(v[2], v[3], tz);
@@ -275,28 +238,50 @@ impl Sampler {
         lerp(lerp(c00, c01, ty), lerp(c10, c11, ty), tx)
     }
 
-    /// The 8 corner values of the cell whose first corner is voxel `c`, ordered by
-    /// (dx << 2) | (dy << 1) | dz.
+    /// The leaf in slot `sel` ((dx << 2) | (dy << 1) | dz) of the current block.
     #[inline]
-    fn corners(&mut self, c: IVec3) -> [f32; 8] {
-        let key = c >> 3;
-        if key != self.key {
-            self.key = key;
-            self.region = self.tree.region(c);
-        }
-        let l = |v: i32| (v & 7) as usize;
-        match self.region {
-            Region::Brick(id) => {
-                let start = id as usize * BRICK + brick_offset(l(c.x), l(c.y), l(c.z));
-                let b = &self.tree.bricks[start..start + 92];
-                [b[0], b[1], b[9], b[10], b[81], b[82], b[90], b[91]]
+    fn leaf(&mut self, sel: usize) -> *const f32 {
+        if self.loaded & (1 << sel) == 0 {
+            self.loaded |= 1 << sel;
+            let c = self.block_origin
+                + 8 * IVec3::new((sel >> 2) as i32, ((sel >> 1) & 1) as i32, (sel & 1) as i32);
+            let key = node_key(c);
+            if self.node.0 != key {
+                self.node = (key, self.tree.find(key));
             }
-            Region::Constant(v) if l(c.x) != 7 && l(c.y) != 7 && l(c.z) != 7 => [v; 8],
-            // Straddling out of a tile or the background: corner by corner.
-            Region::Constant(_) => std::array::from_fn(|n| {
-                let n = n as i32;
-                self.tree.value(c + IVec3::new(n >> 2, (n >> 1) & 1, n & 1))
-            }),
+            self.slot[sel] = self.tree.leaf(self.node.1, c);
         }
+        self.slot[sel]
+    }
+
+    /// The 8 corner values of the cell at (i, j, k), ordered by (dx << 2) | (dy << 1) | dz.
+    #[inline]
+    fn corners(&mut self, i: i32, j: i32, k: i32) -> [f32; 8] {
+        let origin = IVec3::new(i & !7, j & !7, k & !7);
+        if origin != self.block_origin {
+            self.block_origin = origin;
+            self.loaded = 0;
+        }
+        let (li, lj, lk) = ((i & 7) as usize, (j & 7) as usize, (k & 7) as usize);
+        // SAFETY (both reads): a leaf has 512 values and every offset is below 512.
+        if li != 7 && lj != 7 && lk != 7 {
+            // The common case: all 8 corners in the first leaf.
+            let d = self.leaf(0);
+            let base = (li << 6) | (lj << 3) | lk;
+            let at = |o: usize| unsafe { *d.add(base + o) };
+            return [at(0), at(1), at(8), at(9), at(64), at(65), at(72), at(73)];
+        }
+        // Straddling a leaf boundary: per axis, the second corner's leaf slot and offset.
+        let sx = [0, usize::from(li == 7) << 2];
+        let sy = [0, usize::from(lj == 7) << 1];
+        let sz = [0, usize::from(lk == 7)];
+        let ox = [li << 6, ((li + 1) & 7) << 6];
+        let oy = [lj << 3, ((lj + 1) & 7) << 3];
+        let oz = [lk, (lk + 1) & 7];
+        std::array::from_fn(|n| {
+            let (dx, dy, dz) = (n >> 2, (n >> 1) & 1, n & 1);
+            let d = self.leaf(sx[dx] | sy[dy] | sz[dz]);
+            unsafe { *d.add(ox[dx] | oy[dy] | oz[dz]) }
+        })
     }
 }
