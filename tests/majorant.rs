@@ -501,3 +501,25 @@ fn the_bake_majorant_bounds_a_vdb_under_any_transform() {
         }
     }
 }
+
+#[test]
+fn a_pure_vdb_gets_its_exact_reference_only_where_its_majorant_can_fall_short() {
+    // The default progressive grid of a pure VDB starts at the tree's range (a bound):
+    // every cell bounds by construction, so no reference is spent unless asked for (and then
+    // it says so). From a cold start the majorant can fall short, and the statistics say how
+    // far.
+    let pass = |sets: &[&str]| {
+        let mut r = Renderer::new(&load("plume_vdb.toml", [32, 36], sets)).unwrap();
+        r.pass(1).update.bounding
+    };
+    assert_eq!(
+        pass(&[GRID, "render.majorant.source=\"progressive\""]),
+        None
+    );
+    assert!(pass(&[GRID, "render.majorant.source=\"progressive\"", COLD]).is_some());
+    let exact = "render.majorant.reference=\"exact\"";
+    assert_eq!(
+        pass(&[GRID, "render.majorant.source=\"progressive\"", exact]),
+        Some(1.0)
+    );
+}

@@ -424,13 +424,27 @@ impl Majorant {
         if let Some(path) = &spec.load {
             m.load(path)?;
         }
+        // Under `auto`, a pure VDB medium gets its exact reference only where the majorant can
+        // fall short of it: one that starts at its bound (the tree's range: the default
+        // progressive start, `bound`, `bake`; the global bound) bounds every cell by
+        // construction, and saying so would cost a pass over the voxel lattice before the
+        // first pixel (0.25 s on a 55M-voxel cloud).
+        let can_fall_short = spec.load.is_some()
+            || match (&m.learner, spec.kind, spec.source) {
+                (Some(l), ..) => m.grid.values.iter().zip(l.caps()).any(|(v, c)| v < c),
+                (None, Kind::Global, _) => spec.value.is_some(),
+                (None, Kind::Grid, Source::Fixed) => true,
+                (None, Kind::Grid, Source::Bake) => spec.voxel_size.is_some(),
+                (None, Kind::Grid, _) => false,
+            };
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
-            (Reference::Auto, true) | (Reference::Exact, _) => {
+            (Reference::Auto, true) if can_fall_short => {
                 Some(exact_grid(medium, m.grid.res)?.values)
             }
+            (Reference::Exact, _) => Some(exact_grid(medium, m.grid.res)?.values),
             (Reference::Bound, _) => Some(bound_grid(medium, m.grid.res)?.values),
-            (Reference::Auto, false) | (Reference::None, _) => None,
+            (Reference::Auto, _) | (Reference::None, _) => None,
         };
         // Tracking takes about majorant * length steps across a cell: refuse what would hang.
         let diagonal = (m.grid.bounds.max - m.grid.bounds.min).length()

@@ -34,7 +34,9 @@
 //! - `reference`: the majorant the statistics compare with: `exact` (the supremum per cell
 //!   of the density sampled at the finest VDB voxel size: exact for VDB inputs on that
 //!   lattice, the baked twin's for graphs), `bound`, `none`, or `auto` (`exact` for a pure
-//!   VDB medium, else `none`) [`auto`];
+//!   VDB medium whose majorant can fall short of it, else `none`: a majorant that starts at
+//!   its bound, as the default one of a pure VDB does, bounds every cell by construction)
+//!   [`auto`];
 //! - `load`, `save`: a learned grid to start from / to write after the render.
 
 use crate::check::check;
