@@ -201,6 +201,21 @@ enum BenchWhat {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// How a render's cost grows with image size, samples, voxel count and threads, one
+    /// row each.
+    Scaling {
+        /// A scene (default: scenes/cloud_vdb.toml).
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 4)]
+        passes: u32,
+        #[arg(long, default_value_t = 4)]
+        pass_spp: u32,
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Override scene values (e.g. camera.resolution=[256,160]).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Ratio tracking against importance-sampled ratio tracking on 1D extinctions: variance
     /// x lookups, and a chart of relMSE against lookups.
     Transmittance {
@@ -569,6 +584,19 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
             nulltrack::bench::majorants(&scene, &overrides, passes, pass_spp)?;
+        }
+        Command::Bench {
+            what:
+                BenchWhat::Scaling {
+                    scene,
+                    passes,
+                    pass_spp,
+                    runs,
+                    overrides,
+                },
+        } => {
+            let scene = scene.unwrap_or_else(|| shipped("scenes/cloud_vdb.toml"));
+            nulltrack::bench::scaling(&scene, &overrides, passes, pass_spp, runs)?;
         }
         Command::Bench {
             what:

@@ -282,14 +282,18 @@ impl Scene {
     /// The baked twin: the density graph baked at its default voxel size into
     /// `dir/baked.vdb`, and this scene with that grid as its density.
     pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
+        self.baked_twin_at(dir, self.field()?.bake_voxel())
+    }
+
+    /// The same at voxel size `h`.
+    pub fn baked_twin_at(
+        &self,
+        dir: &Path,
+        h: f32,
+    ) -> Result<(Scene, crate::field::bake::BakeReport)> {
         let field = self.field()?;
-        let path = dir.join("baked.vdb");
-        let report = crate::field::bake::bake(
-            &field,
-            field.bake_voxel(),
-            &path,
-            crate::vdb::Storage::Float,
-        )?;
+        let path = dir.join(format!("baked_{h}.vdb"));
+        let report = crate::field::bake::bake(&field, h, &path, crate::vdb::Storage::Float)?;
         let mut twin = self.clone();
         twin.file.density = single_vdb_graph(&path, "density")?;
         Ok((twin, report))
