@@ -51,7 +51,7 @@ pub fn walk_at_rates<E: Extinction>(
         let (mut t, mut rate) = (seg.t0, seg.maj);
         loop {
             // At least one float further: a step below t's precision must not stall.
-            let next = (t - (1.0 - rng.next_f32()).ln() / rate).max(t.next_up());
+            let next = (t + rng.exponential() / rate).max(t.next_up());
             if next >= seg.t1 {
                 on(
                     ext,

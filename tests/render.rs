@@ -206,6 +206,44 @@ fn henyey_greenstein_is_normalised_and_samples_have_mean_cosine_g() {
 }
 
 #[test]
+fn exponential_draws_follow_exp_minus_x_in_the_body_and_the_tail() {
+    // Chi-square over 64 bins of equal probability (edges -ln(1 - k/64)) and a tail bin
+    // beyond the ziggurat's base layer (x > 7.7, probability 4.5e-4) folded into the last;
+    // the statistic has 63 degrees of freedom: mean 63, standard deviation sqrt(126).
+    let mut rng = Rng::new(31, 0);
+    let (n, bins) = (4_000_000usize, 64usize);
+    let mut counts = vec![0u64; bins];
+    let (mut sum, mut beyond) = (0.0f64, 0u64);
+    for _ in 0..n {
+        let x = rng.exponential() as f64;
+        assert!(x.is_finite() && x >= 0.0, "draw {x}");
+        sum += x;
+        beyond += (x > 7.697117) as u64;
+        let b = ((1.0 - (-x).exp()) * bins as f64) as usize;
+        counts[b.min(bins - 1)] += 1;
+    }
+    let expected = n as f64 / bins as f64;
+    let chi2: f64 = counts
+        .iter()
+        .map(|c| (*c as f64 - expected).powi(2) / expected)
+        .sum();
+    let dof = (bins - 1) as f64;
+    assert!(
+        (chi2 - dof) / (2.0 * dof).sqrt() < 4.5,
+        "chi-square {chi2} for {dof} degrees of freedom: {counts:?}"
+    );
+    // The mean (variance 1) and the tail's share (binomial).
+    let zm = (sum / n as f64 - 1.0) * (n as f64).sqrt();
+    assert!(zm.abs() < 4.5, "mean {} (z = {zm})", sum / n as f64);
+    let p = (-7.697117f64).exp();
+    let zt = (beyond as f64 - n as f64 * p) / (n as f64 * p * (1.0 - p)).sqrt();
+    assert!(
+        zt.abs() < 4.5,
+        "{beyond} draws beyond the base layer (z = {zt})"
+    );
+}
+
+#[test]
 fn camera_rays_span_the_field_of_view() {
     let spec: nulltrack::scene::CameraSpec = toml::from_str(
         "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nfov = 60.0\nresolution = [200, 100]",
