@@ -20,6 +20,22 @@ pub struct ImageError {
 /// The denominator offset of relMSE, so that black pixels do not dominate.
 pub const REL_EPS: f64 = 1e-2;
 
+/// relMSE of `a` against `b` beyond what both films' own noise explains: the mean over pixels
+/// and channels of `((a - b)^2 - var_a - var_b) / (b^2 + 0.01)`, with each film's variance of
+/// its mean. An unbiased estimate of the squared relative bias (it can come out below 0).
+pub fn excess_rel_mse(a: &Film, b: &Film) -> f64 {
+    let (ma, mb, va, vb) = (a.mean(), b.mean(), a.variance(), b.variance());
+    let mut sum = 0.0;
+    for i in 0..ma.len() {
+        for c in 0..3 {
+            let d = (ma[i][c] - mb[i][c]) as f64;
+            let noise = (va[i][c] + vb[i][c]) as f64;
+            sum += (d * d - noise) / ((mb[i][c] as f64).powi(2) + REL_EPS);
+        }
+    }
+    sum / (ma.len() * 3) as f64
+}
+
 /// MSE and relMSE of `rgb` against `reference`, over pixels and channels.
 pub fn errors(rgb: &[Vec3], reference: &[Vec3]) -> (f64, f64) {
     let (mut mse, mut rel) = (0.0, 0.0);

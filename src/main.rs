@@ -201,6 +201,25 @@ enum BenchWhat {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// The bake ladder: bake-then-render at ever finer voxel sizes against the progressive
+    /// render: bake time, file size, peak memory, time to the first image, error; a chart.
+    Ladder {
+        /// A scene (default: scenes/plume_detail.toml).
+        scene: Option<PathBuf>,
+        /// Voxel sizes: the default bake size, then halved, this many in all.
+        #[arg(long, default_value_t = 4)]
+        levels: u32,
+        #[arg(long, default_value_t = 64)]
+        spp: u32,
+        #[arg(long, default_value_t = 512)]
+        reference_spp: u32,
+        /// Where the chart goes.
+        #[arg(short, long, default_value = ".")]
+        output: PathBuf,
+        /// Override scene values (e.g. camera.resolution=[240,270]).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// How a render's cost grows with image size, samples, voxel count and threads, one
     /// row each.
     Scaling {
@@ -584,6 +603,21 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
             nulltrack::bench::majorants(&scene, &overrides, passes, pass_spp)?;
+        }
+        Command::Bench {
+            what:
+                BenchWhat::Ladder {
+                    scene,
+                    levels,
+                    spp,
+                    reference_spp,
+                    output,
+                    overrides,
+                },
+        } => {
+            let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
+            std::fs::create_dir_all(&output)?;
+            nulltrack::bench::ladder(&scene, &overrides, levels, spp, reference_spp, &output)?;
         }
         Command::Bench {
             what:

@@ -774,3 +774,26 @@ fn tiles_declaring_huge_regions_render_in_time_proportional_to_what_is_stored() 
         }
     }
 }
+
+#[test]
+fn the_excess_relmse_is_zero_for_noise_alone_and_the_squared_bias_for_a_shift() {
+    // 400 pixels of 64 samples, uniform around 0.5 with variance 0.35^2 / 12; each pixel's
+    // term has a standard deviation of about 1.7e-3, their mean over 1200 channels 5e-5.
+    let film = |seed: u64, shift: f32| {
+        let mut rng = Rng::new(seed, 0);
+        let mut f = Film::new(20, 20);
+        for p in &mut f.pixels {
+            for _ in 0..64 {
+                p.add(Vec3::splat(0.5 + shift + (rng.next_f32() - 0.5) * 0.35));
+            }
+        }
+        f
+    };
+    let (a, b) = (film(1, 0.0), film(2, 0.0));
+    let tol = 4.5 * 5e-5;
+    let noise_only = nulltrack::compare::excess_rel_mse(&a, &b);
+    assert!(noise_only.abs() < tol, "{noise_only}");
+    let shifted = nulltrack::compare::excess_rel_mse(&a, &film(3, 0.05));
+    let expected = 0.05f64.powi(2) / (0.55f64.powi(2) + 0.01);
+    assert!((shifted - expected).abs() < tol, "{shifted} vs {expected}");
+}
