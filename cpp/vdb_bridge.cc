@@ -12,12 +12,10 @@
 #include <openvdb/tools/Interpolation.h>
 
 #include <algorithm>
-#include <climits>
 #include <cstring>
 #include <fstream>
 #include <set>
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
 #include <vector>
 

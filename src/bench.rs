@@ -388,7 +388,6 @@ pub fn ladder(
             bake + total
         );
         baked.push((bake + first, rel));
-        std::fs::remove_file(dir.path().join(format!("baked_{hk}.vdb")))?;
     }
     crate::chart::write(
         &out.join("ladder"),

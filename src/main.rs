@@ -179,7 +179,7 @@ fn parse_res(s: &str) -> Result<[u32; 2], String> {
 
 #[derive(Subcommand)]
 enum BenchWhat {
-    /// ns per trilinear lookup: OpenVDB's BoxSampler against the flat tree's sampler
+    /// ns per trilinear lookup: OpenVDB's BoxSampler against the flat index's sampler.
     Lookups {
         /// A .vdb file (default: the shipped Blender smoke plume).
         file: Option<PathBuf>,

@@ -279,13 +279,13 @@ impl Scene {
         Ok(field)
     }
 
-    /// The baked twin: the density graph baked at its default voxel size into
-    /// `dir/baked.vdb`, and this scene with that grid as its density.
+    /// The baked twin: the density graph baked at its default voxel size into `dir`, and this
+    /// scene with that grid as its density.
     pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
         self.baked_twin_at(dir, self.field()?.bake_voxel())
     }
 
-    /// The same at voxel size `h`.
+    /// The same at voxel size `h` (into `dir/baked_{h}.vdb`).
     pub fn baked_twin_at(
         &self,
         dir: &Path,
