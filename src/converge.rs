@@ -9,7 +9,6 @@ use crate::compare::{REL_EPS, errors};
 use crate::image::RgbImage;
 use crate::majorant::Majorant;
 use crate::majorant::spec::{Kind, RuleKind, Source};
-use crate::medium::Medium;
 use crate::render::Renderer;
 use crate::scene::{Estimator, Scene, SceneFile};
 use anyhow::{Result, bail};
@@ -95,7 +94,7 @@ impl Method {
 
 /// The scene's global majorant (what `fixed` and `unclamped` take a tenth of).
 fn global_bound(scene: &Scene) -> Result<f32> {
-    let medium = Medium::new(&scene.file.medium, scene.field()?)?;
+    let medium = scene.medium()?;
     let mut spec = scene.file.render.majorant.clone();
     spec.kind = Kind::Global;
     Ok(Majorant::new(&spec, Estimator::Clamped, &medium)?

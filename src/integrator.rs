@@ -1,6 +1,7 @@
 //! Volumetric path tracing: free flights by delta tracking, the sun by next-event estimation
 //! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by
-//! escaping paths, Russian roulette below a throughput threshold.
+//! escaping paths, emission collected along every free flight (`tracking::free_flight`),
+//! Russian roulette below a throughput threshold.
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
 
 use crate::light::{Environment, Sun};
@@ -122,6 +123,7 @@ impl<'a> Integrator<'a> {
                 .majorant
                 .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
             let flight = free_flight(self.majorant.segments(o, d, t0, t1), rng, &mut along);
+            l += throughput * flight.emitted;
             throughput *= flight.weight;
             let collisions = flight.collisions as u64;
             let Some(t) = flight.hit else {

@@ -3,11 +3,13 @@
 
 pub mod bbox;
 pub mod bench;
+pub mod blackbody;
 pub mod camera;
 pub mod chart;
 pub mod check;
 pub mod compare;
 pub mod converge;
+pub mod emission;
 pub mod export;
 pub mod field;
 pub mod film;

@@ -336,7 +336,10 @@ fn render(args: RenderArgs) -> Result<()> {
         args.res.map(|[w, h]| format!("[{w}, {h}]")),
     );
     let scene = if args.input.extension().is_some_and(|e| e == "vdb") {
-        Scene::for_vdb(&args.input, args.grid.as_deref(), args.up, &overrides)?
+        let (scene, chose) =
+            Scene::for_vdb(&args.input, args.grid.as_deref(), args.up, &overrides)?;
+        eprintln!("{}: {chose}", args.input.display());
+        scene
     } else {
         Scene::load_with(&args.input, &overrides)?
     };

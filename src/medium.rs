@@ -1,8 +1,11 @@
 //! The medium: `sigma_t(x) = density_scale * density(x)` over the density graph's support,
-//! grey extinction with an RGB albedo and a Henyey-Greenstein phase function.
+//! grey extinction with an RGB albedo (`sigma_s = albedo * sigma_t`, `sigma_a = sigma_t -
+//! sigma_s`), a Henyey-Greenstein phase function, and optionally emission (`sigma_a * Le`,
+//! see [`crate::emission`]).
 
 use crate::bbox::{Aabb, Interval};
 use crate::check::check;
+use crate::emission::Emission;
 use crate::field::bake::voxel_center;
 use crate::field::{Field, FieldEval};
 use crate::phase::HenyeyGreenstein;
@@ -55,10 +58,12 @@ pub struct Medium {
     pub phase: HenyeyGreenstein,
     /// Where sigma_t can be non-zero: the graph's support.
     pub bounds: Aabb,
+    pub emission: Option<Emission>,
 }
 
 impl Medium {
-    pub fn new(spec: &MediumSpec, field: Field) -> Result<Medium> {
+    /// `field` was compiled with the emission's outputs (`EmissionSpec::outputs`), if any.
+    pub fn new(spec: &MediumSpec, field: Field, emission: Option<Emission>) -> Result<Medium> {
         spec.validate()?;
         let s = spec.density_scale;
         let bounds = if s == 0.0 {
@@ -82,6 +87,7 @@ impl Medium {
             phase: HenyeyGreenstein { g: spec.g },
             bounds,
             field,
+            emission,
         })
     }
 
@@ -96,6 +102,8 @@ impl Medium {
         MediumSampler {
             eval: self.field.evaluator(),
             scale: self.density_scale,
+            absorption: Vec3::ONE - self.albedo,
+            emission: self.emission.as_ref(),
             bad_values: 0,
         }
     }
@@ -105,6 +113,9 @@ impl Medium {
 pub struct MediumSampler<'a> {
     eval: FieldEval<'a>,
     scale: f32,
+    /// sigma_a / sigma_t per channel.
+    absorption: Vec3,
+    emission: Option<&'a Emission>,
     /// Lookups whose density was negative, NaN or infinite (treated as zero).
     pub bad_values: u64,
 }
@@ -119,6 +130,27 @@ impl MediumSampler<'_> {
             self.bad_values += 1;
             0.0
         }
+    }
+
+    /// Whether the medium emits.
+    #[inline]
+    pub fn emits(&self) -> bool {
+        self.emission.is_some()
+    }
+
+    /// The emission `sigma_a * Le` at `p` where tracking sees extinction `sigma_t` (clamped
+    /// or not).
+    #[inline]
+    pub fn emitted(&mut self, p: Vec3, sigma_t: f32) -> Vec3 {
+        let Some(e) = self.emission else {
+            return Vec3::ZERO;
+        };
+        if sigma_t == 0.0 {
+            return Vec3::ZERO;
+        }
+        let (le, bad) = e.radiance(&mut self.eval, p);
+        self.bad_values += bad;
+        self.absorption * sigma_t * le
     }
 
     /// sigma_t at the lattice points `i * h` for i in `lo..=hi`, z fastest: the voxel centres

@@ -91,7 +91,7 @@ impl Renderer {
         let f = &scene.file;
         let camera = Camera::new(&f.camera)?;
         let in_scene = || format!("scene {}", scene.path.display());
-        let medium = Medium::new(&f.medium, scene.field()?).with_context(in_scene)?;
+        let medium = scene.medium()?;
         let majorant = Majorant::new(&f.render.majorant, f.render.estimator, &medium)
             .with_context(in_scene)?;
         let r = &f.render;

@@ -21,6 +21,10 @@
 //! albedo = [0.9, 0.9, 0.9]
 //! g = 0.3                     # Henyey-Greenstein anisotropy, |g| < 1
 //!
+//! [emission]                 # optional: fire (see emission)
+//! temperature = "heat"        # a density node, in kelvin, or a number
+//! strength = "flame"          # a density node or a number, times `color`
+//!
 //! [render]
 //! spp = 64                    # samples per pixel in all
 //! pass_spp = 4                # samples per pixel per pass
@@ -41,6 +45,7 @@
 
 pub use crate::camera::CameraSpec;
 use crate::check::check;
+pub use crate::emission::EmissionSpec;
 use crate::field::spec::GraphSpec;
 pub use crate::light::{EnvironmentSpec, SunSpec};
 pub use crate::majorant::spec::MajorantSpec;
@@ -117,6 +122,8 @@ pub struct SceneFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub environment: Option<EnvironmentSpec>,
     pub medium: MediumSpec,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emission: Option<EmissionSpec>,
     #[serde(default)]
     pub render: RenderSpec,
     pub density: GraphSpec,
@@ -171,8 +178,19 @@ impl SceneFile {
             crate::light::Environment::new(env)?;
         }
         self.medium.validate()?;
+        if let Some(e) = &self.emission {
+            e.validate()?;
+        }
         self.render.validate()?;
-        self.density.validate()
+        self.density.validate(&self.graph_outputs())
+    }
+
+    /// The density graph's outputs beyond the density: the emission's inputs.
+    fn graph_outputs(&self) -> Vec<(&'static str, &str)> {
+        self.emission
+            .as_ref()
+            .map(EmissionSpec::outputs)
+            .unwrap_or_default()
     }
 }
 
@@ -271,16 +289,30 @@ impl Scene {
         Scene::parse(&text, path, overrides)
     }
 
-    /// The compiled density graph; fails unless the medium is bounded.
+    /// The compiled density graph, with the outputs the emission reads; fails unless the
+    /// medium is bounded.
     pub fn field(&self) -> Result<crate::field::Field> {
-        let field = crate::field::Field::compile(&self.file.density, &self.base)
+        let outputs = self.file.graph_outputs();
+        let field = crate::field::Field::compile_with(&self.file.density, &self.base, &outputs)
             .and_then(|f| f.check_bounded().map(|_| f))
             .with_context(|| format!("scene {}", self.path.display()))?;
         Ok(field)
     }
 
+    /// The medium: the compiled graph, the medium's keys and the emission.
+    pub fn medium(&self) -> Result<crate::medium::Medium> {
+        let emission = self
+            .file
+            .emission
+            .as_ref()
+            .map(crate::emission::Emission::new)
+            .transpose()?;
+        crate::medium::Medium::new(&self.file.medium, self.field()?, emission)
+            .with_context(|| format!("scene {}", self.path.display()))
+    }
+
     /// The baked twin: the density graph baked at its default voxel size into `dir`, and this
-    /// scene with that grid as its density.
+    /// scene with that grid as its density (the emission reads the graph as before).
     pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
         self.baked_twin_at(dir, self.field()?.bake_voxel())
     }
@@ -295,15 +327,38 @@ impl Scene {
         let path = dir.join(format!("baked_{h}.vdb"));
         let report = crate::field::bake::bake(&field, h, &path, crate::vdb::Storage::Float)?;
         let mut twin = self.clone();
-        twin.file.density = single_vdb_graph(&path, "density")?;
+        let baked = single_vdb_graph(&path, "density")?;
+        if twin.file.emission.is_none() {
+            twin.file.density = baked;
+        } else {
+            // The emission still reads the graph's other outputs (a temperature grid): the
+            // bake becomes the density beside them.
+            let graph = &mut twin.file.density;
+            let name = (0..)
+                .map(|i| format!("baked_density{i}"))
+                .find(|n| !graph.nodes.contains_key(n))
+                .expect("a free name");
+            graph
+                .nodes
+                .insert(name.clone(), baked.nodes["density"].clone());
+            graph.output = name;
+        }
         Ok((twin, report))
     }
 
     /// A scene made for a bare `.vdb` file (see [`scene_for_vdb`]), named after the file, so
-    /// that its image goes beside it; `overrides` as for a scene file.
-    pub fn for_vdb(path: &Path, grid: Option<&str>, up: Up, overrides: &[String]) -> Result<Scene> {
-        let file = scene_for_vdb(path, grid, up)?;
-        Scene::parse(&toml::to_string(&file)?, path, overrides)
+    /// that its image goes beside it; `overrides` as for a scene file. With what it chose.
+    pub fn for_vdb(
+        path: &Path,
+        grid: Option<&str>,
+        up: Up,
+        overrides: &[String],
+    ) -> Result<(Scene, String)> {
+        let (file, chose) = scene_for_vdb(path, grid, up)?;
+        Ok((
+            Scene::parse(&toml::to_string(&file)?, path, overrides)?,
+            chose,
+        ))
     }
 
     /// Where the render's image goes: `render.output`, or the scene's name with `.exr`.
@@ -327,9 +382,18 @@ pub enum Up {
     Z,
 }
 
+/// The grid names pyro solvers give temperature (Blender, Houdini; older Houdini `heat`) and
+/// burning fuel, in order of preference.
+const TEMPERATURE_GRIDS: [&str; 3] = ["temperature", "heat", "temp"];
+const FLAME_GRIDS: [&str; 3] = ["flame", "fire", "burn"];
+
 /// A scene made for a bare `.vdb` file: its density grid (`grid`, else `density`, else the
-/// first float fog volume), framed by the camera, lit by a default sun and sky.
-pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFile> {
+/// first float fog volume), framed by the camera, lit by a default sun and sky; a pyro file
+/// (a temperature or flame grid beside the density) becomes a fire: blackbody emission from
+/// the temperature (kelvin = 1000 x the grid's value, Principled Volume's default, unless
+/// the grid already reads above 100), else the flame grid times an orange, darker smoke
+/// and a darker sky. Also returns a sentence saying what it chose.
+pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFile, String)> {
     let vdb = crate::vdb::VdbFile::open(path)?;
     let info = vdb.info()?;
     let chosen = match grid {
@@ -411,8 +475,57 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         1.0
     };
     let file = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    let density = single_vdb_graph(&file, &g.name)?;
-    Ok(SceneFile {
+    let mut density = single_vdb_graph(&file, &g.name)?;
+    let find = |names: &[&str]| {
+        names.iter().find_map(|n| {
+            info.grids
+                .iter()
+                .find(|x| x.name == *n && x.is_scalar() && !x.empty && x.name != g.name)
+        })
+    };
+    let mut chose = format!("grid '{}' as the density", g.name);
+    let mut emission_node = |grid: &crate::vdb::GridInfo, scale: f32| -> Result<String> {
+        let node = format!("{}_grid", grid.name);
+        let spec = toml::from_str(&format!(
+            "kind = \"vdb\"\nfile = {}\ngrid = {}\nvalue_scale = {scale}\n",
+            toml::Value::String(file.to_string_lossy().into_owned()),
+            toml::Value::String(grid.name.clone()),
+        ))?;
+        density.nodes.insert(node.clone(), spec);
+        Ok(node)
+    };
+    let emission = if let Some(t) = find(&TEMPERATURE_GRIDS) {
+        let scale = if t.has_range && t.range.max > 100.0 {
+            1.0
+        } else {
+            1000.0
+        };
+        chose += &format!(
+            ", '{}' as the temperature of blackbody emission (kelvin = {scale} x value)",
+            t.name
+        );
+        Some(EmissionSpec {
+            temperature: Some(crate::emission::Input::Node(emission_node(t, scale)?)),
+            ..EmissionSpec::flame()
+        })
+    } else if let Some(f) = find(&FLAME_GRIDS) {
+        chose += &format!(", '{}' as the strength of an orange emission", f.name);
+        Some(EmissionSpec {
+            strength: crate::emission::Input::Node(emission_node(f, 1.0)?),
+            ..EmissionSpec::flame()
+        })
+    } else {
+        None
+    };
+    // Fire reads against a darker sky and dark, absorbing smoke (its soot).
+    let (light, albedo) = match emission {
+        Some(_) => {
+            chose += "; a darker sky and sun and smoke of albedo 0.6 so the fire reads";
+            (0.25, [0.6; 3])
+        }
+        None => (1.0, crate::medium::default_albedo()),
+    };
+    let scene = SceneFile {
         camera: CameraSpec {
             eye: eye.to_array(),
             target: center.to_array(),
@@ -422,24 +535,26 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<SceneFil
         },
         sun: Some(SunSpec {
             direction: sun,
-            irradiance: [4.0, 3.8, 3.4],
+            irradiance: [4.0 * light, 3.8 * light, 3.4 * light],
             angular_radius: 0.0,
         }),
         environment: Some(EnvironmentSpec {
-            radiance: [0.08, 0.11, 0.18],
+            radiance: [0.08 * light, 0.11 * light, 0.18 * light],
         }),
         medium: MediumSpec {
             density_scale: 60.0 / (max_value * extent.max_element()),
-            albedo: crate::medium::default_albedo(),
+            albedo,
             g: 0.3,
         },
+        emission,
         // The fast default: a progressive grid, which for a VDB starts from its tree's range.
         render: RenderSpec {
             majorant: MajorantSpec::grid(crate::majorant::spec::Source::Progressive),
             ..RenderSpec::default()
         },
         density,
-    })
+    };
+    Ok((scene, chose))
 }
 
 /// A density graph of one VDB grid, read as is.

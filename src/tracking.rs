@@ -7,6 +7,7 @@
 
 use crate::majorant::Segment;
 use crate::rng::Rng;
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub trait Extinction {
@@ -14,6 +15,14 @@ pub trait Extinction {
     fn sigma(&mut self, t: f32, seg: &Segment) -> f32;
     /// Called as the walk enters each segment.
     fn enter(&mut self, _seg: &Segment, _rng: &mut Rng) {}
+    /// Whether the medium emits (`emitted` is called only then).
+    fn emits(&self) -> bool {
+        false
+    }
+    /// The emission `sigma_a * Le` at distance `t`, where tracking saw extinction `sigma`.
+    fn emitted(&mut self, _t: f32, _sigma: f32) -> Vec3 {
+        Vec3::ZERO
+    }
 }
 
 /// Where a walk stopped (`None`: past the last segment), after how many tentative collisions.
@@ -100,17 +109,24 @@ pub fn walk<E: Extinction>(
 }
 
 /// A free flight: the scattering collision (`None`: the ray left), the product of the
-/// collision weights, and the tentative collisions it took (one of them real if it hit).
+/// collision weights, the tentative collisions it took (one of them real if it hit), and the
+/// emission collected on the way (in units of the throughput at the flight's start).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Flight {
     pub hit: Option<f32>,
     pub weight: f32,
     pub collisions: u32,
+    pub emitted: Vec3,
 }
 
 /// Weighted delta tracking (Novák et al. 2014). Where the majorant bounds sigma_t it is
 /// plain delta tracking (every weight is 1); where it does not, the null density
-/// `maj - sigma` is negative and the weights grow geometrically.
+/// `maj - sigma` is negative and the weights grow geometrically. An emitting medium's
+/// emission is collected at every tentative collision, before it is decided, as
+/// `weight * sigma_a * Le / maj` (pbrt-v4's estimator): the collisions are a Poisson process
+/// of rate `maj`, each reached with the probability (times weight) of transmittance to it, so
+/// the sum's expectation is the emission integral `∫ T(t) sigma_a Le dt` up to the flight's
+/// end, of the medium tracking sees (the clamped one, under the clamped estimator).
 #[inline]
 pub fn free_flight(
     segments: impl Iterator<Item = Segment>,
@@ -118,8 +134,13 @@ pub fn free_flight(
     ext: &mut impl Extinction,
 ) -> Flight {
     let mut weight = 1.0;
+    let mut emitted = Vec3::ZERO;
+    let emits = ext.emits();
     let w = walk(segments, rng, ext, |ext, t, seg, rng| {
         let sigma = ext.sigma(t, seg);
+        if emits {
+            emitted += ext.emitted(t, sigma) * (weight / seg.maj);
+        }
         let null = seg.maj - sigma;
         let total = sigma + null.abs();
         if total <= 0.0 {
@@ -137,6 +158,7 @@ pub fn free_flight(
         hit: w.stop,
         weight,
         collisions: w.collisions,
+        emitted,
     }
 }
 

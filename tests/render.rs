@@ -17,35 +17,6 @@ fn scene_from(text: &str) -> Scene {
     Scene::parse(text, &scene("test.toml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
-/// A homogeneous cube [-1, 1]^3 of extinction `sigma`, seen by a one-pixel camera with a
-/// tiny field of view (every ray runs within 1e-4 rad of the +y axis through `offset`).
-fn cube_scene(sigma: f32, extra: &str, offset: [f32; 2]) -> String {
-    format!(
-        r#"
-[camera]
-eye = [{x}, -5.0, {z}]
-target = [{x}, 0.0, {z}]
-up = [0.0, 0.0, 1.0]
-fov = 0.01
-resolution = [1, 1]
-
-[medium]
-density_scale = {sigma}
-albedo = [0.0, 0.0, 0.0]
-
-{extra}
-
-[density]
-output = "cube"
-[density.nodes.cube]
-kind = "box"
-size = [2.0, 2.0, 2.0]
-"#,
-        x = offset[0],
-        z = offset[1]
-    )
-}
-
 fn render(scene: &Scene, spp: u32) -> Film {
     let mut r = Renderer::new(scene).unwrap_or_else(|e| panic!("{e:#}"));
     r.pass(spp);
@@ -103,7 +74,7 @@ file = "assets/{SMOKE}"
 fn transmittance_through_a_homogeneous_cube_is_exp_minus_sigma_t_d() {
     for (sigma, offset) in [(0.3, [0.0, 0.0]), (1.0, [0.5, -0.2]), (2.5, [-0.9, 0.7])] {
         let env = "[environment]\nradiance = [1.0, 1.0, 1.0]";
-        let film = render(&scene_from(&cube_scene(sigma, env, offset)), 40000);
+        let film = render(&scene_from(&cube_scene(sigma, 0.0, env, offset)), 40000);
         let p = film.pixels[0];
         let expected = (-2.0 * sigma as f64).exp();
         let zs = z(p.mean().x, expected, p.variance_of_mean().x);
@@ -155,8 +126,8 @@ fn single_scattering_matches_quadrature() {
             "[sun]\ndirection = [{}, {}, {}]\nirradiance = [2.0, 2.0, 2.0]\n[render]\nmax_depth = 1",
             d.x, d.y, d.z
         );
-        let text = cube_scene(sigma, &extra, [0.2, -0.1]).replace(
-            "albedo = [0.0, 0.0, 0.0]",
+        let text = cube_scene(sigma, 0.7, &extra, [0.2, -0.1]).replace(
+            "albedo = [0.7, 0.7, 0.7]",
             &format!("albedo = [0.7, 0.7, 0.7]\ng = {g}"),
         );
         let film = render(&scene_from(&text), 40000);
@@ -684,7 +655,7 @@ fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
     }
     assert_eq!(blob_voxels, 216);
     write_block(&path, 0.1, n, &values);
-    let scene = nulltrack::scene::scene_for_vdb(&path, None, nulltrack::scene::Up::Y).unwrap();
+    let (scene, _) = nulltrack::scene::scene_for_vdb(&path, None, nulltrack::scene::Up::Y).unwrap();
     let target = Vec3::from(scene.camera.target);
     let centre = Vec3::new(5.25, 0.75, 2.25);
     assert!(

@@ -1,4 +1,4 @@
-//! Compiling a graph: the nodes reachable from the output in topological order (inputs
+//! Compiling a graph: the nodes reachable from the outputs in topological order (inputs
 //! first, missing inputs and cycles as errors), each node built once, VDB files opened once
 //! per path however many nodes name them.
 
@@ -13,12 +13,23 @@ use std::path::Path;
 /// stack must hold that.
 pub const MAX_DEPTH: usize = 256;
 
+/// Outputs beyond the density's: (the scene key that names it, the node).
+pub type Outputs<'s> = [(&'s str, &'s str)];
+
 impl GraphSpec {
-    /// Every check that needs no file: the graph's shape (the output exists, every input
-    /// names a node, no cycles, at most `MAX_DEPTH` nodes deep) and every node's keys.
-    pub fn validate(&self) -> Result<()> {
+    /// The density's output, then `extra`.
+    fn outputs<'s>(&'s self, extra: &Outputs<'s>) -> Vec<(&'s str, &'s str)> {
+        std::iter::once(("density.output", self.output.as_str()))
+            .chain(extra.iter().copied())
+            .collect()
+    }
+
+    /// Every check that needs no file: the graph's shape (the outputs exist, every input
+    /// names a node, no cycles, at most `MAX_DEPTH` nodes deep) and the keys of every node
+    /// that an output reaches; `extra` as for [`Field::compile_with`].
+    pub fn validate(&self, extra: &Outputs) -> Result<()> {
         let mut depth: HashMap<&str, usize> = HashMap::new();
-        for name in topological_order(self)? {
+        for name in topological_order(self, &self.outputs(extra))? {
             let node = &self.nodes[name];
             let d = 1 + node.inputs().iter().map(|i| depth[i]).max().unwrap_or(0);
             if d > MAX_DEPTH {
@@ -34,27 +45,41 @@ impl GraphSpec {
     }
 }
 
-/// Orders the nodes reachable from `output` so that inputs come first; finds missing inputs
-/// and cycles.
-fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
-    if !spec.nodes.contains_key(&spec.output) {
-        let names: Vec<&str> = spec.nodes.keys().map(String::as_str).collect();
-        bail!(
-            "density.output names node '{}', which does not exist (nodes: {})",
-            spec.output,
-            names.join(", ")
-        );
-    }
-    #[derive(Clone, Copy, PartialEq)]
-    enum Mark {
-        Visiting,
-        Done,
-    }
+#[derive(Clone, Copy, PartialEq)]
+enum Mark {
+    Visiting,
+    Done,
+}
+
+/// Orders the nodes reachable from the outputs (`(key, node)`: the scene key that names each)
+/// so that inputs come first; finds missing outputs and inputs, and cycles.
+fn topological_order<'s>(spec: &'s GraphSpec, outputs: &[(&str, &'s str)]) -> Result<Vec<&'s str>> {
     let mut marks: HashMap<&str, Mark> = HashMap::new();
     let mut order = Vec::new();
-    // Iterative depth-first search: (node, index of the next input to visit).
-    let mut stack: Vec<(&str, usize)> = vec![(spec.output.as_str(), 0)];
-    marks.insert(&spec.output, Mark::Visiting);
+    for &(key, output) in outputs {
+        if !spec.nodes.contains_key(output) {
+            let names: Vec<&str> = spec.nodes.keys().map(String::as_str).collect();
+            bail!(
+                "{key} names node '{output}', which does not exist (density nodes: {})",
+                names.join(", ")
+            );
+        }
+        if !marks.contains_key(output) {
+            visit(spec, output, &mut marks, &mut order)?;
+        }
+    }
+    Ok(order)
+}
+
+/// Depth-first from `output`, iteratively: a stack of (node, index of the next input).
+fn visit<'s>(
+    spec: &'s GraphSpec,
+    output: &'s str,
+    marks: &mut HashMap<&'s str, Mark>,
+    order: &mut Vec<&'s str>,
+) -> Result<()> {
+    let mut stack: Vec<(&str, usize)> = vec![(output, 0)];
+    marks.insert(output, Mark::Visiting);
     while let Some((name, next)) = stack.pop() {
         let inputs = spec.nodes[name].inputs();
         if next == inputs.len() {
@@ -84,22 +109,32 @@ fn topological_order(spec: &GraphSpec) -> Result<Vec<&str>> {
             }
         }
     }
-    Ok(order)
+    Ok(())
 }
 
 impl Field {
-    /// Compiles a graph; `base` is the directory that relative `file` paths start from.
+    /// Compiles a graph's density; `base` is the directory that relative `file` paths start
+    /// from.
     pub fn compile(spec: &GraphSpec, base: &Path) -> Result<Field> {
-        spec.validate()?;
-        let order = topological_order(spec)?;
+        Field::compile_with(spec, base, &[])
+    }
+
+    /// Compiles the nodes that the density and the `extra` outputs reach (other values the
+    /// medium reads from the same graph: emission's temperature); output `k` of the field is
+    /// `extra[k - 1]`. Only the grids those nodes name are read.
+    pub fn compile_with(spec: &GraphSpec, base: &Path, extra: &Outputs) -> Result<Field> {
+        spec.validate(extra)?;
+        let outputs = spec.outputs(extra);
+        let order = topological_order(spec, &outputs)?;
         let mut index: HashMap<&str, usize> = HashMap::new();
-        let vdb_nodes = spec.nodes.values().filter_map(|n| match n {
+        let vdb_nodes = order.iter().filter_map(|name| match &spec.nodes[*name] {
             super::spec::NodeSpec::Vdb(s) => Some(s),
             _ => None,
         });
         let mut loader = Loader::new(base, vdb_nodes);
         let mut field = Field {
             nodes: Vec::new(),
+            outputs: Vec::new(),
             grids: Vec::new(),
             finest_voxel: None,
         };
@@ -115,6 +150,7 @@ impl Field {
                 support,
             });
         }
+        field.outputs = outputs.iter().map(|(_, name)| index[name]).collect();
         (field.grids, field.finest_voxel) = loader.finish();
         Ok(field)
     }

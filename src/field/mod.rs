@@ -81,6 +81,8 @@ struct NodeEntry {
 /// A compiled density graph, shared (read-only) by every thread.
 pub struct Field {
     nodes: Vec<NodeEntry>,
+    /// The density's node, then the other outputs' (`compile_with`).
+    outputs: Vec<usize>,
     grids: Vec<ScalarGrid>,
     /// The finest voxel size among the VDB inputs, if any.
     finest_voxel: Option<f32>,
@@ -115,7 +117,7 @@ pub(crate) fn finite(node: &str, key: &str, values: &[f32]) -> Result<()> {
 
 impl Field {
     fn output(&self) -> usize {
-        self.nodes.len() - 1
+        self.outputs[0]
     }
 
     fn inputs_of(&self, i: usize) -> Vec<usize> {
@@ -163,9 +165,9 @@ impl Field {
             .min_by(|a, b| a.spacing.min_element().total_cmp(&b.spacing.min_element()))
     }
 
-    /// Whether the graph is one VDB grid, read as is (its tree maxima are exact majorants).
+    /// Whether the density is one VDB grid, read as is (its tree maxima are exact majorants).
     pub fn is_pure_vdb(&self) -> bool {
-        self.nodes.len() == 1 && matches!(self.nodes[0].op, Op::Vdb(_))
+        matches!(self.nodes[self.output()].op, Op::Vdb(_))
     }
 
     pub fn evaluator(&self) -> FieldEval<'_> {
@@ -195,6 +197,12 @@ impl FieldEval<'_> {
     #[inline]
     pub fn eval(&mut self, p: Vec3) -> f32 {
         self.node(self.field.output(), p)
+    }
+
+    /// The value of output `k` at `p` (0: the density; see `Field::compile_with`).
+    #[inline]
+    pub fn output(&mut self, k: usize, p: Vec3) -> f32 {
+        self.node(self.field.outputs[k], p)
     }
 
     /// The value of node `i` at `p`.

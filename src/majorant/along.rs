@@ -72,6 +72,16 @@ impl Extinction for Along<'_, '_> {
     }
 
     #[inline]
+    fn emits(&self) -> bool {
+        self.sampler.emits()
+    }
+
+    #[inline]
+    fn emitted(&mut self, t: f32, sigma: f32) -> Vec3 {
+        self.sampler.emitted(self.o + t * self.d, sigma)
+    }
+
+    #[inline]
     fn enter(&mut self, seg: &Segment, rng: &mut Rng) {
         let Some(l) = &self.majorant.learner else {
             return;

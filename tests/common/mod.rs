@@ -83,3 +83,33 @@ pub fn assert_no_temp_files(dir: &std::path::Path) {
         .collect();
     assert!(stray.is_empty(), "temporary files left: {stray:?}");
 }
+
+/// A homogeneous cube [-1, 1]^3 of extinction `sigma` and grey `albedo`, seen by a one-pixel
+/// camera with a tiny field of view (every ray runs within 1e-4 rad of the +y axis through
+/// `offset`); `extra` adds tables.
+pub fn cube_scene(sigma: f32, albedo: f32, extra: &str, offset: [f32; 2]) -> String {
+    format!(
+        r#"
+[camera]
+eye = [{x}, -5.0, {z}]
+target = [{x}, 0.0, {z}]
+up = [0.0, 0.0, 1.0]
+fov = 0.01
+resolution = [1, 1]
+
+[medium]
+density_scale = {sigma}
+albedo = [{albedo}, {albedo}, {albedo}]
+
+{extra}
+
+[density]
+output = "cube"
+[density.nodes.cube]
+kind = "box"
+size = [2.0, 2.0, 2.0]
+"#,
+        x = offset[0],
+        z = offset[1]
+    )
+}

@@ -1,0 +1,228 @@
+//! Emission: the radiance `Le` the medium emits at each point, fed by outputs of the density
+//! graph (a temperature grid, a flame grid) or constants, in Principled Volume's terms.
+//!
+//! ```toml
+//! [emission]
+//! temperature = "heat"            # kelvin: a density node (scale it with its value_scale) or a number
+//! blackbody_intensity = 1.0       # a node or a number [1]
+//! blackbody_tint = [1.0, 1.0, 1.0]
+//! strength = "flame"              # a node or a number [0]
+//! color = [1.0, 0.5, 0.2]         # [1, 1, 1]
+//! ```
+//! `Le(x) = blackbody_intensity(x) * blackbody_tint * B(temperature(x)) + strength(x) * color`,
+//! where `B` is [`crate::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
+//! times Planck's colour at luminance 1: Cycles' normalisation at intensity 1). Inputs that
+//! read negative or NaN count as 0 (no emission there) and are counted in the render's report
+//! of bad values.
+//!
+//! The medium emits `sigma_a(x) * Le(x)` per unit length, with `sigma_a = (1 - albedo) *
+//! sigma_t`: the radiative transfer equation's form (pbrt-v4's), so a point emits only where
+//! it absorbs, and under a majorant that clamps `sigma_t` the clamped medium emits with its
+//! clamped `sigma_a`. Tracking collects it at every tentative collision,
+//! `throughput * sigma_a * Le / majorant` (see `tracking::free_flight`).
+//!
+//! Mapping to the two conventions users know:
+//! - Cycles' Principled Volume: `Temperature` times the `Temperature Attribute` grid is our
+//!   temperature node's `value_scale` over that grid; `Blackbody Intensity`, `Blackbody Tint`,
+//!   `Emission Strength` and `Emission Color` are the keys of the same names. Cycles' emission
+//!   is a coefficient that does not depend on the density; ours is `sigma_a * Le`: a Cycles
+//!   emission `E` is `Le = E / sigma_a` here, so thin smoke glows less than in Cycles unless
+//!   its albedo is low (fire's soot absorbs: the fire scenes use albedo 0.5–0.6).
+//! - pbrt-v4's media: `temperature` grid with `temperaturescale` and `temperatureoffset`
+//!   (`T = (v - offset) * scale`) is the node's `value_scale = scale`, `value_offset =
+//!   -offset * scale`; `Lescale` is `blackbody_intensity`, but pbrt normalises each
+//!   temperature's spectrum to a peak of 1 (hotter is whiter, not brighter) where we follow
+//!   Stefan-Boltzmann (radiance grows as T^4); its `temperaturecutoff` has no key (below
+//!   1000 K the radiance is under 0.02 of 3000 K's, and a `max`/`sub` node in the graph can
+//!   cut a temperature).
+
+use crate::blackbody;
+use crate::check::check;
+use crate::field::FieldEval;
+use anyhow::{Result, bail};
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// A socket: a number, or the name of a density graph node whose value is read at each point.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Input {
+    Value(f32),
+    Node(String),
+}
+
+fn one() -> Input {
+    Input::Value(1.0)
+}
+fn zero() -> Input {
+    Input::Value(0.0)
+}
+fn white() -> [f32; 3] {
+    [1.0; 3]
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmissionSpec {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<Input>,
+    #[serde(default = "one")]
+    pub blackbody_intensity: Input,
+    #[serde(default = "white")]
+    pub blackbody_tint: [f32; 3],
+    #[serde(default = "zero")]
+    pub strength: Input,
+    #[serde(default = "white")]
+    pub color: [f32; 3],
+}
+
+impl EmissionSpec {
+    /// No emission yet: blackbody at intensity 1 (once a temperature is given), or a flame's
+    /// orange at strength 1 (once a strength is given).
+    pub fn flame() -> EmissionSpec {
+        EmissionSpec {
+            temperature: None,
+            blackbody_intensity: one(),
+            blackbody_tint: white(),
+            strength: zero(),
+            color: [4.0, 1.6, 0.4],
+        }
+    }
+}
+
+/// The hottest constant temperature accepted (a typo guard: the sun's surface is 5800 K).
+const MAX_KELVIN: f32 = 1e5;
+
+impl EmissionSpec {
+    /// The inputs in a fixed order, with their scene keys.
+    fn inputs(&self) -> [(&'static str, Option<&Input>); 3] {
+        [
+            ("emission.temperature", self.temperature.as_ref()),
+            (
+                "emission.blackbody_intensity",
+                self.temperature.as_ref().map(|_| &self.blackbody_intensity),
+            ),
+            ("emission.strength", Some(&self.strength)),
+        ]
+    }
+
+    /// The graph outputs the emission reads: (scene key, node), in the order
+    /// `Field::compile_with` numbers them from 1.
+    pub fn outputs(&self) -> Vec<(&'static str, &str)> {
+        self.inputs()
+            .into_iter()
+            .filter_map(|(key, i)| match i {
+                Some(Input::Node(n)) => Some((key, n.as_str())),
+                _ => None,
+            })
+            .collect()
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        for (key, input) in self.inputs() {
+            if let Some(Input::Value(v)) = input {
+                let max = if key == "emission.temperature" {
+                    MAX_KELVIN
+                } else {
+                    f32::MAX
+                };
+                check(
+                    v.is_finite() && (0.0..=max).contains(v),
+                    key,
+                    "a density node's name or a finite number >= 0 (kelvin up to 1e5 for temperature)",
+                    v,
+                )?;
+            }
+        }
+        for (key, c) in [
+            ("emission.blackbody_tint", self.blackbody_tint),
+            ("emission.color", self.color),
+        ] {
+            check(
+                c.iter().all(|v| v.is_finite() && *v >= 0.0),
+                key,
+                "finite and non-negative on every channel",
+                c,
+            )?;
+        }
+        let blackbody = self.temperature.is_some() && self.blackbody_intensity != zero();
+        let flat = self.strength != zero() && self.color.iter().any(|c| *c > 0.0);
+        if !blackbody && !flat {
+            bail!(
+                "scene key 'emission': nothing emits: give a temperature (blackbody) or a strength \
+                 and colour, or remove the table"
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A compiled input: a constant or an output of the field.
+#[derive(Clone, Copy, Debug)]
+enum Source {
+    Value(f32),
+    Output(usize),
+}
+
+/// The emission, compiled against the field its outputs were compiled into.
+#[derive(Clone, Debug)]
+pub struct Emission {
+    temperature: Option<Source>,
+    intensity: Source,
+    tint: Vec3,
+    strength: Source,
+    color: Vec3,
+}
+
+impl Emission {
+    /// From its spec; the field was compiled with `spec.outputs()` as its extra outputs.
+    pub fn new(spec: &EmissionSpec) -> Result<Emission> {
+        spec.validate()?;
+        let mut next = 0;
+        let mut source = |i: Option<&Input>| {
+            i.map(|i| match i {
+                Input::Value(v) => Source::Value(*v),
+                Input::Node(_) => {
+                    next += 1;
+                    Source::Output(next)
+                }
+            })
+        };
+        let [t, b, s] = spec.inputs().map(|(_, i)| source(i));
+        Ok(Emission {
+            temperature: t,
+            intensity: b.unwrap_or(Source::Value(0.0)),
+            tint: Vec3::from(spec.blackbody_tint),
+            strength: s.unwrap_or(Source::Value(0.0)),
+            color: Vec3::from(spec.color),
+        })
+    }
+
+    /// `Le` at `p`, and how many inputs read a negative or non-finite value (counted as 0).
+    #[inline]
+    pub fn radiance(&self, ev: &mut FieldEval, p: Vec3) -> (Vec3, u64) {
+        let mut bad = 0;
+        let mut read = |s: Source| {
+            let v = match s {
+                Source::Value(v) => v,
+                Source::Output(k) => ev.output(k, p),
+            };
+            if v >= 0.0 && v.is_finite() {
+                v
+            } else {
+                bad += 1;
+                0.0
+            }
+        };
+        let mut le = Vec3::ZERO;
+        if let Some(t) = self.temperature {
+            let i = read(self.intensity);
+            if i > 0.0 {
+                le += i * self.tint * blackbody::radiance(read(t));
+            }
+        }
+        let s = read(self.strength);
+        le += s * self.color;
+        (le, bad)
+    }
+}

@@ -1,0 +1,292 @@
+//! Emission: blackbody radiance and colour against Planck's law, emitting media against closed
+//! forms and quadrature (bounding and clamping majorants), bad emission input, and pyro files
+//! rendered as fire.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use nulltrack::blackbody;
+use nulltrack::render::Renderer;
+use nulltrack::scene::Scene;
+
+fn scene_from(text: &str) -> Scene {
+    Scene::parse(text, &scene("test.toml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+/// The cube seen along +y through (0.1, -0.2); `extra` adds tables (emission, render).
+fn emitting_cube(sigma: f32, albedo: f32, extra: &str) -> String {
+    cube_scene(sigma, albedo, extra, [0.1, -0.2])
+}
+
+/// The pixel's mean and the variance of that mean, per channel, after `spp` samples.
+fn pixel(text: &str, spp: u32) -> (Vec3, Vec3) {
+    let mut r = Renderer::new(&scene_from(text)).unwrap_or_else(|e| panic!("{e:#}"));
+    r.pass(spp);
+    let p = r.film().pixels[0];
+    (p.mean().as_vec3(), p.variance_of_mean().as_vec3())
+}
+
+/// The largest |z| over the channels.
+fn z_max(got: Vec3, expected: Vec3, var: Vec3) -> f32 {
+    ((got - expected) / var.max(Vec3::splat(1e-20)).powf(0.5))
+        .abs()
+        .max_element()
+}
+
+#[test]
+fn total_blackbody_radiance_is_plancks_law_integrated() {
+    for t in [800.0f64, 1500.0, 3000.0, 6500.0, 12000.0] {
+        // The integral over wavelength in ln(lambda) from 10 nm to 10 mm: the trapezoid rule.
+        let n = 200_000;
+        let (a, b) = ((10e-9f64).ln(), (10e-3f64).ln());
+        let h = (b - a) / n as f64;
+        let f = |i: usize| {
+            let l = (a + i as f64 * h).exp();
+            blackbody::planck(l, t) * l
+        };
+        let integral = h * ((1..n).map(f).sum::<f64>() + 0.5 * (f(0) + f(n)));
+        let ours = blackbody::total_radiance(t as f32) as f64 * 1e6;
+        let rel = (ours - integral).abs() / integral;
+        assert!(
+            rel < 1e-4,
+            "{t} K: {ours} against Planck's {integral} (rel {rel})"
+        );
+    }
+}
+
+#[test]
+fn blackbody_colours_match_the_planckian_locus() {
+    // CIE illuminant A is Planck's law at 2856 K: chromaticity (0.44757, 0.40745). The
+    // colour matching functions are a fit (Wyman et al.: within about 1% of the tables).
+    let [x, y, z] = blackbody::xyz(2856.0);
+    let (cx, cy) = (x / (x + y + z), y / (x + y + z));
+    assert!(
+        (cx - 0.44757).abs() < 0.002 && (cy - 0.40745).abs() < 0.002,
+        "2856 K at ({cx}, {cy}), illuminant A at (0.44757, 0.40745)"
+    );
+    // About 6500 K a blackbody is near D65, the white of Rec.709: all channels near 1.
+    let w = blackbody::color_exact(6500.0);
+    assert!((w - Vec3::ONE).abs().max_element() < 0.1, "6500 K is {w}");
+    // Cooler is redder: red above green above blue, and luminance 1 where no channel clips.
+    for t in [1200.0f32, 1800.0, 2500.0, 4000.0] {
+        let c = blackbody::color(t);
+        assert!(c.x > c.y && c.y > c.z, "{t} K is {c}");
+    }
+    let c = blackbody::color_exact(4000.0);
+    let luminance = 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+    assert!(
+        (luminance - 1.0).abs() < 1e-3,
+        "4000 K luminance {luminance}"
+    );
+    // The table between its entries against the integral itself.
+    for t in [777.0f32, 1234.5, 2856.0, 5005.0, 9999.0, 19995.0] {
+        let (a, b) = (blackbody::color(t), blackbody::color_exact(t as f64));
+        assert!(
+            (a - b).abs().max_element() < 2e-3 * b.max_element(),
+            "{t} K: table {a}, integral {b}"
+        );
+    }
+    assert_eq!(blackbody::radiance(0.0), Vec3::ZERO);
+    assert_eq!(blackbody::radiance(-5.0), Vec3::ZERO);
+}
+
+#[test]
+fn an_emitting_absorbing_slab_gives_le_times_one_minus_transmittance() {
+    // Through 2 units of a pure absorber, L = Le (1 - exp(-2 sigma)), per channel; Le from a
+    // constant strength and colour, and from a constant temperature.
+    let sigma = 0.7f32;
+    let opacity = 1.0 - (-2.0 * sigma).exp();
+    for (emission, le) in [
+        (
+            "strength = 2.0\ncolor = [1.0, 0.5, 0.25]",
+            Vec3::new(2.0, 1.0, 0.5),
+        ),
+        (
+            "temperature = 2400.0\nblackbody_intensity = 3.0",
+            3.0 * blackbody::radiance(2400.0),
+        ),
+    ] {
+        let text = emitting_cube(sigma, 0.0, &format!("[emission]\n{emission}"));
+        let (got, var) = pixel(&text, 40_000);
+        let expected = le * opacity;
+        let z = z_max(got, expected, var);
+        assert!(z < 4.0, "{emission}: {got} against {expected} (z = {z})");
+    }
+}
+
+#[test]
+fn a_clamped_majorant_emits_with_the_clamped_absorption() {
+    // A fixed global majorant at a third of sigma_t, clamped: the image is the clamped
+    // medium's (sigma = majorant), whose emission is its own sigma_a's.
+    let sigma = 1.5f32;
+    let maj = 0.5f32;
+    let text = emitting_cube(
+        sigma,
+        0.0,
+        &format!("[emission]\nstrength = 1.0\n[render.majorant]\nkind = \"global\"\nvalue = {maj}"),
+    );
+    let (got, var) = pixel(&text, 40_000);
+    let expected = Vec3::splat(1.0 - (-2.0 * maj).exp());
+    let z = z_max(got, expected, var);
+    assert!(z < 4.0, "{got} against {expected} (z = {z})");
+    let bounding = 1.0 - (-2.0 * sigma).exp();
+    assert!(
+        (got.x - bounding).abs() > 0.1,
+        "the clamped image should differ from the bounding one ({bounding})"
+    );
+}
+
+/// Emission seen directly and after one scattering event in the cube, by quadrature: along
+/// the camera ray (entering at y = -1, from `x0`), `e^{-sigma t} sigma_a Le` plus
+/// `sigma_s e^{-sigma t}` times, over the sphere of directions with the isotropic phase,
+/// `(1 - albedo) Le (1 - e^{-sigma s(w)})`, `s(w)` the distance out of the cube.
+fn emission_up_to_one_scattering(sigma: f64, albedo: f64, le: f64, x0: Vec3) -> f64 {
+    let n_t = 200;
+    let (n_theta, n_phi) = (200, 200);
+    let dt = 2.0 / n_t as f64;
+    let sigma_a = (1.0 - albedo) * sigma;
+    let direct = le * (1.0 - albedo) * (1.0 - (-2.0 * sigma).exp());
+    let mut scattered = 0.0;
+    for i in 0..n_t {
+        let t = (i as f64 + 0.5) * dt;
+        let p = x0.as_dvec3() + glam::DVec3::Y * t;
+        let mut sphere = 0.0;
+        for j in 0..n_theta {
+            let cos = -1.0 + 2.0 * (j as f64 + 0.5) / n_theta as f64;
+            let sin = (1.0 - cos * cos).sqrt();
+            for k in 0..n_phi {
+                let phi = std::f64::consts::TAU * (k as f64 + 0.5) / n_phi as f64;
+                let w = glam::DVec3::new(sin * phi.cos(), sin * phi.sin(), cos);
+                let s = (0..3)
+                    .map(|a| {
+                        if w[a].abs() < 1e-12 {
+                            f64::INFINITY
+                        } else if w[a] > 0.0 {
+                            (1.0 - p[a]) / w[a]
+                        } else {
+                            (-1.0 - p[a]) / w[a]
+                        }
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                // sigma_a Le integrated along w to the exit, over sigma (the transmittance's).
+                sphere += sigma_a * le * (1.0 - (-sigma * s).exp()) / sigma;
+            }
+        }
+        // Uniform over the sphere: the isotropic phase's 1/(4 pi) times the solid angle.
+        let phase_mean = sphere / (n_theta * n_phi) as f64;
+        scattered += albedo * sigma * (-sigma * t).exp() * phase_mean * dt;
+    }
+    direct + scattered
+}
+
+#[test]
+fn emission_with_scattering_matches_quadrature() {
+    let (sigma, albedo, le) = (1.2f32, 0.6f32, 1.5f32);
+    let text = emitting_cube(
+        sigma,
+        albedo,
+        &format!("[emission]\nstrength = {le}\n[render]\nmax_depth = 2"),
+    );
+    let (got, var) = pixel(&text, 100_000);
+    let expected = emission_up_to_one_scattering(
+        sigma as f64,
+        albedo as f64,
+        le as f64,
+        Vec3::new(0.1, -1.0, -0.2),
+    );
+    let z = (got.x as f64 - expected) / (var.x as f64).sqrt();
+    assert!(z.abs() < 4.0, "{} against {expected} (z = {z})", got.x);
+}
+
+#[test]
+fn bad_emission_input_is_a_clear_error() {
+    let cases = [
+        (
+            "[emission]\ntemperature = \"nowhere\"",
+            "emission.temperature names node 'nowhere'",
+        ),
+        ("[emission]\ntemperature = -300.0", "emission.temperature"),
+        ("[emission]\ntemperature = 1e9", "emission.temperature"),
+        ("[emission]\nstrength = nan", "emission.strength"),
+        (
+            "[emission]\nstrength = 1.0\ncolor = [1.0, -1.0, 0.0]",
+            "emission.color",
+        ),
+        ("[emission]\nblackbody_intensity = 2.0", "nothing emits"),
+        ("[emission]\nheat = 2.0", "unknown field `heat`"),
+    ];
+    for (extra, needle) in cases {
+        let text = emitting_cube(1.0, 0.5, extra);
+        let err = match Scene::parse(&text, &scene("test.toml"), &[]) {
+            Ok(_) => panic!("{extra}: accepted"),
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(err.contains(needle), "{extra}: {err}");
+    }
+}
+
+#[test]
+fn negative_or_nan_temperatures_emit_nothing_and_are_counted() {
+    // A temperature node that reads -2000 K wherever the cube has density.
+    let text = emitting_cube(
+        1.0,
+        0.0,
+        "[emission]\ntemperature = \"cold\"\n\
+         [density.nodes.cold]\nkind = \"affine\"\ninput = \"cube\"\nscale = -2000.0",
+    );
+    let mut r = Renderer::new(&scene_from(&text)).unwrap_or_else(|e| panic!("{e:#}"));
+    let report = r.pass(256);
+    let p = r.film().pixels[0].mean();
+    assert_eq!(p, glam::DVec3::ZERO, "no light but the (negative) emission");
+    assert!(report.stats.bad_values > 0, "{:?}", report.stats);
+}
+
+#[test]
+fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
+    use nulltrack::emission::Input;
+    use nulltrack::scene::{Up, scene_for_vdb};
+    let (fire, chose) = scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Up::Z).unwrap();
+    let e = fire.emission.as_ref().expect("the fire emits");
+    let Some(Input::Node(t)) = &e.temperature else {
+        panic!("temperature from a grid: {e:?}")
+    };
+    assert!(chose.contains("'temperature'"), "{chose}");
+    let scale = match &fire.density.nodes[t] {
+        nulltrack::field::spec::NodeSpec::Vdb(v) => (v.grid.clone(), v.value_scale),
+        other => panic!("{other:?}"),
+    };
+    // Mantaflow's heat reads 0..3: kelvin = 1000 x value, Principled Volume's default.
+    assert_eq!(scale, ("temperature".to_string(), 1000.0));
+    let (smoke, chose) = scene_for_vdb(&asset(CLOUD), None, Up::Z).unwrap();
+    assert!(smoke.emission.is_none(), "{chose}");
+    // The fire's scene renders: the emission lights pixels that no light reaches (no sun, no
+    // sky), where the smoke alone would be black.
+    let mut text = toml::to_string(&fire).unwrap();
+    text = text.replace("[sun]", "[unused_sun]");
+    let doc: toml::Table = text.parse().unwrap();
+    let mut doc = doc;
+    doc.remove("unused_sun");
+    doc.remove("environment");
+    doc.insert(
+        "camera".into(),
+        toml::Value::Table({
+            let mut c = doc["camera"].as_table().unwrap().clone();
+            c.insert(
+                "resolution".into(),
+                toml::Value::try_from([24, 24]).unwrap(),
+            );
+            c
+        }),
+    );
+    let mut r = Renderer::new(&scene_from(&toml::to_string(&doc).unwrap()))
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    r.pass(4);
+    let lit = r
+        .film()
+        .pixels
+        .iter()
+        .filter(|p| p.mean().max_element() > 0.01)
+        .count();
+    assert!(lit > 10, "{lit} pixels glow");
+}
