@@ -9,3 +9,19 @@ pub fn check(ok: bool, key: &str, expected: &str, got: impl std::fmt::Debug) -> 
     }
     Ok(())
 }
+
+/// Checks a vector: finite and non-negative on every channel (colours, irradiance).
+pub fn non_negative(key: &str, v: [f32; 3]) -> Result<()> {
+    check(
+        v.iter().all(|c| c.is_finite() && *c >= 0.0),
+        key,
+        "finite and non-negative on every channel",
+        v,
+    )
+}
+
+/// Checks a direction: finite and not zero.
+pub fn direction(key: &str, v: [f32; 3]) -> Result<()> {
+    let ok = v.iter().all(|c| c.is_finite()) && v.iter().map(|c| c * c).sum::<f32>() > 1e-12;
+    check(ok, key, "a non-zero vector", v)
+}

@@ -37,7 +37,7 @@
 //!   cut a temperature).
 
 use crate::blackbody;
-use crate::check::check;
+use crate::check::{check, non_negative};
 use crate::field::FieldEval;
 use anyhow::{Result, bail};
 use glam::Vec3;
@@ -134,17 +134,8 @@ impl EmissionSpec {
                 )?;
             }
         }
-        for (key, c) in [
-            ("emission.blackbody_tint", self.blackbody_tint),
-            ("emission.color", self.color),
-        ] {
-            check(
-                c.iter().all(|v| v.is_finite() && *v >= 0.0),
-                key,
-                "finite and non-negative on every channel",
-                c,
-            )?;
-        }
+        non_negative("emission.blackbody_tint", self.blackbody_tint)?;
+        non_negative("emission.color", self.color)?;
         let blackbody = self.temperature.is_some() && self.blackbody_intensity != zero();
         let flat = self.strength != zero() && self.color.iter().any(|c| *c > 0.0);
         if !blackbody && !flat {

@@ -1,6 +1,7 @@
 //! Volumetric path tracing: free flights by delta tracking, the sun by next-event estimation
 //! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by
-//! escaping paths, emission collected along every free flight (`tracking::free_flight`),
+//! escaping paths (and, for an HDR map, by next-event estimation too, the two combined by
+//! multiple importance sampling), emission collected along every free flight (`tracking::free_flight`),
 //! Russian roulette below a throughput threshold.
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
 
@@ -79,6 +80,12 @@ pub struct Integrator<'a> {
 /// equal samples for a few percent less time (the README's efficiency section).
 const RR_THRESHOLD: f32 = 0.25;
 
+/// The power heuristic's weight (exponent 2) of a strategy of density `a` against one of `b`.
+fn power_heuristic(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
+}
+
 impl<'a> Integrator<'a> {
     pub fn context(&self) -> PathContext<'a> {
         PathContext {
@@ -99,9 +106,44 @@ impl<'a> Integrator<'a> {
             .estimate(self.majorant.segments(o, d, t0, t1), rng, &mut along)
     }
 
-    fn escaped(&self, throughput: Vec3) -> Vec3 {
-        self.environment
-            .map_or(Vec3::ZERO, |e| throughput * e.radiance)
+    /// What a path of `throughput` leaving the medium along `w` sees of the environment;
+    /// `phase_pdf`: the density the phase function sampled `w` with (`None`: a camera ray),
+    /// weighted by the power heuristic against the map's next-event estimation.
+    fn escaped(&self, throughput: Vec3, w: Vec3, phase_pdf: Option<f32>) -> Vec3 {
+        let Some(env) = self.environment else {
+            return Vec3::ZERO;
+        };
+        let mis = match (env.sampled(), phase_pdf) {
+            (Some(map), Some(p)) => power_heuristic(p, map.pdf(w)),
+            _ => 1.0,
+        };
+        throughput * env.radiance(w) * mis
+    }
+
+    /// Next-event estimation of an environment map from `p` (a path travelling along `d`),
+    /// weighted by the power heuristic against phase sampling.
+    fn sample_map(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, p: Vec3, d: Vec3) -> Vec3 {
+        let Some(map) = self.environment.and_then(Environment::sampled) else {
+            return Vec3::ZERO;
+        };
+        let (wi, pdf) = map.sample(rng.next_f32(), rng.next_f32());
+        if pdf <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let phase = self.medium.phase.eval(d, wi);
+        let tr = self.transmittance(ctx, rng, p, wi);
+        map.radiance(wi) * (phase * tr / pdf * power_heuristic(pdf, phase))
+    }
+
+    /// A direction by the phase function, with its density where a map is sampled (the other
+    /// strategy's weight needs it).
+    fn sample_phase(&self, rng: &mut Rng, d: Vec3) -> (Vec3, Option<f32>) {
+        let w = self.medium.phase.sample(d, rng.next_f32(), rng.next_f32());
+        let pdf = self
+            .environment
+            .and_then(Environment::sampled)
+            .map(|_| self.medium.phase.eval(d, w));
+        (w, pdf)
     }
 
     /// Radiance arriving at `o` from direction `-d`.
@@ -115,9 +157,10 @@ impl<'a> Integrator<'a> {
         ctx.stats.paths += 1;
         let mut throughput = Vec3::ONE;
         let mut l = Vec3::ZERO;
+        let mut phase_pdf = None;
         for depth in 1..=self.max_depth {
             let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
-                return l + self.escaped(throughput);
+                return l + self.escaped(throughput, d, phase_pdf);
             };
             let mut along = self
                 .majorant
@@ -128,7 +171,7 @@ impl<'a> Integrator<'a> {
             let collisions = flight.collisions as u64;
             let Some(t) = flight.hit else {
                 ctx.stats.null += collisions;
-                return l + self.escaped(throughput);
+                return l + self.escaped(throughput, d, phase_pdf);
             };
             ctx.stats.real += 1;
             ctx.stats.null += collisions - 1;
@@ -140,13 +183,15 @@ impl<'a> Integrator<'a> {
                 let tr = self.transmittance(ctx, rng, p, wi);
                 l += throughput * sun.irradiance * (self.medium.phase.eval(d, wi) * tr);
             }
+            l += throughput * self.sample_map(ctx, rng, p, d);
             if depth == self.max_depth {
                 // The last scattering event: the path may still escape to the environment
                 // (Mitsuba's max_depth counts that last segment too). Ratio tracking
                 // estimates its transmittance.
-                if let Some(env) = self.environment {
-                    let w = self.medium.phase.sample(d, rng.next_f32(), rng.next_f32());
-                    l += throughput * env.radiance * self.transmittance(ctx, rng, p, w);
+                if self.environment.is_some() {
+                    let (w, pdf) = self.sample_phase(rng, d);
+                    let tr = self.transmittance(ctx, rng, p, w);
+                    l += self.escaped(throughput * tr, w, pdf);
                 }
                 break;
             }
@@ -158,7 +203,7 @@ impl<'a> Integrator<'a> {
                 }
                 throughput *= RR_THRESHOLD / m;
             }
-            d = self.medium.phase.sample(d, rng.next_f32(), rng.next_f32());
+            (d, phase_pdf) = self.sample_phase(rng, d);
             o = p;
         }
         l

@@ -10,6 +10,7 @@ pub mod check;
 pub mod compare;
 pub mod converge;
 pub mod emission;
+pub mod envmap;
 pub mod export;
 pub mod field;
 pub mod film;

@@ -1,11 +1,14 @@
 //! Lights: a sun (a directional light with an optional angular radius, sampled by next-event
-//! estimation) and a constant environment (seen by paths that escape the medium).
+//! estimation) and an environment, constant or an HDR map (`envmap`), seen by paths that
+//! escape the medium; a map is also sampled by next-event estimation.
 
-use crate::check::check;
+use crate::check::{check, direction, non_negative};
+use crate::envmap::EnvMap;
 use crate::phase::basis;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -18,10 +21,50 @@ pub struct SunSpec {
     pub angular_radius: f32,
 }
 
+fn white() -> [f32; 3] {
+    [1.0; 3]
+}
+fn z_up() -> [f32; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+/// `[environment]`: `radiance` (constant, or the map's multiplier) [1,1,1]; `map`, a lat-long
+/// EXR relative to the scene file; `rotate`, degrees about `up` [0]; `up`, the map's zenith
+/// [0,0,1] (see `envmap` for the orientation).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvironmentSpec {
+    #[serde(default = "white")]
     pub radiance: [f32; 3],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map: Option<PathBuf>,
+    #[serde(default)]
+    pub rotate: f32,
+    #[serde(default = "z_up")]
+    pub up: [f32; 3],
+}
+
+impl EnvironmentSpec {
+    /// A constant environment.
+    pub fn constant(radiance: [f32; 3]) -> EnvironmentSpec {
+        EnvironmentSpec {
+            radiance,
+            map: None,
+            rotate: 0.0,
+            up: z_up(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        non_negative("environment.radiance", self.radiance)?;
+        check(
+            self.rotate.is_finite(),
+            "environment.rotate",
+            "a finite angle in degrees",
+            self.rotate,
+        )?;
+        direction("environment.up", self.up)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -34,20 +77,9 @@ pub struct Sun {
 
 impl Sun {
     pub fn new(spec: &SunSpec) -> Result<Sun> {
-        let d = Vec3::from(spec.direction);
-        check(
-            d.is_finite() && d.length() > 1e-6,
-            "sun.direction",
-            "a non-zero vector",
-            spec.direction,
-        )?;
-        let e = Vec3::from(spec.irradiance);
-        check(
-            e.is_finite() && e.min_element() >= 0.0,
-            "sun.irradiance",
-            "finite and non-negative",
-            spec.irradiance,
-        )?;
+        direction("sun.direction", spec.direction)?;
+        non_negative("sun.irradiance", spec.irradiance)?;
+        let (d, e) = (Vec3::from(spec.direction), Vec3::from(spec.irradiance));
         check(
             (0.0..90.0).contains(&spec.angular_radius),
             "sun.angular_radius",
@@ -76,21 +108,37 @@ impl Sun {
     }
 }
 
-/// Constant radiance from every direction.
+/// Radiance from every direction: constant, or an HDR map.
 #[derive(Clone, Debug)]
 pub struct Environment {
     pub radiance: Vec3,
+    pub map: Option<EnvMap>,
 }
 
 impl Environment {
-    pub fn new(spec: &EnvironmentSpec) -> Result<Environment> {
-        let l = Vec3::from(spec.radiance);
-        check(
-            l.is_finite() && l.min_element() >= 0.0,
-            "environment.radiance",
-            "finite and non-negative",
-            spec.radiance,
-        )?;
-        Ok(Environment { radiance: l })
+    /// From its spec; `base` is the directory the map's path starts from.
+    pub fn new(spec: &EnvironmentSpec, base: &Path) -> Result<Environment> {
+        spec.validate()?;
+        let radiance = Vec3::from(spec.radiance);
+        let map = match &spec.map {
+            Some(m) => Some(
+                EnvMap::load(&base.join(m), Vec3::from(spec.up), spec.rotate, radiance)
+                    .context("scene key 'environment.map'")?,
+            ),
+            None => None,
+        };
+        Ok(Environment { radiance, map })
+    }
+
+    /// The radiance arriving from direction `w` (pointing away from the scene).
+    #[inline]
+    pub fn radiance(&self, w: Vec3) -> Vec3 {
+        self.map.as_ref().map_or(self.radiance, |m| m.radiance(w))
+    }
+
+    /// The map to sample by next-event estimation (none for a constant environment, which
+    /// phase sampling already samples in proportion to its contribution).
+    pub fn sampled(&self) -> Option<&EnvMap> {
+        self.map.as_ref().filter(|m| !m.is_black())
     }
 }

@@ -99,7 +99,11 @@ impl Renderer {
             medium,
             majorant,
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
-            environment: f.environment.as_ref().map(Environment::new).transpose()?,
+            environment: f
+                .environment
+                .as_ref()
+                .map(|e| Environment::new(e, &scene.base))
+                .transpose()?,
             max_depth: r.max_depth,
             transmittance: r.transmittance,
             seed: r.seed,

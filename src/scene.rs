@@ -14,7 +14,7 @@
 //! angular_radius = 0.27       # degrees [0]
 //!
 //! [environment]               # optional: constant radiance from every direction
-//! radiance = [0.3, 0.4, 0.6]
+//! radiance = [0.3, 0.4, 0.6]  # or a lat-long HDR map times it: map = "sky.exr", rotate, up
 //!
 //! [medium]
 //! density_scale = 8.0         # sigma_t = density_scale * density(x)
@@ -175,7 +175,7 @@ impl SceneFile {
             crate::light::Sun::new(sun)?;
         }
         if let Some(env) = &self.environment {
-            crate::light::Environment::new(env)?;
+            env.validate()?;
         }
         self.medium.validate()?;
         if let Some(e) = &self.emission {
@@ -538,9 +538,11 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
             irradiance: [4.0 * light, 3.8 * light, 3.4 * light],
             angular_radius: 0.0,
         }),
-        environment: Some(EnvironmentSpec {
-            radiance: [0.08 * light, 0.11 * light, 0.18 * light],
-        }),
+        environment: Some(EnvironmentSpec::constant([
+            0.08 * light,
+            0.11 * light,
+            0.18 * light,
+        ])),
         medium: MediumSpec {
             density_scale: 60.0 / (max_value * extent.max_element()),
             albedo,

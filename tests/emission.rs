@@ -158,17 +158,7 @@ fn emission_up_to_one_scattering(sigma: f64, albedo: f64, le: f64, x0: Vec3) -> 
             for k in 0..n_phi {
                 let phi = std::f64::consts::TAU * (k as f64 + 0.5) / n_phi as f64;
                 let w = glam::DVec3::new(sin * phi.cos(), sin * phi.sin(), cos);
-                let s = (0..3)
-                    .map(|a| {
-                        if w[a].abs() < 1e-12 {
-                            f64::INFINITY
-                        } else if w[a] > 0.0 {
-                            (1.0 - p[a]) / w[a]
-                        } else {
-                            (-1.0 - p[a]) / w[a]
-                        }
-                    })
-                    .fold(f64::INFINITY, f64::min);
+                let s = exit_distance(p, w);
                 // sigma_a Le integrated along w to the exit, over sigma (the transmittance's).
                 sphere += sigma_a * le * (1.0 - (-sigma * s).exp()) / sigma;
             }

@@ -99,19 +99,7 @@ fn single_scattering(sigma: f64, albedo: f64, g: f32, e: f64, to_sun: Vec3, x0: 
         .map(|i| {
             let t = (i as f64 + 0.5) * dt;
             let p = x0 + d * t as f32;
-            // Exit distance from p along to_sun out of [-1, 1]^3.
-            let s = (0..3)
-                .map(|a| {
-                    let w = to_sun[a] as f64;
-                    if w.abs() < 1e-12 {
-                        f64::INFINITY
-                    } else if w > 0.0 {
-                        (1.0 - p[a] as f64) / w
-                    } else {
-                        (-1.0 - p[a] as f64) / w
-                    }
-                })
-                .fold(f64::INFINITY, f64::min);
+            let s = exit_distance(p.as_dvec3(), to_sun.as_dvec3());
             sigma * (-sigma * t).exp() * albedo * e * phase * (-sigma * s).exp() * dt
         })
         .sum()

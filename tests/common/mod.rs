@@ -113,3 +113,18 @@ size = [2.0, 2.0, 2.0]
         z = offset[1]
     )
 }
+
+/// The distance from `p` inside the cube [-1, 1]^3 along unit `w` to its surface.
+pub fn exit_distance(p: glam::DVec3, w: glam::DVec3) -> f64 {
+    (0..3)
+        .map(|a| {
+            if w[a].abs() < 1e-12 {
+                f64::INFINITY
+            } else if w[a] > 0.0 {
+                (1.0 - p[a]) / w[a]
+            } else {
+                (-1.0 - p[a]) / w[a]
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+}
