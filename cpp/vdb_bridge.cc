@@ -332,20 +332,44 @@ FileInfo VdbFile::info() const {
     }
 }
 
-std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
-    const std::string name = str(name_str);
-    const std::string where = impl->path + ", grid '" + name + "'";
+namespace {
+
+// One channel of a vec3 grid as a float grid of the same topology (tiles included).
+template <typename VecGrid>
+FloatGrid::Ptr component_of(const VecGrid& v, int c) {
+    auto tree = std::make_shared<FloatGrid::TreeType>(v.tree(), float(v.background()[c]),
+                                                      openvdb::TopologyCopy());
+    auto acc = v.getConstAccessor();
+    for (auto it = tree->beginValueOn(); it; ++it) it.setValue(float(acc.getValue(it.getCoord())[c]));
+    auto out = FloatGrid::create(tree);
+    out->setTransform(v.transform().copy());
+    out->setName(v.getName());
+    out->setGridClass(openvdb::GRID_FOG_VOLUME);
+    return out;
+}
+
+// The grid of that name, or an error naming the file's grids.
+GridBase::ConstPtr find_grid(const VdbFile::Impl& file, const std::string& name) {
     GridBase::ConstPtr found;
-    for (const auto& g : *impl->grids)
+    for (const auto& g : *file.grids)
         if (g && g->getName() == name && !found) found = g;
     if (!found) {
-        std::vector<std::string> names = impl->names;
+        std::vector<std::string> names = file.names;
         std::sort(names.begin(), names.end());
         std::string list;
         for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-        throw std::runtime_error(impl->path + ": no grid named '" + name +
+        throw std::runtime_error(file.path + ": no grid named '" + name +
                                  "'; the file has: " + (list.empty() ? "no grids" : list));
     }
+    return found;
+}
+
+}  // namespace
+
+std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
+    const std::string name = str(name_str);
+    const std::string where = impl->path + ", grid '" + name + "'";
+    const GridBase::ConstPtr found = find_grid(*impl, name);
     if (found->getGridClass() == openvdb::GRID_LEVEL_SET)
         throw std::runtime_error(
             where + " is a level set (signed distance), not a density; convert it to a fog "
@@ -362,9 +386,37 @@ std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
             converted->setName(d->getName());
             converted->setGridClass(d->getGridClass());
             impl_out->grid = converted;
+        } else if (found->isType<openvdb::Vec3SGrid>() || found->isType<openvdb::Vec3DGrid>()) {
+            throw std::runtime_error(
+                "is a vec3 grid (" + found->valueType() +
+                "); read one of its channels with the vdb node's key component = \"r\", \"g\" "
+                "or \"b\" (or \"x\", \"y\", \"z\")");
         } else {
             throw std::runtime_error("has value type " + found->valueType() +
                                      "; a density must be a float or double grid");
+        }
+    } catch (const std::exception& e) {
+        fail(where, e);
+    }
+    return std::make_unique<ScalarGrid>(std::move(impl_out));
+}
+
+std::unique_ptr<ScalarGrid> VdbFile::component_grid(rust::Str name_str, uint8_t component) const {
+    const std::string name = str(name_str);
+    const std::string where = impl->path + ", grid '" + name + "'";
+    const GridBase::ConstPtr found = find_grid(*impl, name);
+    auto impl_out = std::make_unique<ScalarGrid::Impl>();
+    impl_out->where = where + " channel " + std::to_string(int(component));
+    try {
+        if (component > 2) throw std::runtime_error("a vec3 grid has channels 0, 1 and 2");
+        if (auto v = openvdb::GridBase::constGrid<openvdb::Vec3SGrid>(found)) {
+            impl_out->grid = component_of(*v, component);
+        } else if (auto d = openvdb::GridBase::constGrid<openvdb::Vec3DGrid>(found)) {
+            impl_out->grid = component_of(*d, component);
+        } else {
+            throw std::runtime_error("has value type " + found->valueType() +
+                                     "; the key component reads a channel of a vec3 grid "
+                                     "(remove it to read a float grid)");
         }
     } catch (const std::exception& e) {
         fail(where, e);

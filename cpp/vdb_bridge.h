@@ -21,6 +21,7 @@ public:
     FileInfo info() const;
     rust::Vec<rust::String> resident_grids() const;
     std::unique_ptr<class ScalarGrid> scalar_grid(rust::Str name) const;
+    std::unique_ptr<class ScalarGrid> component_grid(rust::Str name, uint8_t component) const;
     std::unique_ptr<Impl> impl;
 };
 

@@ -609,9 +609,9 @@ pub fn transmittance(out: &Path, runs: usize) -> Result<()> {
                     .map(|_| {
                         let mean = (0..n)
                             .map(|_| {
-                                let x =
-                                    estimator.estimate(std::iter::once(seg), &mut rng, &mut line)
-                                        as f64;
+                                let once = std::iter::once(seg);
+                                let tr = estimator.estimate(once, &mut rng, &mut line, Vec3::ONE);
+                                let x = tr.x as f64;
                                 (sum, sum_sq, count) = (sum + x, sum_sq + x * x, count + 1);
                                 x
                             })

@@ -39,17 +39,11 @@
 use crate::blackbody;
 use crate::check::{check, non_negative};
 use crate::field::FieldEval;
+pub use crate::field::input::Input;
+use crate::field::input::Source;
 use anyhow::{Result, bail};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
-
-/// A socket: a number, or the name of a density graph node whose value is read at each point.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
-#[serde(untagged)]
-pub enum Input {
-    Value(f32),
-    Node(String),
-}
 
 fn one() -> Input {
     Input::Value(1.0)
@@ -111,10 +105,7 @@ impl EmissionSpec {
     pub fn outputs(&self) -> Vec<(&'static str, &str)> {
         self.inputs()
             .into_iter()
-            .filter_map(|(key, i)| match i {
-                Some(Input::Node(n)) => Some((key, n.as_str())),
-                _ => None,
-            })
+            .filter_map(|(key, i)| Some((key, i?.node()?)))
             .collect()
     }
 
@@ -148,13 +139,6 @@ impl EmissionSpec {
     }
 }
 
-/// A compiled input: a constant or an output of the field.
-#[derive(Clone, Copy, Debug)]
-enum Source {
-    Value(f32),
-    Output(usize),
-}
-
 /// The emission, compiled against the field its outputs were compiled into.
 #[derive(Clone, Debug)]
 pub struct Emission {
@@ -166,20 +150,11 @@ pub struct Emission {
 }
 
 impl Emission {
-    /// From its spec; the field was compiled with `spec.outputs()` as its extra outputs.
-    pub fn new(spec: &EmissionSpec) -> Result<Emission> {
+    /// From its spec; its nodes take the field's outputs from `*next` on, in the order of
+    /// `spec.outputs()`.
+    pub fn new(spec: &EmissionSpec, next: &mut usize) -> Result<Emission> {
         spec.validate()?;
-        let mut next = 0;
-        let mut source = |i: Option<&Input>| {
-            i.map(|i| match i {
-                Input::Value(v) => Source::Value(*v),
-                Input::Node(_) => {
-                    next += 1;
-                    Source::Output(next)
-                }
-            })
-        };
-        let [t, b, s] = spec.inputs().map(|(_, i)| source(i));
+        let [t, b, s] = spec.inputs().map(|(_, i)| i.map(|i| i.bind(next)));
         Ok(Emission {
             temperature: t,
             intensity: b.unwrap_or(Source::Value(0.0)),
@@ -194,16 +169,9 @@ impl Emission {
     pub fn radiance(&self, ev: &mut FieldEval, p: Vec3) -> (Vec3, u64) {
         let mut bad = 0;
         let mut read = |s: Source| {
-            let v = match s {
-                Source::Value(v) => v,
-                Source::Output(k) => ev.output(k, p),
-            };
-            if v >= 0.0 && v.is_finite() {
-                v
-            } else {
-                bad += 1;
-                0.0
-            }
+            let (v, b) = s.read(ev, p);
+            bad += b as u64;
+            v
         };
         let mut le = Vec3::ZERO;
         if let Some(t) = self.temperature {

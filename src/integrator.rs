@@ -95,15 +95,19 @@ impl<'a> Integrator<'a> {
         }
     }
 
-    fn transmittance(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, o: Vec3, d: Vec3) -> f32 {
+    fn transmittance(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, o: Vec3, d: Vec3) -> Vec3 {
         let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
-            return 1.0;
+            return Vec3::ONE;
         };
         let mut along = self
             .majorant
             .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
-        self.transmittance
-            .estimate(self.majorant.segments(o, d, t0, t1), rng, &mut along)
+        self.transmittance.estimate(
+            self.majorant.segments(o, d, t0, t1),
+            rng,
+            &mut along,
+            self.medium.chroma,
+        )
     }
 
     /// What a path of `throughput` leaving the medium along `w` sees of the environment;
@@ -132,7 +136,7 @@ impl<'a> Integrator<'a> {
         }
         let phase = self.medium.phase.eval(d, wi);
         let tr = self.transmittance(ctx, rng, p, wi);
-        map.radiance(wi) * (phase * tr / pdf * power_heuristic(pdf, phase))
+        map.radiance(wi) * tr * (phase / pdf * power_heuristic(pdf, phase))
     }
 
     /// A direction by the phase function, with its density where a map is sampled (the other
@@ -165,7 +169,8 @@ impl<'a> Integrator<'a> {
             let mut along = self
                 .majorant
                 .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
-            let flight = free_flight(self.majorant.segments(o, d, t0, t1), rng, &mut along);
+            let segments = self.majorant.segments(o, d, t0, t1);
+            let flight = free_flight(segments, rng, &mut along, self.medium.chroma, throughput);
             l += throughput * flight.emitted;
             throughput *= flight.weight;
             let collisions = flight.collisions as u64;
@@ -175,13 +180,13 @@ impl<'a> Integrator<'a> {
             };
             ctx.stats.real += 1;
             ctx.stats.null += collisions - 1;
-            // A real collision scatters with probability albedo (grey extinction).
+            // A real collision scatters a share albedo of each channel.
             let p = o + t * d;
-            throughput *= self.medium.albedo;
+            throughput *= ctx.sampler.albedo(p);
             if let Some(sun) = self.sun {
                 let wi = sun.sample_direction(rng.next_f32(), rng.next_f32());
                 let tr = self.transmittance(ctx, rng, p, wi);
-                l += throughput * sun.irradiance * (self.medium.phase.eval(d, wi) * tr);
+                l += throughput * sun.irradiance * tr * self.medium.phase.eval(d, wi);
             }
             l += throughput * self.sample_map(ctx, rng, p, d);
             if depth == self.max_depth {

@@ -1,33 +1,66 @@
-//! The medium: `sigma_t(x) = density_scale * density(x)` over the density graph's support,
-//! grey extinction with an RGB albedo (`sigma_s = albedo * sigma_t`, `sigma_a = sigma_t -
-//! sigma_s`), a Henyey-Greenstein phase function, and optionally emission (`sigma_a * Le`,
-//! see [`crate::emission`]).
+//! The medium: `sigma_t,c(x) = density_scale * extinction_c * density(x)` per channel c over
+//! the density graph's support, an RGB albedo (`sigma_s = albedo * sigma_t`, `sigma_a =
+//! sigma_t - sigma_s`), a Henyey-Greenstein phase function, and optionally emission
+//! (`sigma_a * Le`, see [`crate::emission`]).
+//!
+//! ```toml
+//! [medium]
+//! density_scale = 8.0
+//! extinction = [1.0, 0.8, 0.6]    # per channel [1, 1, 1]: a chromatic medium
+//! albedo = [0.9, 0.9, 0.9]        # each a number in [0, 1] or a density node [0.9]
+//! g = 0.3                         # [0]
+//! ```
+//! Tracking sees one extinction, the largest channel's, `sigma(x) = density_scale *
+//! max(extinction) * density(x)`, and the channels as fixed fractions of it
+//! (`chroma = extinction / max(extinction)`): the majorant bounds that one value, and
+//! spectral tracking (`tracking::free_flight`) decides collisions for all channels at once.
+//! An albedo node (a colour grid's channel, e.g. Blender's `color`) is read at each
+//! collision, clamped to [0, 1] (NaN reads as 0, counted with the bad values).
 
 use crate::bbox::{Aabb, Interval};
 use crate::check::check;
 use crate::emission::Emission;
 use crate::field::bake::voxel_center;
+use crate::field::input::{Input, Source};
 use crate::field::{Field, FieldEval};
 use crate::phase::HenyeyGreenstein;
 use anyhow::Result;
 use glam::{IVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-pub(crate) fn default_albedo() -> [f32; 3] {
-    [0.9; 3]
+pub(crate) fn default_albedo() -> [Input; 3] {
+    MediumSpec::grey(0.9)
+}
+fn white() -> [f32; 3] {
+    [1.0; 3]
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct MediumSpec {
     pub density_scale: f32,
+    #[serde(default = "white")]
+    pub extinction: [f32; 3],
     #[serde(default = "default_albedo")]
-    pub albedo: [f32; 3],
+    pub albedo: [Input; 3],
     #[serde(default)]
     pub g: f32,
 }
 
 impl MediumSpec {
+    /// An albedo of `a` on every channel.
+    pub fn grey(a: f32) -> [Input; 3] {
+        [Input::Value(a), Input::Value(a), Input::Value(a)]
+    }
+
+    /// The graph outputs the medium reads (albedo nodes), in the order it binds them.
+    pub fn outputs(&self) -> Vec<(&'static str, &str)> {
+        self.albedo
+            .iter()
+            .filter_map(|a| Some(("medium.albedo", a.node()?)))
+            .collect()
+    }
+
     pub fn validate(&self) -> Result<()> {
         let s = self.density_scale;
         check(
@@ -37,10 +70,20 @@ impl MediumSpec {
             s,
         )?;
         check(
-            self.albedo.iter().all(|a| (0.0..=1.0).contains(a)),
+            self.albedo.iter().all(|a| match a {
+                Input::Value(v) => (0.0..=1.0).contains(v),
+                Input::Node(_) => true,
+            }),
             "medium.albedo",
-            "within [0, 1] on every channel",
-            self.albedo,
+            "within [0, 1] (or a density node's name) on every channel",
+            &self.albedo,
+        )?;
+        let e = self.extinction;
+        check(
+            e.iter().all(|c| c.is_finite() && *c >= 0.0) && e.iter().any(|c| *c > 0.0),
+            "medium.extinction",
+            "finite, non-negative and not all 0",
+            e,
         )?;
         check(
             self.g.abs() < 1.0,
@@ -54,18 +97,32 @@ impl MediumSpec {
 pub struct Medium {
     pub field: Field,
     pub density_scale: f32,
-    pub albedo: Vec3,
+    /// Each channel's sigma_t as a fraction of the largest channel's (all 1: grey).
+    pub chroma: Vec3,
+    /// sigma_t of the largest channel per unit density.
+    sigma_scale: f32,
+    albedo: Albedo,
     pub phase: HenyeyGreenstein,
     /// Where sigma_t can be non-zero: the graph's support.
     pub bounds: Aabb,
     pub emission: Option<Emission>,
 }
 
+/// The albedo: constant, or read from the graph at each collision.
+#[derive(Clone, Copy, Debug)]
+enum Albedo {
+    Constant(Vec3),
+    Read([Source; 3]),
+}
+
 impl Medium {
-    /// `field` was compiled with the emission's outputs (`EmissionSpec::outputs`), if any.
+    /// `field` was compiled with the medium's outputs and then the emission's
+    /// (`MediumSpec::outputs`, `EmissionSpec::outputs`): the medium's nodes take the outputs
+    /// from 1 on, the emission's those after them.
     pub fn new(spec: &MediumSpec, field: Field, emission: Option<Emission>) -> Result<Medium> {
         spec.validate()?;
-        let s = spec.density_scale;
+        let max = spec.extinction.iter().fold(0.0f32, |a, b| a.max(*b));
+        let s = spec.density_scale * max;
         let bounds = if s == 0.0 {
             Aabb::EMPTY
         } else {
@@ -81,9 +138,12 @@ impl Medium {
                 bounds.max
             );
         }
+        let mut next = 1;
         Ok(Medium {
-            density_scale: s,
-            albedo: Vec3::from(spec.albedo),
+            density_scale: spec.density_scale,
+            chroma: Vec3::from(spec.extinction) / max,
+            sigma_scale: s,
+            albedo: Medium::bind_albedo(spec, &mut next),
             phase: HenyeyGreenstein { g: spec.g },
             bounds,
             field,
@@ -91,18 +151,34 @@ impl Medium {
         })
     }
 
-    /// A conservative range of sigma_t over a box, never below 0 (negative densities read
-    /// as 0).
+    /// Binds the albedo's nodes to the field's outputs from `*next` on.
+    fn bind_albedo(spec: &MediumSpec, next: &mut usize) -> Albedo {
+        match &spec.albedo {
+            [Input::Value(r), Input::Value(g), Input::Value(b)] => {
+                Albedo::Constant(Vec3::new(*r, *g, *b))
+            }
+            a => Albedo::Read([a[0].bind(next), a[1].bind(next), a[2].bind(next)]),
+        }
+    }
+
+    /// Whether every channel has the same extinction.
+    pub fn is_grey(&self) -> bool {
+        self.chroma == Vec3::ONE
+    }
+
+    /// A conservative range of sigma_t (the largest channel's) over a box, never below 0
+    /// (negative densities read as 0).
     pub fn sigma_t_range(&self, b: &Aabb) -> Result<Interval> {
         let r = self.field.range(b)?;
-        Ok(Interval::new(r.lo.max(0.0), r.hi.max(0.0)).map_monotonic(|v| v * self.density_scale))
+        Ok(Interval::new(r.lo.max(0.0), r.hi.max(0.0)).map_monotonic(|v| v * self.sigma_scale))
     }
 
     pub fn sampler(&self) -> MediumSampler<'_> {
         MediumSampler {
             eval: self.field.evaluator(),
-            scale: self.density_scale,
-            absorption: Vec3::ONE - self.albedo,
+            scale: self.sigma_scale,
+            albedo: self.albedo,
+            chroma: self.chroma,
             emission: self.emission.as_ref(),
             bad_values: 0,
         }
@@ -113,8 +189,8 @@ impl Medium {
 pub struct MediumSampler<'a> {
     eval: FieldEval<'a>,
     scale: f32,
-    /// sigma_a / sigma_t per channel.
-    absorption: Vec3,
+    albedo: Albedo,
+    chroma: Vec3,
     emission: Option<&'a Emission>,
     /// Lookups whose density was negative, NaN or infinite (treated as zero).
     pub bad_values: u64,
@@ -138,8 +214,25 @@ impl MediumSampler<'_> {
         self.emission.is_some()
     }
 
-    /// The emission `sigma_a * Le` at `p` where tracking sees extinction `sigma_t` (clamped
-    /// or not).
+    /// The albedo at `p`.
+    #[inline]
+    pub fn albedo(&mut self, p: Vec3) -> Vec3 {
+        match self.albedo {
+            Albedo::Constant(a) => a,
+            Albedo::Read(sources) => {
+                let mut a = [0.0; 3];
+                for (c, s) in sources.iter().enumerate() {
+                    let (v, bad) = s.read(&mut self.eval, p);
+                    self.bad_values += bad as u64;
+                    a[c] = v.min(1.0);
+                }
+                Vec3::from(a)
+            }
+        }
+    }
+
+    /// The emission `sigma_a * Le` at `p` where tracking sees extinction `sigma_t` (the
+    /// largest channel's, clamped or not).
     #[inline]
     pub fn emitted(&mut self, p: Vec3, sigma_t: f32) -> Vec3 {
         let Some(e) = self.emission else {
@@ -148,9 +241,10 @@ impl MediumSampler<'_> {
         if sigma_t == 0.0 {
             return Vec3::ZERO;
         }
+        let absorption = (Vec3::ONE - self.albedo(p)) * self.chroma;
         let (le, bad) = e.radiance(&mut self.eval, p);
         self.bad_values += bad;
-        self.absorption * sigma_t * le
+        absorption * sigma_t * le
     }
 
     /// sigma_t at the lattice points `i * h` for i in `lo..=hi`, z fastest: the voxel centres

@@ -185,12 +185,12 @@ impl SceneFile {
         self.density.validate(&self.graph_outputs())
     }
 
-    /// The density graph's outputs beyond the density: the emission's inputs.
+    /// The density graph's outputs beyond the density: the medium's inputs (albedo nodes),
+    /// then the emission's.
     fn graph_outputs(&self) -> Vec<(&'static str, &str)> {
-        self.emission
-            .as_ref()
-            .map(EmissionSpec::outputs)
-            .unwrap_or_default()
+        let mut outputs = self.medium.outputs();
+        outputs.extend(self.emission.iter().flat_map(EmissionSpec::outputs));
+        outputs
     }
 }
 
@@ -301,11 +301,12 @@ impl Scene {
 
     /// The medium: the compiled graph, the medium's keys and the emission.
     pub fn medium(&self) -> Result<crate::medium::Medium> {
+        let mut next = 1 + self.file.medium.outputs().len();
         let emission = self
             .file
             .emission
             .as_ref()
-            .map(crate::emission::Emission::new)
+            .map(|e| crate::emission::Emission::new(e, &mut next))
             .transpose()?;
         crate::medium::Medium::new(&self.file.medium, self.field()?, emission)
             .with_context(|| format!("scene {}", self.path.display()))
@@ -386,13 +387,16 @@ pub enum Up {
 /// burning fuel, in order of preference.
 const TEMPERATURE_GRIDS: [&str; 3] = ["temperature", "heat", "temp"];
 const FLAME_GRIDS: [&str; 3] = ["flame", "fire", "burn"];
+/// Colour grids (vec3): Blender's smoke colour, Houdini's `Cd`.
+const COLOR_GRIDS: [&str; 3] = ["color", "Cd", "colour"];
 
 /// A scene made for a bare `.vdb` file: its density grid (`grid`, else `density`, else the
 /// first float fog volume), framed by the camera, lit by a default sun and sky; a pyro file
 /// (a temperature or flame grid beside the density) becomes a fire: blackbody emission from
 /// the temperature (kelvin = 1000 x the grid's value, Principled Volume's default, unless
 /// the grid already reads above 100), else the flame grid times an orange, darker smoke
-/// and a darker sky. Also returns a sentence saying what it chose.
+/// and a darker sky; a vec3 colour grid (`color`, `Cd`) becomes the albedo, channel by
+/// channel. Also returns a sentence saying what it chose.
 pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFile, String)> {
     let vdb = crate::vdb::VdbFile::open(path)?;
     let info = vdb.info()?;
@@ -484,15 +488,37 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
         })
     };
     let mut chose = format!("grid '{}' as the density", g.name);
-    let mut emission_node = |grid: &crate::vdb::GridInfo, scale: f32| -> Result<String> {
-        let node = format!("{}_grid", grid.name);
-        let spec = toml::from_str(&format!(
-            "kind = \"vdb\"\nfile = {}\ngrid = {}\nvalue_scale = {scale}\n",
-            toml::Value::String(file.to_string_lossy().into_owned()),
-            toml::Value::String(grid.name.clone()),
-        ))?;
-        density.nodes.insert(node.clone(), spec);
-        Ok(node)
+    // A vdb node reading `grid` (channel `component` of a vec3 grid) times `scale`.
+    let mut add_node =
+        |grid: &crate::vdb::GridInfo, component: &str, scale: f32| -> Result<String> {
+            let node = format!("{}{component}_grid", grid.name);
+            let channel = match component {
+                "" => String::new(),
+                c => format!("component = \"{c}\"\n"),
+            };
+            let spec = toml::from_str(&format!(
+                "kind = \"vdb\"\nfile = {}\ngrid = {}\n{channel}value_scale = {scale}\n",
+                toml::Value::String(file.to_string_lossy().into_owned()),
+                toml::Value::String(grid.name.clone()),
+            ))?;
+            density.nodes.insert(node.clone(), spec);
+            Ok(node)
+        };
+    let colour = COLOR_GRIDS.iter().find_map(|n| {
+        info.grids
+            .iter()
+            .find(|x| x.name == *n && x.is_vec3() && !x.empty)
+    });
+    let albedo = match colour {
+        Some(c) => {
+            chose += &format!(
+                ", '{}' as the albedo (its channels clamped to [0, 1])",
+                c.name
+            );
+            let mut channel = |ch| add_node(c, ch, 1.0).map(crate::emission::Input::Node);
+            Some([channel("r")?, channel("g")?, channel("b")?])
+        }
+        None => None,
     };
     let emission = if let Some(t) = find(&TEMPERATURE_GRIDS) {
         let scale = if t.has_range && t.range.max > 100.0 {
@@ -505,26 +531,27 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
             t.name
         );
         Some(EmissionSpec {
-            temperature: Some(crate::emission::Input::Node(emission_node(t, scale)?)),
+            temperature: Some(crate::emission::Input::Node(add_node(t, "", scale)?)),
             ..EmissionSpec::flame()
         })
     } else if let Some(f) = find(&FLAME_GRIDS) {
         chose += &format!(", '{}' as the strength of an orange emission", f.name);
         Some(EmissionSpec {
-            strength: crate::emission::Input::Node(emission_node(f, 1.0)?),
+            strength: crate::emission::Input::Node(add_node(f, "", 1.0)?),
             ..EmissionSpec::flame()
         })
     } else {
         None
     };
     // Fire reads against a darker sky and dark, absorbing smoke (its soot).
-    let (light, albedo) = match emission {
+    let (light, grey) = match emission {
         Some(_) => {
             chose += "; a darker sky and sun and smoke of albedo 0.6 so the fire reads";
-            (0.25, [0.6; 3])
+            (0.25, MediumSpec::grey(0.6))
         }
         None => (1.0, crate::medium::default_albedo()),
     };
+    let albedo = albedo.unwrap_or(grey);
     let scene = SceneFile {
         camera: CameraSpec {
             eye: eye.to_array(),
@@ -545,6 +572,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
         ])),
         medium: MediumSpec {
             density_scale: 60.0 / (max_value * extent.max_element()),
+            extinction: [1.0; 3],
             albedo,
             g: 0.3,
         },

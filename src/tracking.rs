@@ -1,5 +1,5 @@
 //! Null-collision tracking over majorant segments: one driver samples tentative collisions
-//! with each segment's majorant; free-flight sampling (weighted delta tracking) and
+//! with each segment's majorant; free-flight sampling (spectral tracking, weighted) and
 //! transmittance (ratio tracking, and importance-sampled ratio tracking, which walks at rates
 //! it chooses) are small estimators over it. What tracking sees of the medium is an
 //! [`Extinction`]: sigma_t at a tentative collision (clamped to the majorant or not), and a
@@ -109,48 +109,67 @@ pub fn walk<E: Extinction>(
 }
 
 /// A free flight: the scattering collision (`None`: the ray left), the product of the
-/// collision weights, the tentative collisions it took (one of them real if it hit), and the
-/// emission collected on the way (in units of the throughput at the flight's start).
+/// collision weights per channel, the tentative collisions it took (one of them real if it
+/// hit), and the emission collected on the way (in units of the throughput at the flight's
+/// start).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Flight {
     pub hit: Option<f32>,
-    pub weight: f32,
+    pub weight: Vec3,
     pub collisions: u32,
     pub emitted: Vec3,
 }
 
-/// Weighted delta tracking (Novák et al. 2014). Where the majorant bounds sigma_t it is
-/// plain delta tracking (every weight is 1); where it does not, the null density
-/// `maj - sigma` is negative and the weights grow geometrically. An emitting medium's
-/// emission is collected at every tentative collision, before it is decided, as
-/// `weight * sigma_a * Le / maj` (pbrt-v4's estimator): the collisions are a Poisson process
-/// of rate `maj`, each reached with the probability (times weight) of transmittance to it, so
-/// the sum's expectation is the emission integral `∫ T(t) sigma_a Le dt` up to the flight's
-/// end, of the medium tracking sees (the clamped one, under the clamped estimator).
+/// Spectral tracking (Kutz et al. 2017) with weighted delta tracking's signs (Novák et al.
+/// 2014): `ext` gives the largest channel's sigma, channel c's is `chroma_c * sigma`. At each
+/// tentative collision the path is real with probability `P = Σ b_c sigma_c / Σ b_c (sigma_c +
+/// |maj - sigma_c|)`, `b` the path's throughput per channel so far (`throughput` at the
+/// flight's start), and the channels' weights become `sigma_c / (maj P)` (real) or `(maj -
+/// sigma_c) / (maj (1 - P))` (null): unbiased for every channel, and where channels differ
+/// the decision follows the ones that carry the light. A grey medium (chroma 1) is plain
+/// delta tracking where the majorant bounds sigma (every weight 1); where it does not, the
+/// null density is negative and the weights grow geometrically. An emitting medium's
+/// emission is collected at every tentative collision, before it is decided, as `weight *
+/// sigma_a * Le / maj` (pbrt-v4's estimator): the collisions are a Poisson process of rate
+/// `maj`, each reached with the probability (times weight) of transmittance to it, so the
+/// sum's expectation is the emission integral `∫ T(t) sigma_a Le dt` up to the flight's end,
+/// of the medium tracking sees (the clamped one, under the clamped estimator).
 #[inline]
 pub fn free_flight(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut impl Extinction,
+    chroma: Vec3,
+    throughput: Vec3,
 ) -> Flight {
-    let mut weight = 1.0;
+    let mut weight = Vec3::ONE;
     let mut emitted = Vec3::ZERO;
     let emits = ext.emits();
+    let grey = chroma == Vec3::ONE;
     let w = walk(segments, rng, ext, |ext, t, seg, rng| {
         let sigma = ext.sigma(t, seg);
         if emits {
             emitted += ext.emitted(t, sigma) * (weight / seg.maj);
         }
-        let null = seg.maj - sigma;
-        let total = sigma + null.abs();
+        let s = chroma * sigma;
+        let null = Vec3::splat(seg.maj) - s;
+        // The decision's odds (grey, they need no throughput).
+        let (real, nul) = if grey {
+            (sigma, (seg.maj - sigma).abs())
+        } else {
+            let b = (throughput * weight).abs();
+            (b.dot(s), b.dot(null.abs()))
+        };
+        let total = real + nul;
         if total <= 0.0 {
             return false;
         }
-        if rng.next_f32() * total < sigma {
-            weight *= total / seg.maj;
+        // Written so that a null collision where sigma is 0 weighs exactly 1.
+        if rng.next_f32() * total < real {
+            weight *= s / seg.maj / (real / total);
             true
         } else {
-            weight *= null.signum() * total / seg.maj;
+            weight *= null / seg.maj / (nul / total);
             false
         }
     });
@@ -162,19 +181,20 @@ pub fn free_flight(
     }
 }
 
-/// Ratio tracking: an unbiased estimate of transmittance, the product of the null
-/// probabilities `1 - sigma / majorant` at the tentative collisions (negative factors where
-/// an unclamped sigma exceeds the majorant).
+/// Ratio tracking: an unbiased estimate of each channel's transmittance, the product of the
+/// null probabilities `1 - chroma_c sigma / majorant` at the tentative collisions (negative
+/// factors where an unclamped sigma exceeds the majorant).
 #[inline]
 pub fn ratio_tracking(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut impl Extinction,
-) -> f32 {
-    let mut tr = 1.0;
+    chroma: Vec3,
+) -> Vec3 {
+    let mut tr = Vec3::ONE;
     walk(segments, rng, ext, |ext, t, seg, _| {
-        tr *= 1.0 - ext.sigma(t, seg) / seg.maj;
-        tr == 0.0
+        tr *= Vec3::ONE - chroma * (ext.sigma(t, seg) / seg.maj);
+        tr == Vec3::ZERO
     });
     tr
 }
@@ -184,27 +204,29 @@ pub fn ratio_tracking(
 const IMPORTANCE_FLOOR: f32 = 0.1;
 
 /// Importance-sampled ratio tracking: after a tentative collision where the null density is
-/// `n = maj - sigma`, the next step is sampled at rate `lambda = max(n, 0.1 maj)` instead of
-/// the majorant (long steps where the medium is dense, ratio tracking's where it is thin),
-/// and the estimate carries the likelihood ratio of that Poisson process against the
-/// majorant's: `n / lambda` at each collision, `exp((lambda - maj) dt)` for each step.
-/// Unbiased wherever plain ratio tracking is.
+/// `n = maj - sigma` (the largest channel's), the next step is sampled at rate `lambda =
+/// max(n, 0.1 maj)` instead of the majorant (long steps where the medium is dense, ratio
+/// tracking's where it is thin), and each channel's estimate carries the likelihood ratio of
+/// that Poisson process against the majorant's: `n_c / lambda` at each collision, `exp((lambda
+/// - maj) dt)` for each step. Unbiased wherever plain ratio tracking is.
 #[inline]
 pub fn importance_ratio_tracking(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut impl Extinction,
-) -> f32 {
-    let mut tr = 1.0f32;
+    chroma: Vec3,
+) -> Vec3 {
+    let mut tr = Vec3::ONE;
     walk_at_rates(segments, rng, ext, |ext, at, seg, _| match at {
         At::Leave { dt, rate } => {
             tr *= ((rate - seg.maj) * dt).exp();
             None
         }
         At::Collision { t, dt, rate } => {
-            let null = seg.maj - ext.sigma(t, seg);
-            tr *= null / rate * ((rate - seg.maj) * dt).exp();
-            (tr != 0.0).then(|| null.max(IMPORTANCE_FLOOR * seg.maj))
+            let sigma = ext.sigma(t, seg);
+            let null = Vec3::splat(seg.maj) - chroma * sigma;
+            tr *= null * (((rate - seg.maj) * dt).exp() / rate);
+            (tr != Vec3::ZERO).then(|| (seg.maj - sigma).max(IMPORTANCE_FLOOR * seg.maj))
         }
     });
     tr
@@ -234,16 +256,18 @@ impl Transmittance {
         }
     }
 
+    /// Each channel's transmittance (channel c's sigma is `chroma_c` times `ext`'s).
     #[inline]
     pub fn estimate(
         self,
         segments: impl Iterator<Item = Segment>,
         rng: &mut Rng,
         ext: &mut impl Extinction,
-    ) -> f32 {
+        chroma: Vec3,
+    ) -> Vec3 {
         match self {
-            Transmittance::Ratio => ratio_tracking(segments, rng, ext),
-            Transmittance::Importance => importance_ratio_tracking(segments, rng, ext),
+            Transmittance::Ratio => ratio_tracking(segments, rng, ext, chroma),
+            Transmittance::Importance => importance_ratio_tracking(segments, rng, ext, chroma),
         }
     }
 }

@@ -101,3 +101,26 @@ fn importance_sampled_shadow_rays_render_within_noise_of_ratio_tracking() {
     let p = agreement(importance.film(), exact.film(), BLOCK);
     assert_agrees(&p, &noise, "importance-sampled ratio tracking");
 }
+
+#[test]
+fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
+    // Chromatic extinction and albedo on the multi-grid + noise scene: the progressive,
+    // learned majorant (of the largest channel) against the exact one, in passes of 4.
+    let name = "plume_detail.toml";
+    let sets = [
+        "medium.extinction=[1.0, 0.7, 0.4]",
+        "medium.albedo=[0.95, 0.8, 0.6]",
+    ];
+    let exact = render_with(name, Method::Bound, 1, SPP, &sets);
+    let noise = agreement(
+        render_with(name, Method::Bound, 2, SPP, &sets).film(),
+        exact.film(),
+        BLOCK,
+    );
+    let p = agreement(
+        render_with(name, Method::Progressive, 2, 4, &sets).film(),
+        exact.film(),
+        BLOCK,
+    );
+    assert_agrees(&p, &noise, "coloured plume, passes of 4");
+}

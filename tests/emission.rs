@@ -1,6 +1,6 @@
-//! Emission: blackbody radiance and colour against Planck's law, emitting media against closed
-//! forms and quadrature (bounding and clamping majorants), bad emission input, and pyro files
-//! rendered as fire.
+//! Emission and pyro files: blackbody radiance and colour against Planck's law, emitting media
+//! against closed forms and quadrature (bounding and clamping majorants), bad emission input,
+//! and bare pyro files rendered as fire (and their colour grids as the albedo).
 
 mod common;
 
@@ -279,4 +279,47 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
         .filter(|p| p.mean().max_element() > 0.01)
         .count();
     assert!(lit > 10, "{lit} pixels glow");
+}
+
+#[test]
+fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
+    use nulltrack::emission::Input;
+    use nulltrack::scene::{Up, scene_for_vdb};
+    let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Up::Z).unwrap();
+    assert!(chose.contains("'color' as the albedo"), "{chose}");
+    let channels: Vec<_> = file
+        .medium
+        .albedo
+        .iter()
+        .map(|a| match a {
+            Input::Node(n) => match &file.density.nodes[n] {
+                nulltrack::field::spec::NodeSpec::Vdb(v) => (v.grid.clone(), v.component),
+                other => panic!("{other:?}"),
+            },
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    use nulltrack::field::vdb::Channel;
+    let color = |c| ("color".to_string(), Some(c));
+    assert_eq!(
+        channels,
+        [color(Channel::R), color(Channel::G), color(Channel::B)]
+    );
+    // Under a white sky alone, the warm albedo (0.9, 0.6, 0.2) makes the smoke warm.
+    let mut text = toml::to_string(&file).unwrap();
+    text = text.replace("[sun]", "[unused]");
+    let mut doc: toml::Table = text.parse().unwrap();
+    doc.remove("unused");
+    doc.insert(
+        "environment".into(),
+        toml::from_str("radiance = [1.0, 1.0, 1.0]").unwrap(),
+    );
+    let mut r = Renderer::new(&scene_from(&toml::to_string(&doc).unwrap()))
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    r.pass(4);
+    let centre = r.film().pixels[r.film().pixels.len() / 2 + r.film().width as usize / 2].mean();
+    assert!(
+        centre.x > 1.2 * centre.y && centre.y > 1.2 * centre.z,
+        "{centre}"
+    );
 }

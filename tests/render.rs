@@ -137,6 +137,122 @@ fn single_scattering_matches_quadrature() {
     }
 }
 
+/// The cube with per-channel extinction `e` (and `albedo` per channel).
+fn chromatic_cube(
+    sigma: f32,
+    e: [f32; 3],
+    albedo: [f32; 3],
+    extra: &str,
+    offset: [f32; 2],
+) -> String {
+    cube_scene(sigma, 0.0, extra, offset).replace(
+        "albedo = [0, 0, 0]",
+        &format!("extinction = {e:?}\nalbedo = {albedo:?}"),
+    )
+}
+
+#[test]
+fn a_coloured_cube_transmits_exp_minus_sigma_c_d_per_channel() {
+    // Spectral tracking of the camera ray: one walk decides for all channels.
+    let e = [1.0f32, 0.5, 0.2];
+    let env = "[environment]\nradiance = [1.0, 1.0, 1.0]";
+    for (sigma, offset) in [(0.6, [0.0, 0.0]), (2.0, [0.4, -0.3])] {
+        let film = render(
+            &scene_from(&chromatic_cube(sigma, e, [0.0; 3], env, offset)),
+            40000,
+        );
+        let p = film.pixels[0];
+        for (c, e) in e.iter().enumerate() {
+            let expected = (-2.0 * sigma as f64 * *e as f64).exp();
+            let zs = z(p.mean()[c], expected, p.variance_of_mean()[c]);
+            assert!(
+                zs.abs() < 4.0,
+                "sigma {sigma} channel {c}: {} vs {expected} (z = {zs})",
+                p.mean()[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_coloured_medium_matches_quadrature_of_single_scattering_per_channel() {
+    // Chromatic extinction and albedo: the camera ray by spectral tracking, the sun by ratio
+    // tracking per channel; each channel against its own grey quadrature.
+    let to_sun = Vec3::new(0.4, -0.5, 0.77).normalize();
+    let d = -to_sun;
+    let (sigma, e, albedo, g) = (1.5f32, [1.0f32, 0.6, 0.25], [0.9f32, 0.7, 0.8], 0.3f32);
+    let extra = format!(
+        "[sun]\ndirection = [{}, {}, {}]\nirradiance = [2.0, 2.0, 2.0]\n[render]\nmax_depth = 1",
+        d.x, d.y, d.z
+    );
+    let text = chromatic_cube(sigma, e, albedo, &extra, [0.2, -0.1])
+        .replace("[medium]", &format!("[medium]\ng = {g}"));
+    let film = render(&scene_from(&text), 60000);
+    let p = film.pixels[0];
+    for c in 0..3 {
+        let expected = single_scattering(
+            (sigma * e[c]) as f64,
+            albedo[c] as f64,
+            g,
+            2.0,
+            to_sun,
+            Vec3::new(0.2, -1.0, -0.1),
+        );
+        let zs = z(p.mean()[c], expected, p.variance_of_mean()[c]);
+        assert!(
+            zs.abs() < 4.0,
+            "channel {c}: {} vs {expected} (z = {zs})",
+            p.mean()[c]
+        );
+    }
+}
+
+#[test]
+fn an_albedo_read_from_a_colour_grid_is_used_at_each_collision() {
+    // A furnace in the red channel only: its albedo is the x channel of the fixture's `vel`
+    // grid (1 wherever the medium is), so every red sample equals the environment, while
+    // green and blue (albedo 0.3) lose light.
+    let text = format!(
+        r#"
+[camera]
+eye = [3.5, -6.0, 3.5]
+target = [3.5, 3.5, 3.5]
+up = [0.0, 0.0, 1.0]
+fov = 40.0
+resolution = [6, 6]
+[environment]
+radiance = [0.5, 0.5, 0.5]
+[medium]
+density_scale = 1.5
+albedo = ["red", 0.3, 0.3]
+[render]
+max_depth = 100000
+[density]
+output = "block"
+[density.nodes.block]
+kind = "box"
+center = [3.5, 3.5, 3.5]
+size = [7.0, 7.0, 7.0]
+[density.nodes.red]
+kind = "vdb"
+file = {:?}
+grid = "vel"
+component = "r"
+"#,
+        test_data("pyopenvdb_fixtures.vdb").to_str().unwrap()
+    );
+    let film = render(&scene_from(&text), 16);
+    for p in &film.pixels {
+        let spread = p.sum_sq.x / 16.0 - (p.sum.x / 16.0).powi(2);
+        assert!(
+            (p.mean().x - 0.5).abs() < 1e-4 && spread < 1e-8,
+            "red {} (spread {spread})",
+            p.mean().x
+        );
+        assert!(p.mean().y < 0.49 && p.mean().z < 0.49, "{}", p.mean());
+    }
+}
+
 #[test]
 fn henyey_greenstein_is_normalised_and_samples_have_mean_cosine_g() {
     let mut rng = Rng::new(20, 0);

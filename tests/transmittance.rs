@@ -136,15 +136,22 @@ fn estimates(
     };
     (0..n)
         .map(|_| match estimator {
-            "ratio" => ratio_tracking(std::iter::once(seg), &mut rng, &mut ray) as f64,
+            "ratio" => ratio_tracking(std::iter::once(seg), &mut rng, &mut ray, Vec3::ONE).x as f64,
             "importance" => {
-                importance_ratio_tracking(std::iter::once(seg), &mut rng, &mut ray) as f64
+                importance_ratio_tracking(std::iter::once(seg), &mut rng, &mut ray, Vec3::ONE).x
+                    as f64
             }
             _ => {
                 // Escape indicator of (weighted) delta tracking, collisions absorbing.
-                let f = free_flight(std::iter::once(seg), &mut rng, &mut ray);
+                let f = free_flight(
+                    std::iter::once(seg),
+                    &mut rng,
+                    &mut ray,
+                    Vec3::ONE,
+                    Vec3::ONE,
+                );
                 match f.hit {
-                    None => f.weight as f64,
+                    None => f.weight.x as f64,
                     Some(_) => 0.0,
                 }
             }
@@ -210,14 +217,22 @@ fn ratio_tracking_over_dda_segments_of_a_bound_grid_estimates_exp_minus_tau() {
         };
         let mut rng = Rng::new(50 + i as u64, 0);
         let xs: Vec<f64> = (0..60_000)
-            .map(|_| ratio_tracking(grid.walk(c.o, c.d, c.t0, c.t1), &mut rng, &mut ray) as f64)
+            .map(|_| {
+                ratio_tracking(
+                    grid.walk(c.o, c.d, c.t0, c.t1),
+                    &mut rng,
+                    &mut ray,
+                    Vec3::ONE,
+                )
+                .x as f64
+            })
             .collect();
         let (m, se) = mean_se(&xs);
         assert!((m - t).abs() < Z * se, "ray {i}: {m} +- {se} vs T = {t}");
         let xs: Vec<f64> = (0..60_000)
             .map(|_| {
-                importance_ratio_tracking(grid.walk(c.o, c.d, c.t0, c.t1), &mut rng, &mut ray)
-                    as f64
+                let walk = grid.walk(c.o, c.d, c.t0, c.t1);
+                importance_ratio_tracking(walk, &mut rng, &mut ray, Vec3::ONE).x as f64
             })
             .collect();
         let (m, se) = mean_se(&xs);

@@ -482,7 +482,7 @@ fn grids_that_are_not_densities_are_refused_by_name() {
     );
     let e = err(&smoke, "velocity");
     assert!(
-        e.contains("'velocity'") && e.contains("vec3s") && e.contains("float or double"),
+        e.contains("'velocity'") && e.contains("vec3s") && e.contains("component = \"r\""),
         "{e}"
     );
     let e = err(&fixtures, "mask");
@@ -644,4 +644,31 @@ fn damage_after_the_grids_a_scene_names_does_not_stop_it() {
         String::from_utf8_lossy(&ok.stderr)
     );
     assert_clean_failure(&scene("temperature"), &["cut.vdb", "file ends early"]);
+}
+
+#[test]
+fn a_channel_of_a_vec3_grid_reads_as_a_float_grid() {
+    // The fixture's `vel` is (1, 0, 0) over the index block 0..7, voxel size 1.
+    let fixtures = VdbFile::open(&test_data("pyopenvdb_fixtures.vdb")).unwrap();
+    let mut x = fixtures.component_grid("vel", 0).unwrap().sampler();
+    let mut y = fixtures.component_grid("vel", 1).unwrap().sampler();
+    for p in [
+        Vec3::new(1.0, 2.0, 3.0),
+        Vec3::new(3.5, 3.5, 3.5),
+        Vec3::new(6.9, 0.2, 5.0),
+    ] {
+        assert_eq!((x.sample(p), y.sample(p)), (1.0, 0.0), "at {p}");
+    }
+    assert_eq!(x.sample(Vec3::splat(20.0)), 0.0, "the background's x");
+    let e = fixtures
+        .component_grid("linear_half", 0)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("'linear_half'") && e.contains("vec3 grid"),
+        "{e}"
+    );
+    let e = fixtures.component_grid("vel", 3).err().unwrap().to_string();
+    assert!(e.contains("channels 0, 1 and 2"), "{e}");
 }

@@ -12,6 +12,7 @@
 pub mod arith;
 pub mod bake;
 pub mod compile;
+pub mod input;
 pub mod noise;
 pub mod shapes;
 pub mod spec;

@@ -6,7 +6,9 @@
 //! file = "assets/smoke_plume_res64_f60_full.vdb"   # relative to the scene file
 //! grid = "density"
 //! ```
-//! Keys (defaults in brackets): `file`, `grid` ["density"], `translate` [0,0,0], `rotate`
+//! Keys (defaults in brackets): `file`, `grid` ["density"], `component` (a channel of a vec3
+//! grid, such as a colour: "r", "g", "b" or "x", "y", "z") [none: a float or double grid],
+//! `translate` [0,0,0], `rotate`
 //! (degrees about x, then y, then z) [0,0,0], `scale` (number or [x,y,z]) [1] — placing the
 //! grid in the scene; `value_scale` [1], `value_offset` [0] — applied to the values read.
 //!
@@ -36,6 +38,8 @@ pub struct VdbSpec {
     pub file: PathBuf,
     #[serde(default = "density")]
     pub grid: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub component: Option<Channel>,
     #[serde(default)]
     pub translate: [f32; 3],
     #[serde(default)]
@@ -46,6 +50,28 @@ pub struct VdbSpec {
     pub value_scale: f32,
     #[serde(default)]
     pub value_offset: f32,
+}
+
+/// A channel of a vec3 grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    R,
+    G,
+    B,
+    X,
+    Y,
+    Z,
+}
+
+impl Channel {
+    fn index(self) -> u8 {
+        match self {
+            Channel::R | Channel::X => 0,
+            Channel::G | Channel::Y => 1,
+            Channel::B | Channel::Z => 2,
+        }
+    }
 }
 
 impl VdbSpec {
@@ -61,9 +87,11 @@ impl VdbSpec {
         let vdb = loader
             .file(&self.file)
             .with_context(|| format!("density node '{name}', key 'file'"))?;
-        let scalar = vdb
-            .scalar_grid(&self.grid)
-            .with_context(|| format!("density node '{name}', key 'grid'"))?;
+        let scalar = match self.component {
+            None => vdb.scalar_grid(&self.grid),
+            Some(c) => vdb.component_grid(&self.grid, c.index()),
+        }
+        .with_context(|| format!("density node '{name}', key 'grid'"))?;
         let info = vdb.grid_info(&self.grid)?;
         let v = Vec3::new(
             info.voxel_size.x as f32,

@@ -98,6 +98,11 @@ pub(super) mod bridge {
         /// The names of the grids read into memory.
         fn resident_grids(self: &VdbFile) -> Vec<String>;
         fn scalar_grid(self: &VdbFile, name: &str) -> Result<UniquePtr<ScalarGrid>>;
+        fn component_grid(
+            self: &VdbFile,
+            name: &str,
+            component: u8,
+        ) -> Result<UniquePtr<ScalarGrid>>;
 
         fn box_sampler(self: &ScalarGrid) -> UniquePtr<BoxSampler>;
         fn range_over_box(self: &ScalarGrid, lo: Vec3d, hi: Vec3d) -> Result<ValueRange>;

@@ -52,6 +52,11 @@ impl GridInfo {
         matches!(self.value_type.as_str(), "float" | "double")
     }
 
+    /// A vec3 of floats or doubles (velocity, colour).
+    pub fn is_vec3(&self) -> bool {
+        matches!(self.value_type.as_str(), "vec3s" | "vec3d")
+    }
+
     /// The value type as a reader sees it: half-stored floats are read as float.
     pub fn type_label(&self) -> String {
         if self.stored_as_half {
@@ -134,6 +139,15 @@ impl VdbFile {
         let inner = self
             .inner
             .scalar_grid(name)
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        Ok(ScalarGrid::new(inner))
+    }
+
+    /// Channel `component` (0, 1, 2) of a vec3 grid (a colour, `Cd`), as a float grid.
+    pub fn component_grid(&self, name: &str, component: u8) -> Result<ScalarGrid> {
+        let inner = self
+            .inner
+            .component_grid(name, component)
             .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(ScalarGrid::new(inner))
     }

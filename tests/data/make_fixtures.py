@@ -98,3 +98,16 @@ for i in range(16):
         for k in range(16):
             acc.setValueOn((i, j, k), rng.uniform(0.0, 2.0))
 vdb.write("tree.vdb", grids=[tree, frustum], metadata={"creator": "make_fixtures.py"})
+
+# A coloured smoke: a density block with a vec3 `color` grid beside it (Blender's smoke
+# colour), voxel size 0.1: warm (0.9, 0.6, 0.2) over the same block.
+smoke = vdb.FloatGrid()
+smoke.name = "density"
+smoke.gridClass = vdb.GridClass.FOG_VOLUME
+smoke.transform = vdb.createLinearTransform(voxelSize=0.1)
+smoke.fill((0, 0, 0), (11, 11, 11), 0.8)
+color = vdb.Vec3SGrid()
+color.name = "color"
+color.transform = vdb.createLinearTransform(voxelSize=0.1)
+color.fill((0, 0, 0), (11, 11, 11), (0.9, 0.6, 0.2))
+vdb.write("coloured_smoke.vdb", grids=[smoke, color], metadata={"creator": "make_fixtures.py"})
