@@ -124,3 +124,10 @@ fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     );
     assert_agrees(&p, &noise, "coloured plume, passes of 4");
 }
+
+#[test]
+fn an_emitting_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
+    // The procedural fireball: its majorant is learned (a graph of noise), and its emission
+    // is collected at tentative collisions of the clamped medium.
+    assert_within_noise("procedural_fire.toml");
+}
