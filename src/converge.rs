@@ -175,6 +175,7 @@ pub fn reference(
         rgb: film.mean(),
         variance: Some(film.variance()),
         samples: None,
+        extra: Vec::new(),
         attributes: vec![
             ("nulltrack.spp".into(), film.samples_per_pixel().to_string()),
             ("nulltrack.reference.key".into(), key),

@@ -16,9 +16,22 @@ pub struct RgbImage {
     pub rgb: Vec<Vec3>,
     pub variance: Option<Vec<Vec3>>,
     pub samples: Option<Vec<f32>>,
+    /// Further float channels by name (a partial render's sums).
+    pub extra: Vec<(String, Vec<f32>)>,
     /// Text attributes stored in (or read from) the EXR header.
     pub attributes: Vec<(String, String)>,
 }
+
+/// The channels every image may have; others are `extra`.
+const KNOWN: [&str; 7] = [
+    "R",
+    "G",
+    "B",
+    "variance.R",
+    "variance.G",
+    "variance.B",
+    "samples",
+];
 
 fn channel(name: &str, values: Vec<f32>) -> AnyChannel<FlatSamples> {
     AnyChannel::new(name, FlatSamples::F32(values))
@@ -40,6 +53,9 @@ impl RgbImage {
         }
         if let Some(n) = &self.samples {
             channels.push(channel("samples", n.clone()));
+        }
+        for (name, values) in &self.extra {
+            channels.push(channel(name, values.clone()));
         }
         let mut attributes = LayerAttributes::default();
         for (k, v) in &self.attributes {
@@ -94,12 +110,20 @@ impl RgbImage {
                 _ => None,
             })
             .collect();
+        let extra = layer
+            .channel_data
+            .list
+            .iter()
+            .filter(|c| !KNOWN.contains(&c.name.to_string().as_str()))
+            .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+            .collect();
         Ok(RgbImage {
             width,
             height,
             rgb,
             variance: rgb3(["variance.R", "variance.G", "variance.B"]),
             samples: find("samples"),
+            extra,
             attributes,
         })
     }

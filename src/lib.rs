@@ -21,6 +21,7 @@ pub mod light;
 pub mod majorant;
 pub mod medium;
 pub mod output;
+pub mod partial;
 pub mod phase;
 pub mod quadrature;
 pub mod render;

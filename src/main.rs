@@ -45,6 +45,40 @@ enum Command {
     },
     /// Render a scene (.toml), or a .vdb file framed and lit automatically.
     Render(RenderArgs),
+    /// Merge partial renders (`render --passes`, from any machines) of one render into its
+    /// image: the same, to float rounding, as one render of all their passes.
+    Merge {
+        /// The partial EXRs, in any order.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// The merged EXR (itself a partial: it can be merged again).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Also write the workers' learned majorants, merged by cell-wise maximum.
+        #[arg(long, value_name = "M.ntmaj")]
+        majorant_out: Option<PathBuf>,
+        /// Do not write the PNG preview.
+        #[arg(long)]
+        no_png: bool,
+    },
+    /// Learn a scene's majorant in a few cheap passes and write it: the pilot job whose grid
+    /// every farm worker loads (`render --majorant M`), so none averages in unlearned passes.
+    Learn {
+        scene: PathBuf,
+        /// The majorant grid to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Passes of 1 sample per pixel.
+        #[arg(long, default_value_t = 8)]
+        passes: u32,
+        /// The pilot's image size (the majorant does not depend on it) [a quarter of the
+        /// scene's pixels].
+        #[arg(long, value_parser = parse_res)]
+        res: Option<[u32; 2]>,
+        /// Override scene values, as for render.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Render with several methods until a time budget runs out; chart error against time
     /// and against density lookups.
     Converge(ConvergeArgs),
@@ -165,6 +199,30 @@ struct RenderArgs {
     /// Write the effective scene as TOML (a starting point for a real scene).
     #[arg(long)]
     scene_out: Option<PathBuf>,
+    /// Render only passes A to B (1-based, inclusive) of the whole render, with the same
+    /// seeds, the majorant frozen as it starts: a partial render for `merge` (farm work).
+    #[arg(long, value_parser = parse_range, value_name = "A..B")]
+    passes: Option<(u32, u32)>,
+    /// Continue the render a partial EXR holds (an interrupted or shorter render of this
+    /// scene): its passes are kept, the rest rendered.
+    #[arg(long, value_name = "PARTIAL.exr")]
+    resume: Option<PathBuf>,
+    /// Start from this majorant grid (a pilot's, from `nulltrack learn`): render.majorant.load.
+    #[arg(long, value_name = "M.ntmaj")]
+    majorant: Option<PathBuf>,
+}
+
+fn parse_range(s: &str) -> Result<(u32, u32), String> {
+    let (a, b) = s
+        .split_once("..")
+        .or_else(|| s.split_once('-'))
+        .ok_or("expected A..B, e.g. 1..4")?;
+    let n = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("'{t}' is not a pass number"))
+    };
+    Ok((n(a)?, n(b)?))
 }
 
 fn parse_res(s: &str) -> Result<[u32; 2], String> {
@@ -335,6 +393,13 @@ fn render(args: RenderArgs) -> Result<()> {
         "camera.resolution",
         args.res.map(|[w, h]| format!("[{w}, {h}]")),
     );
+    set(
+        "render.majorant.load",
+        args.majorant.as_ref().map(|m| {
+            let m = std::path::absolute(m).unwrap_or_else(|_| m.clone());
+            toml::Value::String(m.display().to_string()).to_string()
+        }),
+    );
     let scene = if args.input.extension().is_some_and(|e| e == "vdb") {
         let (scene, chose) =
             Scene::for_vdb(&args.input, args.grid.as_deref(), args.up, &overrides)?;
@@ -347,11 +412,20 @@ fn render(args: RenderArgs) -> Result<()> {
         nulltrack::output::write_atomic(out, |tmp| Ok(std::fs::write(tmp, scene.to_toml()?)?))?;
         println!("wrote the scene to {}", out.display());
     }
+    // A range of passes goes beside the whole render's image, named by its passes.
+    let exr = args.output.clone().or_else(|| {
+        let (a, b) = args.passes?;
+        Some(
+            scene
+                .output_path()
+                .with_extension(format!("passes-{a}-{b}.exr")),
+        )
+    });
     let output = Output {
         exposure: args.exposure,
         write_every: args.write_every,
         stats_csv: args.stats.clone(),
-        ..Output::for_scene(&scene, args.output.as_deref(), !args.no_png)?
+        ..Output::for_scene(&scene, exr.as_deref(), !args.no_png)?
     };
     output.check_writable()?;
     if let Some(n) = args.threads.filter(|n| *n > 1024) {
@@ -361,6 +435,14 @@ fn render(args: RenderArgs) -> Result<()> {
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
     let mut renderer = Renderer::new(&scene)?;
+    if let Some((a, b)) = args.passes {
+        renderer.only_passes(a, b)?;
+    }
+    if let Some(p) = &args.resume {
+        let what = p.display().to_string();
+        renderer.resume(nulltrack::partial::Partial::read(p)?, &what)?;
+        eprintln!("resuming {what} after {} passes", renderer.passes_done());
+    }
     let r = &scene.file.render;
     eprintln!(
         "rendering {} at {}x{}, {} spp in passes of {}, majorant {}, {} threads",
@@ -421,6 +503,68 @@ fn render(args: RenderArgs) -> Result<()> {
             outcome.passes.len()
         );
     }
+    Ok(())
+}
+
+fn merge(
+    parts: &[PathBuf],
+    output: &std::path::Path,
+    majorant_out: Option<&std::path::Path>,
+    png: bool,
+) -> Result<()> {
+    use nulltrack::partial::{Partial, merge};
+    let read: Vec<(String, Partial)> = parts
+        .iter()
+        .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
+        .collect::<Result<_>>()?;
+    let merged = merge(&read)?;
+    let image = merged.image(&[]);
+    image.write_exr(output)?;
+    if png {
+        image.write_png(&output.with_extension("png"), 0.0)?;
+    }
+    println!(
+        "wrote {}: {} partials, passes {:?}, {} spp",
+        output.display(),
+        parts.len(),
+        merged.passes,
+        merged.film.samples_per_pixel()
+    );
+    if let Some(m) = majorant_out {
+        let Some(bytes) = &merged.majorant else {
+            bail!("the partials carry no majorant grid to merge");
+        };
+        nulltrack::output::write_atomic(m, |tmp| Ok(std::fs::write(tmp, bytes)?))?;
+        println!("wrote the merged majorant to {}", m.display());
+    }
+    Ok(())
+}
+
+fn learn(
+    scene: &std::path::Path,
+    output: &std::path::Path,
+    passes: u32,
+    res: Option<[u32; 2]>,
+    mut overrides: Vec<String>,
+) -> Result<()> {
+    let base = Scene::load_with(scene, &overrides)?;
+    let [w, h] = res.unwrap_or_else(|| {
+        let [w, h] = base.file.camera.resolution;
+        [w.div_ceil(2), h.div_ceil(2)]
+    });
+    overrides.push(format!("camera.resolution=[{w}, {h}]"));
+    let scene_obj = Scene::load_with(scene, &overrides)?;
+    let mut renderer = nulltrack::render::Renderer::new(&scene_obj)?;
+    let cancel = AtomicBool::new(false);
+    let start = std::time::Instant::now();
+    renderer.render(passes.max(1), 1, &cancel, |_, _, _| Ok(()))?;
+    renderer.majorant.save(output)?;
+    println!(
+        "learned the majorant of {} in {passes} passes of 1 spp at {w}x{h} ({:.2} s); wrote {}",
+        scene.display(),
+        start.elapsed().as_secs_f64(),
+        output.display()
+    );
     Ok(())
 }
 
@@ -543,6 +687,19 @@ fn run(cli: Cli) -> Result<()> {
             storage,
         } => bake(scene, voxel_size, output, storage)?,
         Command::Render(args) => render(args)?,
+        Command::Merge {
+            parts,
+            output,
+            majorant_out,
+            no_png,
+        } => merge(&parts, &output, majorant_out.as_deref(), !no_png)?,
+        Command::Learn {
+            scene,
+            output,
+            passes,
+            res,
+            overrides,
+        } => learn(&scene, &output, passes, res, overrides)?,
         Command::Converge(args) => converge(args)?,
         Command::Compare {
             image,

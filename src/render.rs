@@ -9,14 +9,13 @@
 
 use crate::camera::Camera;
 use crate::film::Film;
-use crate::image::RgbImage;
 use crate::integrator::{Integrator, PathStats};
 use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::rng::Rng;
 use crate::scene::Scene;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -33,7 +32,18 @@ pub struct Renderer {
     pub transmittance: crate::tracking::Transmittance,
     pub seed: u64,
     film: Film,
+    /// The number of the next pass (0-based): the passes before it are done, or belong to
+    /// another partial render.
     passes_done: u32,
+    /// The first pass this film holds (0-based).
+    first_pass: u32,
+    /// Where to stop (0-based, exclusive), short of the render's last pass.
+    end_pass: Option<u32>,
+    /// The majorant stays as it started for every pass (a range of passes: see `partial`);
+    /// what the passes observe is learned once, at the end.
+    frozen: bool,
+    /// What partials of this render share (`partial::keys`).
+    keys: Vec<(String, String)>,
     /// Where the learned majorant is written after the render (`render.majorant.save`).
     save_majorant: Option<PathBuf>,
 }
@@ -109,6 +119,10 @@ impl Renderer {
             seed: r.seed,
             film: Film::new(camera.width, camera.height),
             passes_done: 0,
+            first_pass: 0,
+            end_pass: None,
+            frozen: false,
+            keys: crate::partial::keys(scene)?,
             save_majorant: r.majorant.save.as_ref().map(|p| scene.base.join(p)),
             camera,
         })
@@ -123,6 +137,61 @@ impl Renderer {
         self.passes_done
     }
 
+    /// Renders only passes `first..=last` (1-based) of the whole render, with the majorant
+    /// frozen as it starts (see `partial`).
+    pub fn only_passes(&mut self, first: u32, last: u32) -> Result<()> {
+        if first < 1 || last < first {
+            bail!("--passes {first}..{last}: expected A..B with 1 <= A <= B");
+        }
+        (self.first_pass, self.passes_done) = (first - 1, first - 1);
+        (self.end_pass, self.frozen) = (Some(last), true);
+        Ok(())
+    }
+
+    /// Continues the render a partial (`what`) holds: its film and passes (which must be the
+    /// first ones), and a learning majorant's state after them.
+    pub fn resume(&mut self, partial: crate::partial::Partial, what: &str) -> Result<()> {
+        let mine = self.partial();
+        mine.check_same_render(&partial, what)?;
+        let [(1, last)] = partial.passes[..] else {
+            bail!(
+                "{what}: holds passes {:?}; a render resumes from passes 1..N without gaps",
+                partial.passes
+            );
+        };
+        if partial.film.pixels.len() != self.film.pixels.len() {
+            bail!("{what}: its image size differs from the scene's");
+        }
+        if !self.frozen
+            && let Some(m) = &partial.majorant
+        {
+            self.majorant.load_bytes(m, what)?;
+        }
+        (self.film, self.passes_done, self.first_pass) = (partial.film, last, 0);
+        Ok(())
+    }
+
+    /// Learns what a frozen render's passes observed (nothing to do for a learning one).
+    pub fn finish_learning(&mut self) {
+        if self.frozen {
+            self.majorant.end_pass();
+        }
+    }
+
+    /// The film so far as a partial render.
+    pub fn partial(&self) -> crate::partial::Partial {
+        crate::partial::Partial {
+            keys: self.keys.clone(),
+            passes: (self.passes_done > self.first_pass)
+                .then_some((self.first_pass + 1, self.passes_done))
+                .into_iter()
+                .collect(),
+            frozen: self.frozen,
+            film: self.film.clone(),
+            majorant: Some(self.majorant.to_bytes()),
+        }
+    }
+
     /// Renders the next pass, of `spp` samples per pixel, into the film; then the majorant
     /// learns from it.
     pub fn pass(&mut self, spp: u32) -> PassReport {
@@ -131,7 +200,11 @@ impl Renderer {
         let stats = self.render_pass(&mut film, self.passes_done, spp);
         self.film = film;
         // Between passes: the learned majorant changes here only.
-        let update = self.majorant.end_pass();
+        let update = if self.frozen {
+            PassUpdate::default()
+        } else {
+            self.majorant.end_pass()
+        };
         let report = PassReport {
             pass: self.passes_done,
             spp_total: self.film.samples_per_pixel(),
@@ -144,8 +217,9 @@ impl Renderer {
     }
 
     /// Renders `spp` samples per pixel in passes of `pass_spp` (the last one shrunk to what
-    /// remains), reporting each pass through `on_pass`; stops after the pass in flight when
-    /// `cancel` is set. Returns whether it was cancelled.
+    /// remains), from the next pass to the last (or the range's end), reporting each pass
+    /// through `on_pass`; stops after the pass in flight when `cancel` is set. Returns
+    /// whether it was cancelled.
     pub fn render(
         &mut self,
         spp: u32,
@@ -155,7 +229,9 @@ impl Renderer {
     ) -> Result<bool> {
         let pass_spp = pass_spp.clamp(1, spp.max(1));
         let passes = spp.div_ceil(pass_spp);
-        for pass in 0..passes {
+        let end = self.end_pass.map_or(passes, |e| e.min(passes));
+        while self.passes_done < end {
+            let pass = self.passes_done;
             let report = self.pass(pass_spp.min(spp - pass * pass_spp));
             on_pass(self, &report, passes)?;
             if cancel.load(Ordering::SeqCst) {
@@ -277,21 +353,7 @@ impl Output {
     }
 
     fn write_images(&self, renderer: &Renderer, attributes: &[(String, String)]) -> Result<()> {
-        let film = renderer.film();
-        let mut attributes = attributes.to_vec();
-        attributes.push((
-            "nulltrack.passes".into(),
-            renderer.passes_done().to_string(),
-        ));
-        attributes.push(("nulltrack.spp".into(), film.samples_per_pixel().to_string()));
-        let image = RgbImage {
-            width: film.width as usize,
-            height: film.height as usize,
-            rgb: film.mean(),
-            variance: Some(film.variance()),
-            samples: Some(film.pixels.iter().map(|p| p.count as f32).collect()),
-            attributes,
-        };
+        let image = renderer.partial().image(attributes);
         image.write_exr(&self.exr)?;
         if let Some(png) = &self.png {
             image.write_png(png, self.exposure)?;
@@ -307,9 +369,10 @@ pub struct RenderOutcome {
     pub majorant_saved: Option<PathBuf>,
 }
 
-/// A scene's whole render: every pass, images written as `output` asks (and always after
-/// the last pass, or the pass in flight when `cancel` is set), statistics after every pass,
-/// the learned majorant saved at the end. `on_pass` hears of each pass.
+/// A scene's render (its passes from the next to the last, or the range asked for): images
+/// written as `output` asks and always at the end (after the pass in flight when `cancel` is
+/// set), each a partial render (`partial`), statistics after every pass, the learned
+/// majorant saved at the end. `on_pass` hears of each pass.
 pub fn run(
     scene: &Scene,
     renderer: &mut Renderer,
@@ -332,7 +395,7 @@ pub fn run(
             reports.push(report.clone());
             let done = renderer.passes_done();
             let last = done == passes || cancel.load(Ordering::SeqCst);
-            if last || output.write_every.is_some_and(|n| n > 0 && done % n == 0) {
+            if !last && output.write_every.is_some_and(|n| n > 0 && done % n == 0) {
                 output.write_images(renderer, &attributes)?;
             }
             if let Some(csv) = &output.stats_csv {
@@ -340,6 +403,8 @@ pub fn run(
             }
             Ok(())
         })?;
+    renderer.finish_learning();
+    output.write_images(renderer, &attributes)?;
     let majorant_saved = renderer.save_majorant()?.map(Path::to_path_buf);
     Ok(RenderOutcome {
         passes: reports,

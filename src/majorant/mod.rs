@@ -507,8 +507,9 @@ impl Majorant {
         }
     }
 
-    /// Writes the grid (to resume a render, or to start another one warm).
-    pub fn save(&self, path: &Path) -> Result<()> {
+    /// The grid as bytes: `NTMAJ001`, its resolution, bounds and values (what `save` writes
+    /// and partial renders carry).
+    pub fn to_bytes(&self) -> Vec<u8> {
         let g = &self.grid;
         let mut bytes = b"NTMAJ001".to_vec();
         for v in g.res.to_array() {
@@ -526,6 +527,12 @@ impl Majorant {
         for v in &g.values {
             bytes.extend(v.to_le_bytes());
         }
+        bytes
+    }
+
+    /// Writes the grid (to resume a render, or to start another one warm).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let bytes = self.to_bytes();
         crate::output::write_atomic(path, |tmp| Ok(std::fs::write(tmp, &bytes)?))
     }
 
@@ -533,39 +540,74 @@ impl Majorant {
     pub fn load(&mut self, path: &Path) -> Result<()> {
         let bytes = std::fs::read(path)
             .with_context(|| format!("cannot read majorant grid {}", path.display()))?;
-        let n = self.grid.len();
-        if bytes.len() != 8 + 12 + 24 + 4 * n || &bytes[..8] != b"NTMAJ001" {
-            bail!(
-                "{}: does not match this scene's majorant grid of {} cells (resolution {}), or is not a majorant grid",
-                path.display(),
-                n,
-                self.grid.res
-            );
-        }
-        let words: Vec<[u8; 4]> = bytes[8..]
-            .chunks(4)
-            .map(|c| c.try_into().expect("4 bytes"))
-            .collect();
-        let res = UVec3::new(
-            u32::from_le_bytes(words[0]),
-            u32::from_le_bytes(words[1]),
-            u32::from_le_bytes(words[2]),
-        );
-        let f: Vec<f32> = words[3..].iter().map(|w| f32::from_le_bytes(*w)).collect();
-        let (min, max) = (Vec3::from_slice(&f[0..3]), Vec3::from_slice(&f[3..6]));
+        self.load_bytes(&bytes, &path.display().to_string())?;
+        self.label += &format!(", loaded from {}", path.display());
+        Ok(())
+    }
+
+    /// Replaces the values with those of a grid's bytes (`to_bytes`); `what` names them.
+    pub fn load_bytes(&mut self, bytes: &[u8], what: &str) -> Result<()> {
+        let (res, bounds, values) = parse_grid(bytes, what)?;
         if res != self.grid.res
-            || !min.abs_diff_eq(self.grid.bounds.min, 1e-5)
-            || !max.abs_diff_eq(self.grid.bounds.max, 1e-5)
+            || !bounds.min.abs_diff_eq(self.grid.bounds.min, 1e-5)
+            || !bounds.max.abs_diff_eq(self.grid.bounds.max, 1e-5)
         {
             bail!(
-                "{}: majorant grid of resolution {res} over {min}..{max} does not match this scene's {} over {:?}",
-                path.display(),
+                "{what}: majorant grid of resolution {res} over {:?}..{:?} does not match this scene's {} over {:?}",
+                bounds.min,
+                bounds.max,
                 self.grid.res,
                 self.grid.bounds
             );
         }
-        self.grid.values = f[6..].to_vec();
-        self.label += &format!(", loaded from {}", path.display());
+        self.grid.values = values;
         Ok(())
     }
+}
+
+/// A grid's bytes (`Majorant::to_bytes`): resolution, bounds, values; `what` names them.
+fn parse_grid(bytes: &[u8], what: &str) -> Result<(UVec3, Aabb, Vec<f32>)> {
+    let header = 8 + 12 + 24;
+    if bytes.len() < header
+        || &bytes[..8] != b"NTMAJ001"
+        || !(bytes.len() - header).is_multiple_of(4)
+    {
+        bail!("{what}: not a majorant grid (a file `render.majorant.save` writes)");
+    }
+    let words: Vec<[u8; 4]> = bytes[8..]
+        .chunks(4)
+        .map(|c| c.try_into().expect("4 bytes"))
+        .collect();
+    let res = UVec3::new(
+        u32::from_le_bytes(words[0]),
+        u32::from_le_bytes(words[1]),
+        u32::from_le_bytes(words[2]),
+    );
+    let f: Vec<f32> = words[3..].iter().map(|w| f32::from_le_bytes(*w)).collect();
+    if res.as_u64vec3().element_product() != (f.len() - 6) as u64 {
+        bail!(
+            "{what}: a majorant grid of resolution {res} should hold {} cells, it holds {}",
+            res.as_u64vec3().element_product(),
+            f.len() - 6
+        );
+    }
+    let bounds = Aabb::new(Vec3::from_slice(&f[0..3]), Vec3::from_slice(&f[3..6]));
+    Ok((res, bounds, f[6..].to_vec()))
+}
+
+/// The cell-wise maximum of two grids' bytes (workers' learned majorants), which must share
+/// resolution and bounds; `what` names the second.
+pub fn merge_grids(a: &[u8], b: &[u8], what: &str) -> Result<Vec<u8>> {
+    let (ra, ba, va) = parse_grid(a, "the merged majorant")?;
+    let (rb, bb, vb) = parse_grid(b, what)?;
+    if ra != rb || !ba.min.abs_diff_eq(bb.min, 1e-5) || !ba.max.abs_diff_eq(bb.max, 1e-5) {
+        bail!(
+            "{what}: its majorant grid ({rb} cells over {bb:?}) differs from the others' ({ra} over {ba:?})"
+        );
+    }
+    let mut out = a[..8 + 12 + 24].to_vec();
+    for (x, y) in va.iter().zip(&vb) {
+        out.extend(x.max(*y).to_le_bytes());
+    }
+    Ok(out)
 }

@@ -1,0 +1,281 @@
+//! Partial renders: a film's per-pixel sums, sums of squares and sample counts, with which
+//! passes they hold and of what render, so that passes rendered on several machines merge
+//! into exactly the image one machine would have made, and an interrupted render resumes.
+//!
+//! Every EXR a render writes is one: beside its mean, variance and counts it holds channels
+//! `sum.R/G/B` and `sum_sq.R/G/B`, and attributes naming the render (`nulltrack.partial.*`):
+//! its resolution, seed, samples per pass, render settings (majorant, estimators, depth) and
+//! a hash of the rest of the scene (these must agree to merge), the passes it holds (1-based, inclusive ranges),
+//! whether the majorant was frozen, and the majorant grid after its passes (hex of
+//! `Majorant::to_bytes`).
+//!
+//! A pass depends on its number (its seed) and on the majorant it is estimated with. A whole
+//! render learns between passes; a render of a range of passes (`render --passes A..B`)
+//! keeps the majorant it starts from (loaded from a pilot's `learn`, or built from the scene)
+//! *frozen*, so that its passes are those of the frozen whole render, wherever they run; what
+//! they observe is learned once at the end and travels with the partial, and merged
+//! majorants are the cell-wise maximum.
+
+use crate::film::{Film, Pixel};
+use crate::image::RgbImage;
+use crate::scene::Scene;
+use anyhow::{Context, Result, bail};
+use glam::DVec3;
+use std::path::Path;
+
+/// What must agree between partials of one render, in the order they are compared.
+pub const KEYS: [&str; 5] = ["resolution", "seed", "pass_spp", "settings", "scene"];
+
+/// FNV-1a, 64 bits: a hash that is the same on every machine and build.
+fn fnv(text: &str) -> u64 {
+    text.bytes().fold(0xcbf29ce484222325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100000001b3)
+    })
+}
+
+/// The values of `KEYS` for a scene.
+pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
+    let f = &scene.file;
+    let r = &f.render;
+    // The majorant's settings without its file paths (workers may mount files elsewhere).
+    let mut majorant = r.majorant.clone();
+    (majorant.load, majorant.save) = (None, None);
+    let settings = format!(
+        "{}estimator {:?}, transmittance {:?}, max_depth {}",
+        toml::to_string(&majorant)?,
+        r.estimator,
+        r.transmittance,
+        r.max_depth
+    );
+    let mut rest = f.clone();
+    // What may differ between partials of one render: how many samples in all (a resumed
+    // render may ask for more), where the image goes, the majorant's load and save paths.
+    rest.render = Default::default();
+    let [w, h] = f.camera.resolution;
+    Ok(vec![
+        ("resolution".into(), format!("{w}x{h}")),
+        ("seed".into(), r.seed.to_string()),
+        ("pass_spp".into(), r.pass_spp.to_string()),
+        ("settings".into(), format!("{:016x}", fnv(&settings))),
+        (
+            "scene".into(),
+            format!("{:016x}", fnv(&toml::to_string(&rest)?)),
+        ),
+    ])
+}
+
+/// A partial render.
+#[derive(Clone, Debug)]
+pub struct Partial {
+    pub keys: Vec<(String, String)>,
+    /// The passes held, 1-based inclusive ranges, in order.
+    pub passes: Vec<(u32, u32)>,
+    pub frozen: bool,
+    pub film: Film,
+    /// The majorant grid after these passes (learned from them), if the render had a grid.
+    pub majorant: Option<Vec<u8>>,
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(text: &str) -> Option<Vec<u8>> {
+    text.len()
+        .is_multiple_of(2)
+        .then(|| {
+            (0..text.len())
+                .step_by(2)
+                .map(|i| u8::from_str_radix(text.get(i..i + 2)?, 16).ok())
+                .collect()
+        })
+        .flatten()
+}
+
+fn ranges_text(ranges: &[(u32, u32)]) -> String {
+    let parts: Vec<String> = ranges.iter().map(|(a, b)| format!("{a}-{b}")).collect();
+    parts.join(",")
+}
+
+impl Partial {
+    /// The number of passes held.
+    pub fn pass_count(&self) -> u32 {
+        self.passes.iter().map(|(a, b)| b - a + 1).sum()
+    }
+
+    /// As an image: mean, variance, counts, the sums, and the attributes (with `more`).
+    pub fn image(&self, more: &[(String, String)]) -> RgbImage {
+        let f = &self.film;
+        let channel = |name: &str, get: &dyn Fn(&Pixel) -> f64| {
+            (
+                name.to_string(),
+                f.pixels.iter().map(|p| get(p) as f32).collect(),
+            )
+        };
+        let mut extra = Vec::new();
+        for (c, n) in ["R", "G", "B"].iter().enumerate() {
+            extra.push(channel(&format!("sum.{n}"), &|p| p.sum[c]));
+            extra.push(channel(&format!("sum_sq.{n}"), &|p| p.sum_sq[c]));
+        }
+        let mut attributes: Vec<(String, String)> = self
+            .keys
+            .iter()
+            .map(|(k, v)| (format!("nulltrack.partial.{k}"), v.clone()))
+            .collect();
+        attributes.push(("nulltrack.partial.passes".into(), ranges_text(&self.passes)));
+        attributes.push(("nulltrack.partial.frozen".into(), self.frozen.to_string()));
+        if let Some(m) = &self.majorant {
+            attributes.push(("nulltrack.partial.majorant_grid".into(), hex(m)));
+        }
+        attributes.push(("nulltrack.passes".into(), self.pass_count().to_string()));
+        attributes.push(("nulltrack.spp".into(), f.samples_per_pixel().to_string()));
+        attributes.extend(more.iter().cloned());
+        RgbImage {
+            width: f.width as usize,
+            height: f.height as usize,
+            rgb: f.mean(),
+            variance: Some(f.variance()),
+            samples: Some(f.pixels.iter().map(|p| p.count as f32).collect()),
+            extra,
+            attributes,
+        }
+    }
+
+    /// Reads a partial (any EXR a render wrote), naming the file in every error.
+    pub fn read(path: &Path) -> Result<Partial> {
+        let what = path.display().to_string();
+        if !path.is_file() {
+            bail!("{what}: no such partial render (a file a render wrote)");
+        }
+        let img = RgbImage::read_exr(path)?;
+        let attr = |k: &str| {
+            img.attributes
+                .iter()
+                .find(|(a, _)| a == &format!("nulltrack.partial.{k}"))
+                .map(|(_, v)| v.clone())
+        };
+        let not_partial = || {
+            anyhow::anyhow!(
+                "{what}: not a partial render: it lacks nulltrack's partial attributes and sum channels (write it with nulltrack render)"
+            )
+        };
+        let keys = KEYS
+            .iter()
+            .map(|k| Ok((k.to_string(), attr(k).ok_or_else(not_partial)?)))
+            .collect::<Result<Vec<_>>>()?;
+        let passes = attr("passes")
+            .ok_or_else(not_partial)?
+            .split(',')
+            .map(|r| {
+                let (a, b) = r.split_once('-')?;
+                Some((a.parse().ok()?, b.parse().ok()?))
+            })
+            .collect::<Option<Vec<(u32, u32)>>>()
+            .filter(|r| r.iter().all(|(a, b)| 1 <= *a && a <= b))
+            .with_context(|| format!("{what}: its pass ranges are unreadable"))?;
+        let channel = |name: &str| {
+            img.extra
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, v)| v.clone())
+                .filter(|v| v.len() == img.width * img.height)
+                .ok_or_else(not_partial)
+        };
+        let counts = img.samples.clone().ok_or_else(not_partial)?;
+        let mut sums = Vec::new();
+        for n in ["R", "G", "B"] {
+            sums.push((
+                channel(&format!("sum.{n}"))?,
+                channel(&format!("sum_sq.{n}"))?,
+            ));
+        }
+        let pixels = (0..counts.len())
+            .map(|i| Pixel {
+                sum: DVec3::new(
+                    sums[0].0[i] as f64,
+                    sums[1].0[i] as f64,
+                    sums[2].0[i] as f64,
+                ),
+                sum_sq: DVec3::new(
+                    sums[0].1[i] as f64,
+                    sums[1].1[i] as f64,
+                    sums[2].1[i] as f64,
+                ),
+                count: counts[i] as u32,
+            })
+            .collect();
+        let majorant = match attr("majorant_grid") {
+            Some(h) => Some(
+                unhex(&h).with_context(|| format!("{what}: its majorant grid is unreadable"))?,
+            ),
+            None => None,
+        };
+        Ok(Partial {
+            keys,
+            passes,
+            frozen: attr("frozen").is_some_and(|f| f == "true"),
+            film: Film {
+                width: img.width as u32,
+                height: img.height as u32,
+                pixels,
+            },
+            majorant,
+        })
+    }
+
+    /// Fails unless `other` (from `what`) belongs to the same render as this one.
+    pub fn check_same_render(&self, other: &Partial, what: &str) -> Result<()> {
+        for ((k, a), (_, b)) in self.keys.iter().zip(&other.keys) {
+            if a != b {
+                bail!("{what}: its {k} is {b}, the others' {a}: partials of different renders");
+            }
+        }
+        if self.frozen != other.frozen {
+            bail!(
+                "{what}: {} a frozen majorant and the others {}: partials of different renders",
+                if other.frozen { "has" } else { "does not have" },
+                if self.frozen { "do" } else { "do not" }
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Merges partials of one render, in any order: the sums add, the ranges join, the learned
+/// majorants take their cell-wise maximum. Refuses partials of different renders and
+/// overlapping passes, naming the file.
+pub fn merge(parts: &[(String, Partial)]) -> Result<Partial> {
+    let Some((_, first)) = parts.first() else {
+        bail!("nothing to merge: give partial renders");
+    };
+    let mut merged = first.clone();
+    for (what, p) in &parts[1..] {
+        merged.check_same_render(p, what)?;
+        for (a, b) in &p.passes {
+            if let Some((c, d)) = merged.passes.iter().find(|(c, d)| a <= d && c <= b) {
+                bail!("{what}: its passes {a}-{b} overlap passes {c}-{d} of the others");
+            }
+        }
+        merged.passes.extend(&p.passes);
+        for (m, q) in merged.film.pixels.iter_mut().zip(&p.film.pixels) {
+            m.sum += q.sum;
+            m.sum_sq += q.sum_sq;
+            m.count += q.count;
+        }
+        merged.majorant = match (&merged.majorant, &p.majorant) {
+            (Some(a), Some(b)) => Some(crate::majorant::merge_grids(a, b, what)?),
+            (a, b) => a.clone().or(b.clone()),
+        };
+    }
+    merged.passes.sort();
+    // Adjacent ranges join: 1-2 and 3-5 are 1-5.
+    let mut joined: Vec<(u32, u32)> = Vec::new();
+    for (a, b) in merged.passes {
+        match joined.last_mut() {
+            Some(last) if last.1 + 1 == a => last.1 = b,
+            _ => joined.push((a, b)),
+        }
+    }
+    merged.passes = joined;
+    Ok(merged)
+}

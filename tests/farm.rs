@@ -1,0 +1,227 @@
+//! Farm work: a render split into partial renders merges into the whole render's image (sums
+//! within float rounding, counts exact) in any order; partials of different renders,
+//! overlapping passes and missing or corrupt files are refused by name; a resumed render
+//! equals an uninterrupted one.
+
+mod common;
+
+use common::*;
+use nulltrack::image::RgbImage;
+use nulltrack::partial::Partial;
+use std::path::{Path, PathBuf};
+
+const SCENE: &str = "plume_detail.toml";
+
+/// Renders the default scene small, 6 passes of 1 spp, with `args` (whose `--set` come
+/// later, so they win), into `dir/name`.
+fn render(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
+    let out = dir.join(name);
+    let scene_path = scene(SCENE);
+    let mut all = vec![
+        "render",
+        scene_path.to_str().unwrap(),
+        "--set",
+        "camera.resolution=[48, 54]",
+        "--set",
+        "render.spp=6",
+        "--pass-spp",
+        "1",
+        "--no-png",
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    all.extend_from_slice(args);
+    let run = nulltrack(&all);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    out
+}
+
+fn merge(dir: &Path, parts: &[&Path]) -> std::process::Output {
+    let out = dir.join("merged.exr");
+    let mut args = vec!["merge", "-o", out.to_str().unwrap(), "--no-png"];
+    args.extend(parts.iter().map(|p| p.to_str().unwrap()));
+    nulltrack(&args)
+}
+
+/// Asserts two partials hold the same sums (to float rounding) and the same counts.
+fn assert_same_sums(a: &Partial, b: &Partial) {
+    assert_eq!(a.passes, b.passes);
+    for (p, q) in a.film.pixels.iter().zip(&b.film.pixels) {
+        assert_eq!(p.count, q.count);
+        let scale = q.sum.abs().max_element().max(1e-3);
+        assert!(
+            (p.sum - q.sum).abs().max_element() <= 1e-5 * scale,
+            "{} vs {}",
+            p.sum,
+            q.sum
+        );
+        let scale = q.sum_sq.abs().max_element().max(1e-3);
+        assert!((p.sum_sq - q.sum_sq).abs().max_element() <= 1e-5 * scale);
+    }
+}
+
+#[test]
+fn three_partials_merge_into_the_whole_render_in_any_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let m = d.join("pilot.ntmaj");
+    let scene_path = scene(SCENE);
+    let learn = nulltrack(&[
+        "learn",
+        scene_path.to_str().unwrap(),
+        "-o",
+        m.to_str().unwrap(),
+        "--passes",
+        "2",
+        "--res",
+        "48x54",
+    ]);
+    assert!(
+        learn.status.success(),
+        "{}",
+        String::from_utf8_lossy(&learn.stderr)
+    );
+    let pilot = ["--majorant", m.to_str().unwrap()];
+    let with = |range: &'static str| [&pilot[..], &["--passes", range]].concat();
+    let whole = render(d, "whole.exr", &with("1..6"));
+    let parts = [
+        render(d, "a.exr", &with("4..6")),
+        render(d, "b.exr", &with("1..2")),
+        render(d, "c.exr", &with("3..3")),
+    ];
+    let out = merge(d, &[&parts[0], &parts[1], &parts[2]]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let merged = Partial::read(&d.join("merged.exr")).unwrap();
+    let whole = Partial::read(&whole).unwrap();
+    assert_same_sums(&merged, &whole);
+    assert_eq!(merged.film.samples_per_pixel(), 6);
+    // The merged image is itself a partial: merged with nothing more it is unchanged, and
+    // its mean is the whole render's.
+    let img = RgbImage::read_exr(&d.join("merged.exr")).unwrap();
+    let whole_img = RgbImage::read_exr(&d.join("whole.exr")).unwrap();
+    let (e, _) = nulltrack::compare::errors(&img.rgb, &whole_img.rgb);
+    assert!(e < 1e-12, "MSE {e}");
+}
+
+#[test]
+fn partials_of_different_renders_and_overlapping_passes_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let base = render(d, "base.exr", &["--passes", "1..2"]);
+    let cases: [(&str, Vec<&str>, &str); 5] = [
+        (
+            "seed.exr",
+            vec!["--passes", "3..4", "--seed", "5"],
+            "its seed is 5",
+        ),
+        (
+            "res.exr",
+            vec!["--passes", "3..4", "--set", "camera.resolution=[40, 54]"],
+            "its resolution is 40x54",
+        ),
+        (
+            "scene.exr",
+            vec!["--passes", "3..4", "--set", "medium.density_scale=3"],
+            "its scene is",
+        ),
+        (
+            "settings.exr",
+            vec![
+                "--passes",
+                "3..4",
+                "--set",
+                "render.estimator=\"unclamped\"",
+            ],
+            "its settings is",
+        ),
+        (
+            "overlap.exr",
+            vec!["--passes", "2..3"],
+            "passes 2-3 overlap passes 1-2",
+        ),
+    ];
+    for (name, args, needle) in cases {
+        let other = render(d, name, &args);
+        let out = merge(d, &[&base, &other]);
+        let err = assert_clean_failure(&out, &[needle]);
+        assert!(err.contains(name), "{name}: {err}");
+        assert!(!d.join("merged.exr").exists(), "{name}: wrote a merge");
+    }
+    // A whole (learning) render and a frozen range do not mix either.
+    let learning = render(d, "learning.exr", &[]);
+    let out = merge(d, &[&base, &learning]);
+    assert_clean_failure(&out, &["learning.exr", "frozen"]);
+    // Missing and corrupt partials.
+    let out = merge(d, &[&base, &d.join("missing.exr")]);
+    assert_clean_failure(&out, &["missing.exr", "no such partial"]);
+    let text = d.join("notes.exr");
+    std::fs::write(&text, "not an image").unwrap();
+    assert_clean_failure(&merge(d, &[&base, &text]), &["notes.exr"]);
+    let plain = d.join("plain.exr");
+    RgbImage {
+        width: 48,
+        height: 54,
+        rgb: vec![glam::Vec3::ONE; 48 * 54],
+        ..Default::default()
+    }
+    .write_exr(&plain)
+    .unwrap();
+    assert_clean_failure(
+        &merge(d, &[&base, &plain]),
+        &["plain.exr", "not a partial render"],
+    );
+}
+
+#[test]
+fn a_resumed_render_equals_an_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A learning render: the majorant learns between passes; the partial carries its state.
+    let whole = render(d, "whole.exr", &[]);
+    let first = render(d, "first.exr", &["--set", "render.spp=3"]);
+    let resumed = render(d, "resumed.exr", &["--resume", first.to_str().unwrap()]);
+    assert_same_sums(
+        &Partial::read(&resumed).unwrap(),
+        &Partial::read(&whole).unwrap(),
+    );
+    // A frozen range resumed by the same range.
+    let part = render(d, "part.exr", &["--passes", "1..2"]);
+    let whole_range = render(d, "range.exr", &["--passes", "1..6"]);
+    let rest = render(
+        d,
+        "rest.exr",
+        &["--passes", "1..6", "--resume", part.to_str().unwrap()],
+    );
+    assert_same_sums(
+        &Partial::read(&rest).unwrap(),
+        &Partial::read(&whole_range).unwrap(),
+    );
+    // A partial that does not start at pass 1 cannot be resumed.
+    let late = render(d, "late.exr", &["--passes", "3..4"]);
+    let scene_path = scene(SCENE);
+    let out = nulltrack(&[
+        "render",
+        scene_path.to_str().unwrap(),
+        "--res",
+        "48x54",
+        "--spp",
+        "6",
+        "--pass-spp",
+        "1",
+        "--passes",
+        "1..6",
+        "--resume",
+        late.to_str().unwrap(),
+        "-o",
+        d.join("x.exr").to_str().unwrap(),
+    ]);
+    assert_clean_failure(&out, &["late.exr", "resumes from passes 1..N"]);
+}
