@@ -207,6 +207,10 @@ struct RenderArgs {
     /// scene): its passes are kept, the rest rendered.
     #[arg(long, value_name = "PARTIAL.exr")]
     resume: Option<PathBuf>,
+    /// Render frames A to B of a sequence (vdb files named with #### or {frame:04}), into
+    /// numbered images; each frame's majorant starts from the previous frame's learned one.
+    #[arg(long, value_parser = parse_range, value_name = "A-B")]
+    frames: Option<(u32, u32)>,
     /// Start from this majorant grid (a pilot's, from `nulltrack learn`): render.majorant.load.
     #[arg(long, value_name = "M.ntmaj")]
     majorant: Option<PathBuf>,
@@ -378,7 +382,6 @@ fn on_interrupt() {
 }
 
 fn render(args: RenderArgs) -> Result<()> {
-    use nulltrack::render::{Output, Renderer, run};
     let mut overrides = args.overrides.clone();
     let mut set = |key: &str, v: Option<String>| {
         if let Some(v) = v {
@@ -421,11 +424,43 @@ fn render(args: RenderArgs) -> Result<()> {
                 .with_extension(format!("passes-{a}-{b}.exr")),
         )
     });
+    let Some((first, last)) = args.frames else {
+        render_scene(&args, &scene, exr, None)?;
+        return Ok(());
+    };
+    if first > last {
+        bail!("--frames {first}-{last}: expected A-B with A <= B");
+    }
+    // A sequence: numbered images, each frame's majorant starting from the previous one's.
+    let mut warm: Option<(u32, Vec<u8>)> = None;
+    for frame in first..=last {
+        let at = scene.at_frame(frame)?;
+        let base = exr.clone().unwrap_or_else(|| at.output_path());
+        let numbered = nulltrack::scene::frame_path(&base, frame)
+            .unwrap_or_else(|| base.with_extension(format!("{frame:04}.exr")));
+        let prev = warm
+            .as_ref()
+            .map(|(f, m)| (format!("frame {f}"), m.as_slice()));
+        let learned = render_scene(&args, &at, Some(numbered), prev)?;
+        warm = Some((frame, learned));
+    }
+    Ok(())
+}
+
+/// Renders one scene (a frame of a sequence: `warm` is the previous frame's name and learned
+/// majorant) as the flags ask; returns the majorant grid it ends with.
+fn render_scene(
+    args: &RenderArgs,
+    scene: &Scene,
+    exr: Option<PathBuf>,
+    warm: Option<(String, &[u8])>,
+) -> Result<Vec<u8>> {
+    use nulltrack::render::{Output, Renderer, run};
     let output = Output {
         exposure: args.exposure,
         write_every: args.write_every,
         stats_csv: args.stats.clone(),
-        ..Output::for_scene(&scene, exr.as_deref(), !args.no_png)?
+        ..Output::for_scene(scene, exr.as_deref(), !args.no_png)?
     };
     output.check_writable()?;
     if let Some(n) = args.threads.filter(|n| *n > 1024) {
@@ -434,7 +469,10 @@ fn render(args: RenderArgs) -> Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()?;
-    let mut renderer = Renderer::new(&scene)?;
+    let mut renderer = Renderer::new(scene)?;
+    if let Some((what, grid)) = warm {
+        renderer.majorant.warm_start(grid, &what)?;
+    }
     if let Some((a, b)) = args.passes {
         renderer.only_passes(a, b)?;
     }
@@ -461,7 +499,7 @@ fn render(args: RenderArgs) -> Result<()> {
     RENDERING.store(true, Ordering::SeqCst);
     let outcome = pool.install(|| {
         run(
-            &scene,
+            scene,
             &mut renderer,
             &output,
             &INTERRUPTED,
@@ -503,7 +541,7 @@ fn render(args: RenderArgs) -> Result<()> {
             outcome.passes.len()
         );
     }
-    Ok(())
+    Ok(renderer.majorant.to_bytes())
 }
 
 fn merge(

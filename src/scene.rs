@@ -362,6 +362,29 @@ impl Scene {
         ))
     }
 
+    /// The scene at frame `frame` of a sequence: every vdb node's `file` with its frame
+    /// pattern (a run of `#`, `{frame}` or `{frame:0N}`) replaced by the number. Fails if no
+    /// node names a sequence.
+    pub fn at_frame(&self, frame: u32) -> Result<Scene> {
+        let mut s = self.clone();
+        let mut any = false;
+        for node in s.file.density.nodes.values_mut() {
+            if let crate::field::spec::NodeSpec::Vdb(v) = node
+                && let Some(p) = frame_path(&v.file, frame)
+            {
+                (v.file, any) = (p, true);
+            }
+        }
+        if !any {
+            bail!(
+                "scene {}: --frames, but no vdb node's file names a sequence (write its frame \
+                 number as #### or {{frame:04}}, e.g. cache/smoke_####.vdb)",
+                self.path.display()
+            );
+        }
+        Ok(s)
+    }
+
     /// Where the render's image goes: `render.output`, or the scene's name with `.exr`.
     pub fn output_path(&self) -> PathBuf {
         match &self.file.render.output {
@@ -374,6 +397,35 @@ impl Scene {
     pub fn to_toml(&self) -> Result<String> {
         Ok(toml::to_string(&self.file)?)
     }
+}
+
+/// `path` with its frame pattern (a run of `#`: zero-padded to its length; `{frame}`;
+/// `{frame:0N}`: zero-padded to N) replaced by `frame`; `None` if it has none.
+pub fn frame_path(path: &Path, frame: u32) -> Option<PathBuf> {
+    let text = path.to_str()?;
+    if let Some(start) = text.find('#') {
+        let len = text[start..].chars().take_while(|c| *c == '#').count();
+        let number = format!("{frame:0len$}");
+        return Some(PathBuf::from(format!(
+            "{}{number}{}",
+            &text[..start],
+            &text[start + len..]
+        )));
+    }
+    let start = text.find("{frame")?;
+    let end = start + text[start..].find('}')?;
+    let number = match &text[start + "{frame".len()..end] {
+        "" => frame.to_string(),
+        spec => {
+            let width: usize = spec.strip_prefix(":0")?.parse().ok()?;
+            format!("{frame:0width$}")
+        }
+    };
+    Some(PathBuf::from(format!(
+        "{}{number}{}",
+        &text[..start],
+        &text[end + 1..]
+    )))
 }
 
 /// Which axis is up in an auto-framed scene (Blender's files are Z-up).

@@ -225,3 +225,88 @@ fn a_resumed_render_equals_an_uninterrupted_one() {
     ]);
     assert_clean_failure(&out, &["late.exr", "resumes from passes 1..N"]);
 }
+
+#[test]
+fn frame_patterns_name_each_frame() {
+    use nulltrack::scene::frame_path;
+    let p = |s: &str| frame_path(Path::new(s), 7).map(|p| p.display().to_string());
+    assert_eq!(
+        p("cache/smoke_####.vdb").as_deref(),
+        Some("cache/smoke_0007.vdb")
+    );
+    assert_eq!(p("cache/smoke_#.vdb").as_deref(), Some("cache/smoke_7.vdb"));
+    assert_eq!(p("f{frame}.vdb").as_deref(), Some("f7.vdb"));
+    assert_eq!(p("f{frame:03}.vdb").as_deref(), Some("f007.vdb"));
+    assert_eq!(p("plain.vdb"), None);
+}
+
+#[test]
+fn a_three_frame_sequence_renders_with_warm_started_majorants() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let text = format!(
+        r#"
+[camera]
+eye = [1.6, -3.5, 1.0]
+target = [1.6, 1.0, 1.0]
+up = [0.0, 0.0, 1.0]
+fov = 40.0
+resolution = [48, 32]
+[environment]
+radiance = [0.2, 0.25, 0.3]
+[medium]
+density_scale = 20.0
+[render]
+spp = 4
+pass_spp = 1
+[render.majorant]
+kind = "grid"
+source = "progressive"
+[density]
+output = "puff"
+[density.nodes.blob]
+kind = "vdb"
+file = {:?}
+[density.nodes.detail]
+kind = "fbm"
+frequency = 6.0
+octaves = 3
+amplitude = 0.6
+offset = 0.8
+[density.nodes.puff]
+kind = "mul"
+inputs = ["blob", "detail"]
+"#,
+        test_data("blob_####.vdb").to_str().unwrap()
+    );
+    let scene_file = d.join("blob.toml");
+    std::fs::write(&scene_file, text).unwrap();
+    let out = nulltrack(&[
+        "render",
+        scene_file.to_str().unwrap(),
+        "--frames",
+        "1-3",
+        "--no-png",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    for frame in 1..=3 {
+        let p = Partial::read(&d.join(format!("blob.{frame:04}.exr"))).unwrap();
+        assert_eq!(
+            (p.passes.clone(), p.film.samples_per_pixel()),
+            (vec![(1, 4)], 4)
+        );
+    }
+    assert!(
+        err.contains("warm-started from frame 1") && err.contains("warm-started from frame 2"),
+        "{err}"
+    );
+    // The frames differ (the puff drifts): the sequence read each file.
+    let a = RgbImage::read_exr(&d.join("blob.0001.exr")).unwrap();
+    let c = RgbImage::read_exr(&d.join("blob.0003.exr")).unwrap();
+    assert!(nulltrack::compare::errors(&a.rgb, &c.rgb).0 > 1e-4);
+    // Without a pattern, --frames is refused by name.
+    let plain = scene(SCENE);
+    let out = nulltrack(&["render", plain.to_str().unwrap(), "--frames", "1-2"]);
+    assert_clean_failure(&out, &["plume_detail.toml", "names a sequence"]);
+}

@@ -565,6 +565,39 @@ impl Majorant {
     }
 }
 
+impl Majorant {
+    /// Starts a learning majorant warm from another one's grid bytes (the previous frame's,
+    /// whose medium moved a little): each cell takes the previous grid's value at its centre
+    /// where that is above its own start, capped by its bound. A guess, not a bound (the
+    /// clamped estimator and learning take care of the rest), so it is not widened to the
+    /// neighbours: that would make every cell looser. Returns how many cells it raised;
+    /// nothing for a majorant that does not learn.
+    pub fn warm_start(&mut self, prev: &[u8], what: &str) -> Result<u64> {
+        let Some(learner) = &self.learner else {
+            return Ok(0);
+        };
+        let (res, bounds, values) = parse_grid(prev, what)?;
+        let mut old = MajorantGrid::constant(bounds, res, 0.0);
+        old.values = values;
+        let mut raised = 0;
+        for (i, cap) in learner.caps().iter().enumerate() {
+            let b = self.grid.cell_box(i as u32);
+            let centre = (b.min + b.max) * 0.5;
+            let warm = if old.bounds.contains(centre) {
+                old.values[old.index(old.cell_of(centre)) as usize]
+            } else {
+                0.0
+            };
+            if warm.min(*cap) > self.grid.values[i] {
+                self.grid.values[i] = warm.min(*cap);
+                raised += 1;
+            }
+        }
+        self.label += &format!(", warm-started from {what} ({raised} cells raised)");
+        Ok(raised)
+    }
+}
+
 /// A grid's bytes (`Majorant::to_bytes`): resolution, bounds, values; `what` names them.
 fn parse_grid(bytes: &[u8], what: &str) -> Result<(UVec3, Aabb, Vec<f32>)> {
     let header = 8 + 12 + 24;

@@ -111,3 +111,21 @@ color.name = "color"
 color.transform = vdb.createLinearTransform(voxelSize=0.1)
 color.fill((0, 0, 0), (11, 11, 11), (0.9, 0.6, 0.2))
 vdb.write("coloured_smoke.vdb", grids=[smoke, color], metadata={"creator": "make_fixtures.py"})
+
+# A three-frame sequence (blob_0001.vdb .. blob_0003.vdb): a Gaussian puff of density that
+# drifts along +x by two voxels a frame and grows a little, voxel size 0.1.
+for frame in (1, 2, 3):
+    blob = vdb.FloatGrid()
+    blob.name = "density"
+    blob.gridClass = vdb.GridClass.FOG_VOLUME
+    blob.transform = vdb.createLinearTransform(voxelSize=0.1)
+    acc = blob.getAccessor()
+    cx, r = 10 + 2 * frame, 5.0 + 0.5 * frame
+    for i in range(0, 32):
+        for j in range(0, 20):
+            for k in range(0, 20):
+                d2 = (i - cx) ** 2 + (j - 10) ** 2 + (k - 10) ** 2
+                v = math.exp(-d2 / (r * r))
+                if v > 0.01:
+                    acc.setValueOn((i, j, k), v)
+    vdb.write(f"blob_{frame:04}.vdb", grids=[blob], metadata={"creator": "make_fixtures.py"})
