@@ -75,6 +75,9 @@ enum Command {
         /// scene's pixels].
         #[arg(long, value_parser = parse_res)]
         res: Option<[u32; 2]>,
+        /// For a sequence: the frame to learn.
+        #[arg(long)]
+        frame: Option<u32>,
         /// Override scene values, as for render.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -203,6 +206,10 @@ struct RenderArgs {
     /// seeds, the majorant frozen as it starts: a partial render for `merge` (farm work).
     #[arg(long, value_parser = parse_range, value_name = "A..B")]
     passes: Option<(u32, u32)>,
+    /// Render the K-th of N contiguous shares of the passes (as --passes): what a farm's
+    /// K-th task of N renders.
+    #[arg(long, value_parser = parse_part, value_name = "K/N", conflicts_with = "passes")]
+    part: Option<(u32, u32)>,
     /// Continue the render a partial EXR holds (an interrupted or shorter render of this
     /// scene): its passes are kept, the rest rendered.
     #[arg(long, value_name = "PARTIAL.exr")]
@@ -214,6 +221,20 @@ struct RenderArgs {
     /// Start from this majorant grid (a pilot's, from `nulltrack learn`): render.majorant.load.
     #[arg(long, value_name = "M.ntmaj")]
     majorant: Option<PathBuf>,
+}
+
+fn parse_part(s: &str) -> Result<(u32, u32), String> {
+    let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 2/4")?;
+    let num = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("'{t}' is not a number"))
+    };
+    let (k, n) = (num(k)?, num(n)?);
+    if !(1..=n).contains(&k) {
+        return Err(format!("{k}/{n}: expected 1 <= K <= N"));
+    }
+    Ok((k, n))
 }
 
 fn parse_range(s: &str) -> Result<(u32, u32), String> {
@@ -415,14 +436,14 @@ fn render(args: RenderArgs) -> Result<()> {
         nulltrack::output::write_atomic(out, |tmp| Ok(std::fs::write(tmp, scene.to_toml()?)?))?;
         println!("wrote the scene to {}", out.display());
     }
-    // A range of passes goes beside the whole render's image, named by its passes.
+    // A range of passes goes beside the whole render's image, named by its passes or part.
     let exr = args.output.clone().or_else(|| {
-        let (a, b) = args.passes?;
-        Some(
-            scene
-                .output_path()
-                .with_extension(format!("passes-{a}-{b}.exr")),
-        )
+        let tag = match (args.passes, args.part) {
+            (Some((a, b)), _) => format!("passes-{a}-{b}"),
+            (_, Some((k, n))) => format!("part-{k}-of-{n}"),
+            _ => return None,
+        };
+        Some(scene.output_path().with_extension(format!("{tag}.exr")))
     });
     let Some((first, last)) = args.frames else {
         render_scene(&args, &scene, exr, None)?;
@@ -473,7 +494,18 @@ fn render_scene(
     if let Some((what, grid)) = warm {
         renderer.majorant.warm_start(grid, &what)?;
     }
-    if let Some((a, b)) = args.passes {
+    let passes = scene.file.render.passes();
+    let range = args.passes.or(args
+        .part
+        .map(|(k, n)| ((k - 1) * passes / n + 1, k * passes / n)));
+    if let Some((a, b)) = range {
+        if b < a {
+            bail!(
+                "--part {}/{}: the render has only {passes} passes, none for this part",
+                args.part.map_or(0, |p| p.0),
+                args.part.map_or(0, |p| p.1)
+            );
+        }
         renderer.only_passes(a, b)?;
     }
     if let Some(p) = &args.resume {
@@ -583,6 +615,7 @@ fn learn(
     output: &std::path::Path,
     passes: u32,
     res: Option<[u32; 2]>,
+    frame: Option<u32>,
     mut overrides: Vec<String>,
 ) -> Result<()> {
     let base = Scene::load_with(scene, &overrides)?;
@@ -591,7 +624,10 @@ fn learn(
         [w.div_ceil(2), h.div_ceil(2)]
     });
     overrides.push(format!("camera.resolution=[{w}, {h}]"));
-    let scene_obj = Scene::load_with(scene, &overrides)?;
+    let mut scene_obj = Scene::load_with(scene, &overrides)?;
+    if let Some(f) = frame {
+        scene_obj = scene_obj.at_frame(f)?;
+    }
     let mut renderer = nulltrack::render::Renderer::new(&scene_obj)?;
     let cancel = AtomicBool::new(false);
     let start = std::time::Instant::now();
@@ -736,8 +772,9 @@ fn run(cli: Cli) -> Result<()> {
             output,
             passes,
             res,
+            frame,
             overrides,
-        } => learn(&scene, &output, passes, res, overrides)?,
+        } => learn(&scene, &output, passes, res, frame, overrides)?,
         Command::Converge(args) => converge(args)?,
         Command::Compare {
             image,

@@ -310,3 +310,44 @@ inputs = ["blob", "detail"]
     let out = nulltrack(&["render", plain.to_str().unwrap(), "--frames", "1-2"]);
     assert_clean_failure(&out, &["plume_detail.toml", "names a sequence"]);
 }
+
+#[test]
+fn the_open_job_description_job_runs_end_to_end() {
+    // scripts/farm/openjd.sh runs scripts/farm/openjd.yaml with `openjd run` (installing
+    // openjd-cli into a venv when missing), three frames of pilots, partial renders and
+    // merges, and fails unless each merged frame equals one machine's render.
+    let dir = tempfile::tempdir().unwrap();
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/farm/openjd.sh");
+    let out = std::process::Command::new(script)
+        .arg(dir.path().join("job"))
+        .env("NULLTRACK_BIN", env!("CARGO_BIN_EXE_nulltrack"))
+        .output()
+        .expect("run scripts/farm/openjd.sh");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("OK: every merged frame equals"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn the_slurm_job_runs_end_to_end() {
+    // scripts/farm/slurm.sh starts a one-node Slurm cluster on the loopback address (as root,
+    // installing Debian's slurm-wlm when missing), submits a pilot, an array of partial
+    // renders and a merge with dependencies, and fails unless the merged frame equals one
+    // machine's render.
+    let dir = tempfile::tempdir().unwrap();
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/farm/slurm.sh");
+    let out = std::process::Command::new(script)
+        .arg(dir.path().join("job"))
+        .env("NULLTRACK_BIN", env!("CARGO_BIN_EXE_nulltrack"))
+        .output()
+        .expect("run scripts/farm/slurm.sh");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("OK: the merged frame equals"),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
