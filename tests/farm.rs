@@ -244,49 +244,22 @@ fn frame_patterns_name_each_frame() {
 fn a_three_frame_sequence_renders_with_warm_started_majorants() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let text = format!(
-        r#"
-[camera]
-eye = [1.6, -3.5, 1.0]
-target = [1.6, 1.0, 1.0]
-up = [0.0, 0.0, 1.0]
-fov = 40.0
-resolution = [48, 32]
-[environment]
-radiance = [0.2, 0.25, 0.3]
-[medium]
-density_scale = 20.0
-[render]
-spp = 4
-pass_spp = 1
-[render.majorant]
-kind = "grid"
-source = "progressive"
-[density]
-output = "puff"
-[density.nodes.blob]
-kind = "vdb"
-file = {:?}
-[density.nodes.detail]
-kind = "fbm"
-frequency = 6.0
-octaves = 3
-amplitude = 0.6
-offset = 0.8
-[density.nodes.puff]
-kind = "mul"
-inputs = ["blob", "detail"]
-"#,
-        test_data("blob_####.vdb").to_str().unwrap()
-    );
-    let scene_file = d.join("blob.toml");
-    std::fs::write(&scene_file, text).unwrap();
+    let scene_file = test_data("blob_sequence.toml");
+    let pattern = d.join("blob.####.exr");
     let out = nulltrack(&[
         "render",
         scene_file.to_str().unwrap(),
         "--frames",
         "1-3",
+        "--set",
+        "render.spp=4",
+        "--set",
+        "render.pass_spp=1",
+        "--set",
+        "camera.resolution=[48, 32]",
         "--no-png",
+        "-o",
+        pattern.to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");

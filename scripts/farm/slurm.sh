@@ -10,6 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 if ! command -v slurmctld > /dev/null; then
+    export DEBIAN_FRONTEND=noninteractive
     apt-get update -q > /dev/null && apt-get install -y -q slurm-wlm > /dev/null
 fi
 bin=${NULLTRACK_BIN:-}
