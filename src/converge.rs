@@ -176,6 +176,7 @@ pub fn reference(
         variance: Some(film.variance()),
         samples: None,
         extra: Vec::new(),
+        words: Vec::new(),
         attributes: vec![
             ("nulltrack.spp".into(), film.samples_per_pixel().to_string()),
             ("nulltrack.reference.key".into(), key),

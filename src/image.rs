@@ -16,8 +16,11 @@ pub struct RgbImage {
     pub rgb: Vec<Vec3>,
     pub variance: Option<Vec<Vec3>>,
     pub samples: Option<Vec<f32>>,
-    /// Further float channels by name (a partial render's sums).
+    /// Further float channels by name.
     pub extra: Vec<(String, Vec<f32>)>,
+    /// 32-bit integer channels by name, stored exactly (a partial render's sums, as the bits
+    /// of their f64 values).
+    pub words: Vec<(String, Vec<u32>)>,
     /// Text attributes stored in (or read from) the EXR header.
     pub attributes: Vec<(String, String)>,
 }
@@ -56,6 +59,12 @@ impl RgbImage {
         }
         for (name, values) in &self.extra {
             channels.push(channel(name, values.clone()));
+        }
+        for (name, values) in &self.words {
+            channels.push(AnyChannel::new(
+                name.as_str(),
+                FlatSamples::U32(values.clone()),
+            ));
         }
         let mut attributes = LayerAttributes::default();
         for (k, v) in &self.attributes {
@@ -110,13 +119,17 @@ impl RgbImage {
                 _ => None,
             })
             .collect();
-        let extra = layer
-            .channel_data
-            .list
-            .iter()
-            .filter(|c| !KNOWN.contains(&c.name.to_string().as_str()))
-            .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
-            .collect();
+        let (mut extra, mut words) = (Vec::new(), Vec::new());
+        for c in &layer.channel_data.list {
+            let name = c.name.to_string();
+            if KNOWN.contains(&name.as_str()) {
+                continue;
+            }
+            match &c.sample_data {
+                FlatSamples::U32(v) => words.push((name, v.clone())),
+                other => extra.push((name, other.values_as_f32().collect())),
+            }
+        }
         Ok(RgbImage {
             width,
             height,
@@ -124,6 +137,7 @@ impl RgbImage {
             variance: rgb3(["variance.R", "variance.G", "variance.B"]),
             samples: find("samples"),
             extra,
+            words,
             attributes,
         })
     }

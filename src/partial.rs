@@ -2,8 +2,10 @@
 //! passes they hold and of what render, so that passes rendered on several machines merge
 //! into exactly the image one machine would have made, and an interrupted render resumes.
 //!
-//! Every EXR a render writes is one: beside its mean, variance and counts it holds channels
-//! `sum.R/G/B` and `sum_sq.R/G/B`, and attributes naming the render (`nulltrack.partial.*`):
+//! Every EXR a render writes is one: beside its mean, variance and counts it holds the
+//! film's f64 sums and sums of squares exactly, as the high and low 32 bits of each
+//! (`sum.R.hi`, `sum.R.lo`, ..., `sum_sq.B.lo`: integer channels) and the counts (`count`),
+//! so that merged films are the whole render's to the rounding of f64 addition; and attributes naming the render (`nulltrack.partial.*`):
 //! its resolution, seed, samples per pass, render settings (majorant, estimators, depth) and
 //! a hash of the rest of the scene (these must agree to merge), the passes it holds (1-based, inclusive ranges),
 //! whether the majorant was frozen, and the majorant grid after its passes (hex of
@@ -106,17 +108,22 @@ impl Partial {
     /// As an image: mean, variance, counts, the sums, and the attributes (with `more`).
     pub fn image(&self, more: &[(String, String)]) -> RgbImage {
         let f = &self.film;
-        let channel = |name: &str, get: &dyn Fn(&Pixel) -> f64| {
-            (
-                name.to_string(),
-                f.pixels.iter().map(|p| get(p) as f32).collect(),
-            )
-        };
-        let mut extra = Vec::new();
+        let mut words = Vec::new();
         for (c, n) in ["R", "G", "B"].iter().enumerate() {
-            extra.push(channel(&format!("sum.{n}"), &|p| p.sum[c]));
-            extra.push(channel(&format!("sum_sq.{n}"), &|p| p.sum_sq[c]));
+            for (what, square) in [("sum", false), ("sum_sq", true)] {
+                let value = |p: &Pixel| if square { p.sum_sq[c] } else { p.sum[c] };
+                let bits: Vec<u64> = f.pixels.iter().map(|p| value(p).to_bits()).collect();
+                words.push((
+                    format!("{what}.{n}.hi"),
+                    bits.iter().map(|b| (b >> 32) as u32).collect(),
+                ));
+                words.push((
+                    format!("{what}.{n}.lo"),
+                    bits.iter().map(|b| *b as u32).collect(),
+                ));
+            }
         }
+        words.push(("count".into(), f.pixels.iter().map(|p| p.count).collect()));
         let mut attributes: Vec<(String, String)> = self
             .keys
             .iter()
@@ -136,7 +143,8 @@ impl Partial {
             rgb: f.mean(),
             variance: Some(f.variance()),
             samples: Some(f.pixels.iter().map(|p| p.count as f32).collect()),
-            extra,
+            extra: Vec::new(),
+            words,
             attributes,
         }
     }
@@ -173,35 +181,34 @@ impl Partial {
             .collect::<Option<Vec<(u32, u32)>>>()
             .filter(|r| r.iter().all(|(a, b)| 1 <= *a && a <= b))
             .with_context(|| format!("{what}: its pass ranges are unreadable"))?;
-        let channel = |name: &str| {
-            img.extra
+        let n = img.width * img.height;
+        let word = |name: &str| {
+            img.words
                 .iter()
-                .find(|(n, _)| n == name)
-                .map(|(_, v)| v.clone())
-                .filter(|v| v.len() == img.width * img.height)
+                .find(|(w, _)| w == name)
+                .map(|(_, v)| v.as_slice())
+                .filter(|v| v.len() == n)
                 .ok_or_else(not_partial)
         };
-        let counts = img.samples.clone().ok_or_else(not_partial)?;
+        // An f64 channel from its high and low words.
+        let wide = |name: &str| -> Result<Vec<f64>> {
+            let (hi, lo) = (word(&format!("{name}.hi"))?, word(&format!("{name}.lo"))?);
+            Ok(hi
+                .iter()
+                .zip(lo)
+                .map(|(h, l)| f64::from_bits(((*h as u64) << 32) | *l as u64))
+                .collect())
+        };
+        let counts = word("count")?;
         let mut sums = Vec::new();
-        for n in ["R", "G", "B"] {
-            sums.push((
-                channel(&format!("sum.{n}"))?,
-                channel(&format!("sum_sq.{n}"))?,
-            ));
+        for c in ["R", "G", "B"] {
+            sums.push((wide(&format!("sum.{c}"))?, wide(&format!("sum_sq.{c}"))?));
         }
-        let pixels = (0..counts.len())
+        let pixels = (0..n)
             .map(|i| Pixel {
-                sum: DVec3::new(
-                    sums[0].0[i] as f64,
-                    sums[1].0[i] as f64,
-                    sums[2].0[i] as f64,
-                ),
-                sum_sq: DVec3::new(
-                    sums[0].1[i] as f64,
-                    sums[1].1[i] as f64,
-                    sums[2].1[i] as f64,
-                ),
-                count: counts[i] as u32,
+                sum: DVec3::new(sums[0].0[i], sums[1].0[i], sums[2].0[i]),
+                sum_sq: DVec3::new(sums[0].1[i], sums[1].1[i], sums[2].1[i]),
+                count: counts[i],
             })
             .collect();
         let majorant = match attr("majorant_grid") {

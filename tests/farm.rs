@@ -47,20 +47,21 @@ fn merge(dir: &Path, parts: &[&Path]) -> std::process::Output {
     nulltrack(&args)
 }
 
-/// Asserts two partials hold the same sums (to float rounding) and the same counts.
+/// Asserts two partials hold the same sums (to the rounding of f64 additions in another
+/// order: the EXR keeps them bit for bit) and the same counts.
 fn assert_same_sums(a: &Partial, b: &Partial) {
     assert_eq!(a.passes, b.passes);
     for (p, q) in a.film.pixels.iter().zip(&b.film.pixels) {
         assert_eq!(p.count, q.count);
         let scale = q.sum.abs().max_element().max(1e-3);
         assert!(
-            (p.sum - q.sum).abs().max_element() <= 1e-5 * scale,
+            (p.sum - q.sum).abs().max_element() <= 1e-12 * scale,
             "{} vs {}",
             p.sum,
             q.sum
         );
         let scale = q.sum_sq.abs().max_element().max(1e-3);
-        assert!((p.sum_sq - q.sum_sq).abs().max_element() <= 1e-5 * scale);
+        assert!((p.sum_sq - q.sum_sq).abs().max_element() <= 1e-12 * scale);
     }
 }
 

@@ -385,7 +385,8 @@ fn exr_round_trips_with_variance_samples_and_settings() {
         rgb: (0..35).map(|_| v3()).collect(),
         variance: Some((0..35).map(|_| v3()).collect()),
         samples: Some((0..35).map(|i| i as f32).collect()),
-        extra: vec![("sum.R".into(), (0..35).map(|i| i as f32 * 0.5).collect())],
+        extra: vec![("depth".into(), (0..35).map(|i| i as f32 * 0.5).collect())],
+        words: vec![("count".into(), (0..35).map(|i| u32::MAX - i).collect())],
         attributes: vec![("nulltrack.spp".into(), "64".into())],
     };
     image.write_exr(&path).unwrap();
@@ -394,7 +395,7 @@ fn exr_round_trips_with_variance_samples_and_settings() {
     assert_eq!(back.rgb, image.rgb);
     assert_eq!(back.variance, image.variance);
     assert_eq!(back.samples, image.samples);
-    assert_eq!(back.extra, image.extra);
+    assert_eq!((back.extra, back.words), (image.extra, image.words));
     assert!(
         back.attributes
             .contains(&("nulltrack.spp".into(), "64".into()))
