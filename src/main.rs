@@ -499,6 +499,9 @@ fn render_scene(
         .part
         .map(|(k, n)| ((k - 1) * passes / n + 1, k * passes / n)));
     if let Some((a, b)) = range {
+        if a > passes {
+            bail!("--passes {a}..{b}: the render has only {passes} passes");
+        }
         if b < a {
             bail!(
                 "--part {}/{}: the render has only {passes} passes, none for this part",

@@ -156,6 +156,25 @@ fn partials_of_different_renders_and_overlapping_passes_are_refused() {
         assert!(err.contains(name), "{name}: {err}");
         assert!(!d.join("merged.exr").exists(), "{name}: wrote a merge");
     }
+    // A range beyond the render's passes is refused before anything is rendered.
+    let scene_path = scene(SCENE);
+    let beyond = d.join("beyond.exr");
+    let out = nulltrack(&[
+        "render",
+        scene_path.to_str().unwrap(),
+        "--res",
+        "48x54",
+        "--spp",
+        "6",
+        "--pass-spp",
+        "1",
+        "--passes",
+        "7..9",
+        "-o",
+        beyond.to_str().unwrap(),
+    ]);
+    assert_clean_failure(&out, &["--passes 7..9", "only 6 passes"]);
+    assert!(!beyond.exists());
     // A whole (learning) render and a frozen range do not mix either.
     let learning = render(d, "learning.exr", &[]);
     let out = merge(d, &[&base, &learning]);
