@@ -161,11 +161,6 @@ impl Medium {
         }
     }
 
-    /// Whether every channel has the same extinction.
-    pub fn is_grey(&self) -> bool {
-        self.chroma == Vec3::ONE
-    }
-
     /// A conservative range of sigma_t (the largest channel's) over a box, never below 0
     /// (negative densities read as 0).
     pub fn sigma_t_range(&self, b: &Aabb) -> Result<Interval> {

@@ -229,23 +229,29 @@ impl Partial {
             majorant,
         })
     }
+}
 
-    /// Fails unless `other` (from `what`) belongs to the same render as this one.
-    pub fn check_same_render(&self, other: &Partial, what: &str) -> Result<()> {
-        for ((k, a), (_, b)) in self.keys.iter().zip(&other.keys) {
-            if a != b {
-                bail!("{what}: its {k} is {b}, the others' {a}: partials of different renders");
-            }
+/// Fails unless `other` (from `what`) belongs to the render whose partials share `keys` and
+/// `frozen`.
+pub fn check_same_render(
+    keys: &[(String, String)],
+    frozen: bool,
+    other: &Partial,
+    what: &str,
+) -> Result<()> {
+    for ((k, a), (_, b)) in keys.iter().zip(&other.keys) {
+        if a != b {
+            bail!("{what}: its {k} is {b}, the others' {a}: partials of different renders");
         }
-        if self.frozen != other.frozen {
-            bail!(
-                "{what}: {} a frozen majorant and the others {}: partials of different renders",
-                if other.frozen { "has" } else { "does not have" },
-                if self.frozen { "do" } else { "do not" }
-            );
-        }
-        Ok(())
     }
+    if frozen != other.frozen {
+        bail!(
+            "{what}: {} a frozen majorant and the others {}: partials of different renders",
+            if other.frozen { "has" } else { "does not have" },
+            if frozen { "do" } else { "do not" }
+        );
+    }
+    Ok(())
 }
 
 /// Merges partials of one render, in any order: the sums add, the ranges join, the learned
@@ -257,7 +263,7 @@ pub fn merge(parts: &[(String, Partial)]) -> Result<Partial> {
     };
     let mut merged = first.clone();
     for (what, p) in &parts[1..] {
-        merged.check_same_render(p, what)?;
+        check_same_render(&merged.keys, merged.frozen, p, what)?;
         for (a, b) in &p.passes {
             if let Some((c, d)) = merged.passes.iter().find(|(c, d)| a <= d && c <= b) {
                 bail!("{what}: its passes {a}-{b} overlap passes {c}-{d} of the others");

@@ -151,8 +151,7 @@ impl Renderer {
     /// Continues the render a partial (`what`) holds: its film and passes (which must be the
     /// first ones), and a learning majorant's state after them.
     pub fn resume(&mut self, partial: crate::partial::Partial, what: &str) -> Result<()> {
-        let mine = self.partial();
-        mine.check_same_render(&partial, what)?;
+        crate::partial::check_same_render(&self.keys, self.frozen, &partial, what)?;
         let [(1, last)] = partial.passes[..] else {
             bail!(
                 "{what}: holds passes {:?}; a render resumes from passes 1..N without gaps",

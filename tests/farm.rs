@@ -304,24 +304,32 @@ fn a_three_frame_sequence_renders_with_warm_started_majorants() {
     assert_clean_failure(&out, &["plume_detail.toml", "names a sequence"]);
 }
 
+/// Runs `scripts/farm/NAME` into a temporary directory with the test suite's binary and
+/// asserts that it succeeds and prints `ok`.
+fn run_farm_script(name: &str, ok: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("scripts/farm")
+        .join(name);
+    let out = std::process::Command::new(script)
+        .arg(dir.path().join("job"))
+        .env("NULLTRACK_BIN", env!("CARGO_BIN_EXE_nulltrack"))
+        .output()
+        .unwrap_or_else(|e| panic!("run scripts/farm/{name}: {e}"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains(ok),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 #[test]
 fn the_open_job_description_job_runs_end_to_end() {
     // scripts/farm/openjd.sh runs scripts/farm/openjd.yaml with `openjd run` (installing
     // openjd-cli into a venv when missing), three frames of pilots, partial renders and
     // merges, and fails unless each merged frame equals one machine's render.
-    let dir = tempfile::tempdir().unwrap();
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/farm/openjd.sh");
-    let out = std::process::Command::new(script)
-        .arg(dir.path().join("job"))
-        .env("NULLTRACK_BIN", env!("CARGO_BIN_EXE_nulltrack"))
-        .output()
-        .expect("run scripts/farm/openjd.sh");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success() && text.contains("OK: every merged frame equals"),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_farm_script("openjd.sh", "OK: every merged frame equals");
 }
 
 #[test]
@@ -330,17 +338,5 @@ fn the_slurm_job_runs_end_to_end() {
     // installing Debian's slurm-wlm when missing), submits a pilot, an array of partial
     // renders and a merge with dependencies, and fails unless the merged frame equals one
     // machine's render.
-    let dir = tempfile::tempdir().unwrap();
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/farm/slurm.sh");
-    let out = std::process::Command::new(script)
-        .arg(dir.path().join("job"))
-        .env("NULLTRACK_BIN", env!("CARGO_BIN_EXE_nulltrack"))
-        .output()
-        .expect("run scripts/farm/slurm.sh");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success() && text.contains("OK: the merged frame equals"),
-        "{text}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_farm_script("slurm.sh", "OK: the merged frame equals");
 }

@@ -13,12 +13,8 @@ if ! command -v slurmctld > /dev/null; then
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -q > /dev/null && apt-get install -y -q slurm-wlm > /dev/null
 fi
-bin=${NULLTRACK_BIN:-}
-if [ -z "$bin" ]; then
-    cargo build --release -q
-    bin=$PWD/target/release/nulltrack
-fi
-scene=$PWD/tests/data/blob_sequence.toml
+# shellcheck source=scripts/farm/common.sh
+. scripts/farm/common.sh
 out=$(realpath -m "${1:-/tmp/nulltrack-slurm}")
 rm -rf "$out" && mkdir -p "$out/spool" "$out/state" "$out/logs"
 node=$(hostname -s)
@@ -68,7 +64,6 @@ for _ in $(seq 60); do
     sleep 1
 done
 sinfo -h -o %T | grep -qE '^(idle|mixed)' || { echo "the cluster did not come up"; tail "$out"/logs/*; exit 1; }
-args="--res 96x64 --spp 16 --pass-spp 2"
 parts=4
 start=$(date +%s%N)
 # The job: a pilot, an array of partial renders after it, a merge after them.
@@ -84,12 +79,5 @@ for _ in $(seq 300); do
 done
 echo "slurm: pilot $pilot, array $array (${parts} partial renders), merge $merge in $(( ($(date +%s%N) - start) / 1000000 )) ms"
 [ -f "$out/frame_0002.exr" ] || { echo "the merge did not run"; tail "$out"/logs/*.log; exit 1; }
-# shellcheck disable=SC2086
-"$bin" render "$scene" $args --frames 2-2 --majorant "$out/pilot.ntmaj" --passes 1..8 --no-png \
-    -o "$out/single_####.exr" > /dev/null 2>&1
-line=$("$bin" compare "$out/frame_0002.exr" "$out/single_0002.exr")
-echo "merged against one machine: $line"
-rel=$(echo "$line" | sed -E 's/.*relMSE ([^ ]+).*/\1/')
-python3 -c "import sys; sys.exit(0 if float('$rel') < 1e-10 else 1)" \
-    || { echo "the merge differs from one machine's render"; exit 1; }
+check_frame 2 "$out/frame_0002.exr" "$out/pilot.ntmaj" "$out"
 echo "OK: the merged frame equals one machine's render"
