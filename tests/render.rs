@@ -875,3 +875,34 @@ fn the_excess_relmse_is_zero_for_noise_alone_and_the_squared_bias_for_a_shift() 
     let expected = 0.05f64.powi(2) / (0.55f64.powi(2) + 0.01);
     assert!((shifted - expected).abs() < tol, "{shifted} vs {expected}");
 }
+
+/// Every scene we ship renders from what the repository holds (CI runs on a fresh clone, so
+/// an asset left out by `.gitignore` fails here): a pass of one sample at 16x16 each, finite.
+#[test]
+fn every_shipped_scene_renders_from_the_repository() {
+    let mut scenes = Vec::new();
+    for dir in [scene(""), scene("stress"), test_data("")] {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                scenes.push(path);
+            }
+        }
+    }
+    assert!(scenes.len() > 10, "found only {scenes:?}");
+    let small = ["camera.resolution=[16, 16]".to_string()];
+    for path in scenes {
+        let mut s = Scene::load_with(&path, &small).unwrap_or_else(|e| panic!("{e:#}"));
+        if let Ok(first) = s.at_frame(1) {
+            s = first; // a sequence renders its first frame
+        }
+        let mut r = Renderer::new(&s).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        r.pass(1);
+        let film = r.film();
+        assert!(
+            film.pixels.iter().all(|p| p.mean().is_finite()),
+            "{}: non-finite pixels",
+            path.display()
+        );
+    }
+}
