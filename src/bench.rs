@@ -553,7 +553,7 @@ struct Line {
 }
 
 impl crate::tracking::Extinction for Line {
-    fn sigma(&mut self, t: f32, _: &crate::majorant::Segment) -> f32 {
+    fn sigma(&mut self, t: f32, _: &crate::tracking::Segment) -> f32 {
         self.lookups += 1;
         (self.sigma)(t)
     }
@@ -589,7 +589,7 @@ pub fn transmittance(out: &Path, runs: usize) -> Result<()> {
         let max = (0..=10_000)
             .map(|i| sigma(i as f32 / 1e4))
             .fold(0.0f32, f32::max);
-        let seg = crate::majorant::Segment {
+        let seg = crate::tracking::Segment {
             t0: 0.0,
             t1: 1.0,
             maj: 1.5 * max,

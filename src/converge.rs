@@ -10,7 +10,8 @@ use crate::image::RgbImage;
 use crate::majorant::Majorant;
 use crate::majorant::spec::{Kind, RuleKind, Source};
 use crate::render::Renderer;
-use crate::scene::{Estimator, Scene, SceneFile};
+use crate::scene::{Scene, SceneFile};
+use crate::tracking::Estimator;
 use anyhow::{Result, bail};
 use std::hash::{Hash, Hasher};
 use std::path::Path;
@@ -97,7 +98,7 @@ fn global_bound(scene: &Scene) -> Result<f32> {
     let medium = scene.medium()?;
     let mut spec = scene.file.render.majorant.clone();
     spec.kind = Kind::Global;
-    Ok(Majorant::new(&spec, Estimator::Clamped, &medium)?
+    Ok(Majorant::new(&spec, &medium)?
         .grid
         .values[0])
 }

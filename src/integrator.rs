@@ -10,7 +10,7 @@ use crate::majorant::Majorant;
 use crate::majorant::along::LookupStats;
 use crate::medium::{Medium, MediumSampler};
 use crate::rng::Rng;
-use crate::tracking::{Transmittance, free_flight};
+use crate::tracking::{Estimator, Transmittance, free_flight};
 use glam::Vec3;
 
 /// Counters of one pass (or one thread's share of it).
@@ -69,6 +69,8 @@ pub struct Integrator<'a> {
     /// Scattering events per path; 1 is single scattering (the path after its last event
     /// still sees the environment if it escapes).
     pub max_depth: u32,
+    /// Whether tracking clamps sigma_t to the majorant.
+    pub estimator: Estimator,
     /// The estimator of shadow rays' and last flights' transmittance.
     pub transmittance: Transmittance,
 }
@@ -87,6 +89,10 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
 }
 
 impl<'a> Integrator<'a> {
+    fn clamp(&self) -> bool {
+        self.estimator == Estimator::Clamped
+    }
+
     pub fn context(&self) -> PathContext<'a> {
         PathContext {
             sampler: self.medium.sampler(),
@@ -101,7 +107,7 @@ impl<'a> Integrator<'a> {
         };
         let mut along = self
             .majorant
-            .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
+            .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
         self.transmittance.estimate(
             self.majorant.segments(o, d, t0, t1),
             rng,
@@ -168,7 +174,7 @@ impl<'a> Integrator<'a> {
             };
             let mut along = self
                 .majorant
-                .along(&mut ctx.sampler, &mut ctx.lookups, o, d);
+                .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
             let segments = self.majorant.segments(o, d, t0, t1);
             let flight = free_flight(segments, rng, &mut along, self.medium.chroma, throughput);
             l += throughput * flight.emitted;

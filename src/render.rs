@@ -29,6 +29,7 @@ pub struct Renderer {
     pub sun: Option<Sun>,
     pub environment: Option<Environment>,
     pub max_depth: u32,
+    pub estimator: crate::tracking::Estimator,
     pub transmittance: crate::tracking::Transmittance,
     pub seed: u64,
     film: Film,
@@ -102,7 +103,7 @@ impl Renderer {
         let camera = Camera::new(&f.camera)?;
         let in_scene = || format!("scene {}", scene.path.display());
         let medium = scene.medium()?;
-        let majorant = Majorant::new(&f.render.majorant, f.render.estimator, &medium)
+        let majorant = Majorant::new(&f.render.majorant, &medium)
             .with_context(in_scene)?;
         let r = &f.render;
         Ok(Renderer {
@@ -115,6 +116,7 @@ impl Renderer {
                 .map(|e| Environment::new(e, &scene.base))
                 .transpose()?,
             max_depth: r.max_depth,
+            estimator: r.estimator,
             transmittance: r.transmittance,
             seed: r.seed,
             film: Film::new(camera.width, camera.height),
@@ -256,6 +258,7 @@ impl Renderer {
             sun: self.sun.as_ref(),
             environment: self.environment.as_ref(),
             max_depth: self.max_depth,
+            estimator: self.estimator,
             transmittance: self.transmittance,
         }
     }

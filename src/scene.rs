@@ -80,21 +80,9 @@ pub struct RenderSpec {
     #[serde(default)]
     pub majorant: MajorantSpec,
     #[serde(default)]
-    pub estimator: Estimator,
+    pub estimator: crate::tracking::Estimator,
     #[serde(default)]
     pub transmittance: crate::tracking::Transmittance,
-}
-
-/// How tracking treats density above the majorant.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Estimator {
-    /// Density clamped to the majorant: delta and ratio tracking of the clamped medium.
-    #[default]
-    Clamped,
-    /// Weighted delta tracking and ratio tracking with the true density: unbiased for any
-    /// majorant, with variance that explodes where it does not bound.
-    Unclamped,
 }
 
 impl Default for RenderSpec {
@@ -106,7 +94,7 @@ impl Default for RenderSpec {
             seed: 0,
             output: None,
             majorant: MajorantSpec::default(),
-            estimator: Estimator::default(),
+            estimator: Default::default(),
             transmittance: Default::default(),
         }
     }

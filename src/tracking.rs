@@ -5,10 +5,31 @@
 //! [`Extinction`]: sigma_t at a tentative collision (clamped to the majorant or not), and a
 //! hook as the walk enters each segment (where learning lookups happen).
 
-use crate::majorant::Segment;
 use crate::rng::Rng;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
+
+/// One stretch of a ray with a constant majorant; `cell` names the majorant cell it lies in
+/// (what a learning majorant records lookups against).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    pub t0: f32,
+    pub t1: f32,
+    pub maj: f32,
+    pub cell: u32,
+}
+
+/// How tracking treats density above the majorant (`render.estimator`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// Density clamped to the majorant: delta and ratio tracking of the clamped medium.
+    #[default]
+    Clamped,
+    /// Weighted delta tracking and ratio tracking with the true density: unbiased for any
+    /// majorant, with variance that explodes where it does not bound.
+    Unclamped,
+}
 
 pub trait Extinction {
     /// sigma_t as tracking sees it at distance `t`, inside `seg`.

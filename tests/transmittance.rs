@@ -6,7 +6,7 @@
 use glam::{UVec3, Vec3};
 use nulltrack::field::spec::GraphSpec;
 use nulltrack::field::{Field, FieldEval};
-use nulltrack::majorant::Segment;
+use nulltrack::tracking::Segment;
 use nulltrack::majorant::grid::MajorantGrid;
 use nulltrack::quadrature::{adaptive_simpson, optical_depth};
 use nulltrack::rng::Rng;

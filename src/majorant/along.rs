@@ -1,12 +1,12 @@
 //! What tracking sees of the medium along one ray under this majorant: every lookup counted
 //! and recorded into the learner (learning majorants), compared with the segment's majorant,
-//! and clamped to it (the clamped estimator); and, as the walk enters a cell still at its
+//! and clamped to it where the estimator asks; and, as the walk enters a cell still at its
 //! initial guess, a learning lookup with probability `learn_rate` (see `learn`).
 
-use super::{Majorant, Segment};
+use super::Majorant;
 use crate::medium::MediumSampler;
 use crate::rng::Rng;
-use crate::tracking::Extinction;
+use crate::tracking::{Extinction, Segment};
 use glam::Vec3;
 
 /// Counters of density lookups (one thread's, or a pass's).
@@ -23,17 +23,21 @@ pub struct Along<'r, 'a> {
     majorant: &'a Majorant,
     sampler: &'r mut MediumSampler<'a>,
     stats: &'r mut LookupStats,
+    /// sigma_t is clamped to the segment's majorant (the clamped estimator).
+    clamp: bool,
     o: Vec3,
     d: Vec3,
 }
 
 impl Majorant {
-    /// The medium along the ray `o + t d`, as tracking under this majorant sees it.
+    /// The medium along the ray `o + t d`, as tracking under this majorant sees it, clamped
+    /// to it or not (`clamp`).
     #[inline]
     pub fn along<'r, 'a>(
         &'a self,
         sampler: &'r mut MediumSampler<'a>,
         stats: &'r mut LookupStats,
+        clamp: bool,
         o: Vec3,
         d: Vec3,
     ) -> Along<'r, 'a> {
@@ -41,6 +45,7 @@ impl Majorant {
             majorant: self,
             sampler,
             stats,
+            clamp,
             o,
             d,
         }
@@ -64,7 +69,7 @@ impl Extinction for Along<'_, '_> {
     #[inline]
     fn sigma(&mut self, t: f32, seg: &Segment) -> f32 {
         let sigma = self.lookup(t, seg);
-        if self.majorant.clamp {
+        if self.clamp {
             sigma.min(seg.maj)
         } else {
             sigma

@@ -20,7 +20,7 @@ use crate::check::check;
 use crate::field::vdb::Lattice;
 use crate::medium::Medium;
 use crate::rng::Rng;
-use crate::scene::Estimator;
+use crate::tracking::Segment;
 use anyhow::{Context, Result, bail};
 use glam::{UVec3, Vec3};
 use grid::{Dda, MajorantGrid};
@@ -28,15 +28,6 @@ use learn::{Learner, Rule};
 use spec::{Kind, MajorantSpec, Reference, ResolutionSpec, RuleKind, Source};
 use std::path::Path;
 use std::time::Instant;
-
-/// One stretch of a ray with a constant majorant; `cell` names the majorant cell it lies in.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Segment {
-    pub t0: f32,
-    pub t1: f32,
-    pub maj: f32,
-    pub cell: u32,
-}
 
 /// The segments of one ray (an enum, so the tracking loop stays monomorphic).
 pub enum Segments<'a> {
@@ -62,8 +53,6 @@ pub struct Majorant {
     /// The exact majorant per cell, for the statistics (where one is known).
     pub reference: Option<Vec<f32>>,
     pub label: String,
-    /// Tracking clamps sigma_t to the majorant (the `clamped` estimator).
-    pub clamp: bool,
     /// Time spent building it (bakes included).
     pub build_seconds: f64,
 }
@@ -377,7 +366,7 @@ fn learned(
 }
 
 impl Majorant {
-    pub fn new(spec: &MajorantSpec, estimator: Estimator, medium: &Medium) -> Result<Majorant> {
+    pub fn new(spec: &MajorantSpec, medium: &Medium) -> Result<Majorant> {
         spec.validate()?;
         let start = Instant::now();
         let empty = medium.bounds.is_empty();
@@ -418,7 +407,6 @@ impl Majorant {
             learner,
             reference: None,
             label,
-            clamp: estimator == Estimator::Clamped,
             build_seconds: 0.0,
         };
         if let Some(path) = &spec.load {
