@@ -1,31 +1,41 @@
 //! nulltrack: a volume renderer that renders OpenVDB grids combined with procedural noise
 //! without baking them, by progressive null tracking.
+//!
+//! The modules from the ground up (each imports only those listed before it):
+//! - `bbox`, `check`, `rng`, `files`: boxes and intervals, errors that name a key, random
+//!   numbers, images on disk and atomic writes;
+//! - `vdb`: the OpenVDB bridge (the only C++), with `info` and `export`;
+//! - `field`: the density graph (grids, noise, arithmetic, shapes, warps) and baking;
+//! - `medium`: sigma_t, albedo, emission (blackbody) and the phase function over the graph;
+//! - `tracking`: majorant segments, the estimators and the one tracking driver;
+//! - `majorant`: majorants as segments along a ray, and the progressive learner;
+//! - `camera`, `light`: the pinhole camera, the sun and the environment (HDR maps);
+//! - `scene`: the scene file, parsed and validated in one place;
+//! - `render`: the integrator, the film and the pass driver;
+//! - `job`: what a render runs: which passes, frames, resume, warm starts, where it writes,
+//!   and partial renders that merge exactly (farm work);
+//! - `measure`: benchmarks, convergence runs, image comparison, charts, quadrature.
 
 pub mod bbox;
-pub mod bench;
-pub mod blackbody;
-pub mod camera;
-pub mod chart;
 pub mod check;
-pub mod compare;
-pub mod converge;
-pub mod emission;
-pub mod envmap;
-pub mod export;
-pub mod field;
-pub mod film;
-pub mod image;
-pub mod info;
-pub mod integrator;
-pub mod light;
-pub mod majorant;
-pub mod medium;
-pub mod output;
-pub mod partial;
-pub mod phase;
-pub mod quadrature;
-pub mod render;
+pub mod files;
 pub mod rng;
-pub mod scene;
-pub mod tracking;
+
 pub mod vdb;
+
+pub mod field;
+pub mod medium;
+
+pub mod majorant;
+pub mod tracking;
+
+pub mod camera;
+pub mod light;
+
+pub mod scene;
+
+pub mod render;
+
+pub mod job;
+
+pub mod measure;

@@ -2,7 +2,7 @@
 
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
-use nulltrack::converge::Method;
+use nulltrack::measure::converge::Method;
 use nulltrack::scene::Scene;
 use nulltrack::vdb::{Storage, VdbFile};
 use std::path::PathBuf;
@@ -377,7 +377,7 @@ fn bake(scene: PathBuf, voxel_size: Option<f32>, output: PathBuf, storage: Stora
         "memory: {:.1} MiB of voxel data, file {:.1} MiB, process peak {:.1} MiB",
         r.voxel_bytes as f64 / 1048576.0,
         r.file_bytes as f64 / 1048576.0,
-        nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
+        nulltrack::measure::bench::peak_rss_bytes() as f64 / 1048576.0
     );
     Ok(())
 }
@@ -394,7 +394,7 @@ fn on_interrupt() {
     if RENDERING.load(Ordering::SeqCst) {
         INTERRUPTED.store(true, Ordering::SeqCst);
     } else {
-        nulltrack::output::remove_unfinished();
+        nulltrack::files::atomic::remove_unfinished();
         eprintln!(
             "error: interrupted before the first pass or the end of a bake; nothing was written"
         );
@@ -433,7 +433,9 @@ fn render(args: RenderArgs) -> Result<()> {
         Scene::load_with(&args.input, &overrides)?
     };
     if let Some(out) = &args.scene_out {
-        nulltrack::output::write_atomic(out, |tmp| Ok(std::fs::write(tmp, scene.to_toml()?)?))?;
+        nulltrack::files::atomic::write_atomic(out, |tmp| {
+            Ok(std::fs::write(tmp, scene.to_toml()?)?)
+        })?;
         println!("wrote the scene to {}", out.display());
     }
     // A range of passes goes beside the whole render's image, named by its passes or part.
@@ -513,7 +515,7 @@ fn render_scene(
     }
     if let Some(p) = &args.resume {
         let what = p.display().to_string();
-        renderer.resume(nulltrack::partial::Partial::read(p)?, &what)?;
+        renderer.resume(nulltrack::job::partial::Partial::read(p)?, &what)?;
         eprintln!("resuming {what} after {} passes", renderer.passes_done());
     }
     let r = &scene.file.render;
@@ -565,7 +567,7 @@ fn render_scene(
         renderer.film().samples_per_pixel(),
         total,
         renderer.majorant.build_seconds,
-        nulltrack::bench::peak_rss_bytes() as f64 / 1048576.0
+        nulltrack::measure::bench::peak_rss_bytes() as f64 / 1048576.0
     );
     if let Some(path) = &outcome.majorant_saved {
         println!("wrote the majorant grid to {}", path.display());
@@ -585,7 +587,7 @@ fn merge(
     majorant_out: Option<&std::path::Path>,
     png: bool,
 ) -> Result<()> {
-    use nulltrack::partial::{Partial, merge};
+    use nulltrack::job::partial::{Partial, merge};
     let read: Vec<(String, Partial)> = parts
         .iter()
         .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
@@ -607,7 +609,7 @@ fn merge(
         let Some(bytes) = &merged.majorant else {
             bail!("the partials carry no majorant grid to merge");
         };
-        nulltrack::output::write_atomic(m, |tmp| Ok(std::fs::write(tmp, bytes)?))?;
+        nulltrack::files::atomic::write_atomic(m, |tmp| Ok(std::fs::write(tmp, bytes)?))?;
         println!("wrote the merged majorant to {}", m.display());
     }
     Ok(())
@@ -657,7 +659,9 @@ fn converge(args: ConvergeArgs) -> Result<()> {
         res,
         mut overrides,
     } = args;
-    use nulltrack::converge::{ConvergeOptions, reference as make_reference, run, time_to, write};
+    use nulltrack::measure::converge::{
+        ConvergeOptions, reference as make_reference, run, time_to, write,
+    };
     if let Some([w, h]) = res {
         overrides.push(format!("camera.resolution=[{w}, {h}]"));
     }
@@ -751,10 +755,10 @@ fn run(cli: Cli) -> Result<()> {
             if json {
                 println!(
                     "{}",
-                    serde_json::to_string_pretty(&nulltrack::info::json(&info))?
+                    serde_json::to_string_pretty(&nulltrack::vdb::info::json(&info))?
                 );
             } else {
-                print!("{}", nulltrack::info::table(&info));
+                print!("{}", nulltrack::vdb::info::table(&info));
             }
         }
         Command::Bake {
@@ -786,10 +790,10 @@ fn run(cli: Cli) -> Result<()> {
             heat_scale,
         } => {
             let (a, b) = (
-                nulltrack::image::RgbImage::read_exr(&image)?,
-                nulltrack::image::RgbImage::read_exr(&reference)?,
+                nulltrack::files::image::RgbImage::read_exr(&image)?,
+                nulltrack::files::image::RgbImage::read_exr(&reference)?,
             );
-            let e = nulltrack::compare::image_error(&a, &b)?;
+            let e = nulltrack::measure::compare::image_error(&a, &b)?;
             print!("MSE {:.6e}  relMSE {:.6e}", e.mse, e.rel_mse);
             match e.mean_z2 {
                 Some(z2) => println!(
@@ -798,12 +802,12 @@ fn run(cli: Cli) -> Result<()> {
                 None => println!("  (no variance channels: no z-score)"),
             }
             if let Some(path) = heat_map {
-                nulltrack::compare::heat_map(&a, &b, heat_scale).write_png(&path, 0.0)?;
+                nulltrack::measure::compare::heat_map(&a, &b, heat_scale).write_png(&path, 0.0)?;
                 println!("wrote {}", path.display());
             }
         }
         Command::ExportVol { file, grid, output } => {
-            let e = nulltrack::export::export_vol(&file, &grid, &output)?;
+            let e = nulltrack::vdb::export::export_vol(&file, &grid, &output)?;
             println!(
                 "{}: {}x{}x{} voxels filling the box {} .. {}",
                 output.display(),
@@ -828,7 +832,7 @@ fn run(cli: Cli) -> Result<()> {
             let scalar = vdb.scalar_grid(&grid)?;
             let info = vdb.grid_info(&grid)?;
             let (lo, hi) = info.world_bounds();
-            nulltrack::bench::lookups(&scalar, lo, hi, info.voxel_size.x as f32, lookups)?;
+            nulltrack::measure::bench::lookups(&scalar, lo, hi, info.voxel_size.x as f32, lookups)?;
         }
         Command::Bench {
             what:
@@ -840,7 +844,7 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
-            nulltrack::bench::majorants(&scene, &overrides, passes, pass_spp)?;
+            nulltrack::measure::bench::majorants(&scene, &overrides, passes, pass_spp)?;
         }
         Command::Bench {
             what:
@@ -855,7 +859,14 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
             std::fs::create_dir_all(&output)?;
-            nulltrack::bench::ladder(&scene, &overrides, levels, spp, reference_spp, &output)?;
+            nulltrack::measure::bench::ladder(
+                &scene,
+                &overrides,
+                levels,
+                spp,
+                reference_spp,
+                &output,
+            )?;
         }
         Command::Bench {
             what:
@@ -868,7 +879,7 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/cloud_vdb.toml"));
-            nulltrack::bench::scaling(&scene, &overrides, passes, pass_spp, runs)?;
+            nulltrack::measure::bench::scaling(&scene, &overrides, passes, pass_spp, runs)?;
         }
         Command::Bench {
             what:
@@ -881,19 +892,19 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => {
             let scene = scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml"));
-            nulltrack::bench::accuracy(&scene, &overrides, spp, &pass_spp, block)?;
+            nulltrack::measure::bench::accuracy(&scene, &overrides, spp, &pass_spp, block)?;
         }
         Command::Bench {
             what: BenchWhat::Transmittance { output, runs },
-        } => nulltrack::bench::transmittance(&output, runs)?,
+        } => nulltrack::measure::bench::transmittance(&output, runs)?,
         Command::Bench {
             what: BenchWhat::Graph { scene, evals },
         } => {
             let scene = Scene::load(&scene.unwrap_or_else(|| shipped("scenes/plume_detail.toml")))?;
             let field = scene.field()?;
-            nulltrack::bench::eval(&field, evals)?;
+            nulltrack::measure::bench::eval(&field, evals)?;
             let h = field.bake_voxel();
-            nulltrack::bench::bake(&field, &[h, h / 2.0])?;
+            nulltrack::measure::bench::bake(&field, &[h, h / 2.0])?;
         }
     }
     Ok(())

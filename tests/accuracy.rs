@@ -5,8 +5,8 @@
 mod common;
 
 use common::*;
-use nulltrack::compare::{Agreement, agreement};
-use nulltrack::converge::Method;
+use nulltrack::measure::compare::{Agreement, agreement};
+use nulltrack::measure::converge::Method;
 use nulltrack::render::Renderer;
 use nulltrack::scene::Scene;
 use std::path::Path;

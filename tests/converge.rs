@@ -4,8 +4,8 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use nulltrack::compare::{REL_EPS, image_error};
-use nulltrack::image::RgbImage;
+use nulltrack::files::image::RgbImage;
+use nulltrack::measure::compare::{REL_EPS, image_error};
 use nulltrack::rng::Rng;
 
 fn image(rgb: Vec<Vec3>, variance: Option<Vec<Vec3>>) -> RgbImage {

@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use nulltrack::blackbody;
+use nulltrack::medium::blackbody;
 use nulltrack::render::Renderer;
 use nulltrack::scene::Scene;
 
@@ -234,7 +234,7 @@ fn negative_or_nan_temperatures_emit_nothing_and_are_counted() {
 
 #[test]
 fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
-    use nulltrack::emission::Input;
+    use nulltrack::medium::emission::Input;
     use nulltrack::scene::{Up, scene_for_vdb};
     let (fire, chose) = scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Up::Z).unwrap();
     let e = fire.emission.as_ref().expect("the fire emits");
@@ -283,7 +283,7 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
 
 #[test]
 fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
-    use nulltrack::emission::Input;
+    use nulltrack::medium::emission::Input;
     use nulltrack::scene::{Up, scene_for_vdb};
     let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Up::Z).unwrap();
     assert!(chose.contains("'color' as the albedo"), "{chose}");

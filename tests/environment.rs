@@ -6,8 +6,8 @@ mod common;
 
 use common::*;
 use glam::Vec3;
-use nulltrack::envmap::EnvMap;
-use nulltrack::image::RgbImage;
+use nulltrack::files::image::RgbImage;
+use nulltrack::light::envmap::EnvMap;
 use nulltrack::render::Renderer;
 use nulltrack::rng::Rng;
 use nulltrack::scene::Scene;

@@ -6,8 +6,8 @@
 mod common;
 
 use common::*;
-use nulltrack::image::RgbImage;
-use nulltrack::partial::Partial;
+use nulltrack::files::image::RgbImage;
+use nulltrack::job::partial::Partial;
 use std::path::{Path, PathBuf};
 
 const SCENE: &str = "plume_detail.toml";
@@ -108,7 +108,7 @@ fn three_partials_merge_into_the_whole_render_in_any_order() {
     // its mean is the whole render's.
     let img = RgbImage::read_exr(&d.join("merged.exr")).unwrap();
     let whole_img = RgbImage::read_exr(&d.join("whole.exr")).unwrap();
-    let (e, _) = nulltrack::compare::errors(&img.rgb, &whole_img.rgb);
+    let (e, _) = nulltrack::measure::compare::errors(&img.rgb, &whole_img.rgb);
     assert!(e < 1e-12, "MSE {e}");
 }
 
@@ -297,7 +297,7 @@ fn a_three_frame_sequence_renders_with_warm_started_majorants() {
     // The frames differ (the puff drifts): the sequence read each file.
     let a = RgbImage::read_exr(&d.join("blob.0001.exr")).unwrap();
     let c = RgbImage::read_exr(&d.join("blob.0003.exr")).unwrap();
-    assert!(nulltrack::compare::errors(&a.rgb, &c.rgb).0 > 1e-4);
+    assert!(nulltrack::measure::compare::errors(&a.rgb, &c.rgb).0 > 1e-4);
     // Without a pattern, --frames is refused by name.
     let plain = scene(SCENE);
     let out = nulltrack(&["render", plain.to_str().unwrap(), "--frames", "1-2"]);

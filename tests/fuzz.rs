@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use nulltrack::image::RgbImage;
+use nulltrack::files::image::RgbImage;
 use nulltrack::rng::Rng;
 use std::process::Output;
 

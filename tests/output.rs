@@ -8,16 +8,17 @@ fn a_write_cut_short_by_ctrl_c_leaves_no_temporary_file() {
     // cleanup runs inside the writer, as it would mid-write.
     let dir = tempfile::tempdir().unwrap();
     let target = dir.path().join("baked.vdb");
-    let written = nulltrack::output::write_atomic(&target, |tmp| {
+    let written = nulltrack::files::atomic::write_atomic(&target, |tmp| {
         std::fs::write(tmp, b"half a file")?;
-        nulltrack::output::remove_unfinished();
+        nulltrack::files::atomic::remove_unfinished();
         assert!(!tmp.exists(), "the temporary file is removed");
         Ok(())
     });
     assert!(written.is_err(), "the rename of a removed file fails");
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none());
     // A finished write is no longer tracked: the cleanup leaves it alone.
-    nulltrack::output::write_atomic(&target, |tmp| Ok(std::fs::write(tmp, b"done")?)).unwrap();
-    nulltrack::output::remove_unfinished();
+    nulltrack::files::atomic::write_atomic(&target, |tmp| Ok(std::fs::write(tmp, b"done")?))
+        .unwrap();
+    nulltrack::files::atomic::remove_unfinished();
     assert_eq!(std::fs::read(&target).unwrap(), b"done");
 }

@@ -6,10 +6,10 @@ mod common;
 use common::*;
 use glam::Vec3;
 use nulltrack::camera::Camera;
-use nulltrack::film::Film;
-use nulltrack::image::RgbImage;
-use nulltrack::phase::HenyeyGreenstein;
+use nulltrack::files::image::RgbImage;
+use nulltrack::medium::phase::HenyeyGreenstein;
 use nulltrack::render::Renderer;
+use nulltrack::render::film::Film;
 use nulltrack::rng::Rng;
 use nulltrack::scene::Scene;
 
@@ -264,7 +264,8 @@ fn henyey_greenstein_is_normalised_and_samples_have_mean_cosine_g() {
         let integral: f64 = (0..n)
             .map(|i| {
                 let c = -1.0 + 2.0 * (i as f32 + 0.5) / n as f32;
-                let w = (c * d + (1.0 - c * c).sqrt() * nulltrack::phase::basis(d).0).normalize();
+                let w = (c * d + (1.0 - c * c).sqrt() * nulltrack::medium::phase::basis(d).0)
+                    .normalize();
                 hg.eval(d, w) as f64 * 2.0 * std::f64::consts::PI * 2.0 / n as f64
             })
             .sum();
@@ -869,9 +870,9 @@ fn the_excess_relmse_is_zero_for_noise_alone_and_the_squared_bias_for_a_shift() 
     };
     let (a, b) = (film(1, 0.0), film(2, 0.0));
     let tol = 4.5 * 5e-5;
-    let noise_only = nulltrack::compare::excess_rel_mse(&a, &b);
+    let noise_only = nulltrack::measure::compare::excess_rel_mse(&a, &b);
     assert!(noise_only.abs() < tol, "{noise_only}");
-    let shifted = nulltrack::compare::excess_rel_mse(&a, &film(3, 0.05));
+    let shifted = nulltrack::measure::compare::excess_rel_mse(&a, &film(3, 0.05));
     let expected = 0.05f64.powi(2) / (0.55f64.powi(2) + 0.01);
     assert!((shifted - expected).abs() < tol, "{shifted} vs {expected}");
 }

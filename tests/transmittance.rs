@@ -6,10 +6,10 @@
 use glam::{UVec3, Vec3};
 use nulltrack::field::spec::GraphSpec;
 use nulltrack::field::{Field, FieldEval};
-use nulltrack::tracking::Segment;
 use nulltrack::majorant::grid::MajorantGrid;
-use nulltrack::quadrature::{adaptive_simpson, optical_depth};
+use nulltrack::measure::quadrature::{adaptive_simpson, optical_depth};
 use nulltrack::rng::Rng;
+use nulltrack::tracking::Segment;
 use nulltrack::tracking::{Extinction, free_flight, importance_ratio_tracking, ratio_tracking};
 
 const Z: f64 = 4.5;

@@ -521,7 +521,7 @@ impl Majorant {
     /// Writes the grid (to resume a render, or to start another one warm).
     pub fn save(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes();
-        crate::output::write_atomic(path, |tmp| Ok(std::fs::write(tmp, &bytes)?))
+        crate::files::atomic::write_atomic(path, |tmp| Ok(std::fs::write(tmp, &bytes)?))
     }
 
     /// Replaces the values with a saved grid's (same resolution and bounds).

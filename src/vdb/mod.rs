@@ -2,9 +2,11 @@
 //! from many threads, bound a grid over a box from its tree, and write fog volumes.
 //! Nothing outside this module sees a C++ type.
 
+pub mod export;
 mod ffi;
 mod flat;
 mod guard;
+pub mod info;
 
 pub use guard::check_files_with;
 
@@ -307,7 +309,7 @@ impl VdbWriter {
 
     /// Writes atomically: to a temporary file beside `path`, then renamed over it.
     pub fn write(mut self, path: &Path) -> Result<()> {
-        crate::output::write_atomic(path, |tmp| {
+        crate::files::atomic::write_atomic(path, |tmp| {
             self.inner
                 .pin_mut()
                 .write(path_str(tmp)?)

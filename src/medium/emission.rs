@@ -10,7 +10,7 @@
 //! color = [1.0, 0.5, 0.2]         # [1, 1, 1]
 //! ```
 //! `Le(x) = blackbody_intensity(x) * blackbody_tint * B(temperature(x)) + strength(x) * color`,
-//! where `B` is [`crate::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
+//! where `B` is [`crate::medium::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
 //! times Planck's colour at luminance 1: Cycles' normalisation at intensity 1). Inputs that
 //! read negative or NaN count as 0 (no emission there) and are counted in the render's report
 //! of bad values.
@@ -36,11 +36,11 @@
 //!   1000 K the radiance is under 0.02 of 3000 K's, and a `max`/`sub` node in the graph can
 //!   cut a temperature).
 
-use crate::blackbody;
 use crate::check::{check, non_negative};
 use crate::field::FieldEval;
 pub use crate::field::input::Input;
 use crate::field::input::Source;
+use crate::medium::blackbody;
 use anyhow::{Result, bail};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};

@@ -45,11 +45,11 @@
 
 pub use crate::camera::CameraSpec;
 use crate::check::check;
-pub use crate::emission::EmissionSpec;
 use crate::field::spec::GraphSpec;
 pub use crate::light::{EnvironmentSpec, SunSpec};
 pub use crate::majorant::spec::MajorantSpec;
 pub use crate::medium::MediumSpec;
+pub use crate::medium::emission::EmissionSpec;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -294,7 +294,7 @@ impl Scene {
             .file
             .emission
             .as_ref()
-            .map(|e| crate::emission::Emission::new(e, &mut next))
+            .map(|e| crate::medium::emission::Emission::new(e, &mut next))
             .transpose()?;
         crate::medium::Medium::new(&self.file.medium, self.field()?, emission)
             .with_context(|| format!("scene {}", self.path.display()))
@@ -555,7 +555,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
                 ", '{}' as the albedo (its channels clamped to [0, 1])",
                 c.name
             );
-            let mut channel = |ch| add_node(c, ch, 1.0).map(crate::emission::Input::Node);
+            let mut channel = |ch| add_node(c, ch, 1.0).map(crate::medium::emission::Input::Node);
             Some([channel("r")?, channel("g")?, channel("b")?])
         }
         None => None,
@@ -571,13 +571,15 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
             t.name
         );
         Some(EmissionSpec {
-            temperature: Some(crate::emission::Input::Node(add_node(t, "", scale)?)),
+            temperature: Some(crate::medium::emission::Input::Node(add_node(
+                t, "", scale,
+            )?)),
             ..EmissionSpec::flame()
         })
     } else if let Some(f) = find(&FLAME_GRIDS) {
         chose += &format!(", '{}' as the strength of an orange emission", f.name);
         Some(EmissionSpec {
-            strength: crate::emission::Input::Node(add_node(f, "", 1.0)?),
+            strength: crate::medium::emission::Input::Node(add_node(f, "", 1.0)?),
             ..EmissionSpec::flame()
         })
     } else {

@@ -2,9 +2,11 @@
 //! estimation) and an environment, constant or an HDR map (`envmap`), seen by paths that
 //! escape the medium; a map is also sampled by next-event estimation.
 
+pub mod envmap;
+
 use crate::check::{check, direction, non_negative};
-use crate::envmap::EnvMap;
-use crate::phase::basis;
+use crate::light::envmap::EnvMap;
+use crate::medium::phase::basis;
 use anyhow::{Context, Result};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};

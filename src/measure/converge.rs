@@ -4,11 +4,11 @@
 //! are recorded. The result is a CSV and two charts (error against time, and against lookups,
 //! the equal-cost axis of the papers).
 
-use crate::chart::{self, Series};
-use crate::compare::{REL_EPS, errors};
-use crate::image::RgbImage;
+use crate::files::image::RgbImage;
 use crate::majorant::Majorant;
 use crate::majorant::spec::{Kind, RuleKind, Source};
+use crate::measure::chart::{self, Series};
+use crate::measure::compare::{REL_EPS, errors};
 use crate::render::Renderer;
 use crate::scene::{Scene, SceneFile};
 use crate::tracking::Estimator;
@@ -98,9 +98,7 @@ fn global_bound(scene: &Scene) -> Result<f32> {
     let medium = scene.medium()?;
     let mut spec = scene.file.render.majorant.clone();
     spec.kind = Kind::Global;
-    Ok(Majorant::new(&spec, &medium)?
-        .grid
-        .values[0])
+    Ok(Majorant::new(&spec, &medium)?.grid.values[0])
 }
 
 /// The reference's own expected relMSE (its variance over the same normalisation).
@@ -315,7 +313,7 @@ pub fn write(
             r.method, r.pass, r.spp, r.seconds, r.lookups, r.mse, r.rel_mse
         );
     }
-    crate::output::write_atomic(&out.join("converge.csv"), |tmp| {
+    crate::files::atomic::write_atomic(&out.join("converge.csv"), |tmp| {
         Ok(std::fs::write(tmp, &csv)?)
     })?;
     let series = |cost: fn(&Row) -> f64| -> Vec<Series> {

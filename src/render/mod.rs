@@ -7,12 +7,15 @@
 //! learn (the only place it changes) and times both. Everything that renders — `render`,
 //! `converge` and its references, `bench`, the tests — calls it.
 
+pub mod film;
+pub mod integrator;
+
 use crate::camera::Camera;
-use crate::film::Film;
-use crate::integrator::{Integrator, PathStats};
 use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
+use crate::render::film::Film;
+use crate::render::integrator::{Integrator, PathStats};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
@@ -103,8 +106,7 @@ impl Renderer {
         let camera = Camera::new(&f.camera)?;
         let in_scene = || format!("scene {}", scene.path.display());
         let medium = scene.medium()?;
-        let majorant = Majorant::new(&f.render.majorant, &medium)
-            .with_context(in_scene)?;
+        let majorant = Majorant::new(&f.render.majorant, &medium).with_context(in_scene)?;
         let r = &f.render;
         Ok(Renderer {
             medium,
@@ -124,7 +126,7 @@ impl Renderer {
             first_pass: 0,
             end_pass: None,
             frozen: false,
-            keys: crate::partial::keys(scene)?,
+            keys: crate::job::partial::keys(scene)?,
             save_majorant: r.majorant.save.as_ref().map(|p| scene.base.join(p)),
             camera,
         })
@@ -152,8 +154,8 @@ impl Renderer {
 
     /// Continues the render a partial (`what`) holds: its film and passes (which must be the
     /// first ones), and a learning majorant's state after them.
-    pub fn resume(&mut self, partial: crate::partial::Partial, what: &str) -> Result<()> {
-        crate::partial::check_same_render(&self.keys, self.frozen, &partial, what)?;
+    pub fn resume(&mut self, partial: crate::job::partial::Partial, what: &str) -> Result<()> {
+        crate::job::partial::check_same_render(&self.keys, self.frozen, &partial, what)?;
         let [(1, last)] = partial.passes[..] else {
             bail!(
                 "{what}: holds passes {:?}; a render resumes from passes 1..N without gaps",
@@ -180,8 +182,8 @@ impl Renderer {
     }
 
     /// The film so far as a partial render.
-    pub fn partial(&self) -> crate::partial::Partial {
-        crate::partial::Partial {
+    pub fn partial(&self) -> crate::job::partial::Partial {
+        crate::job::partial::Partial {
             keys: self.keys.clone(),
             passes: (self.passes_done > self.first_pass)
                 .then_some((self.first_pass + 1, self.passes_done))
@@ -345,9 +347,9 @@ impl Output {
             .into_iter()
             .flatten()
         {
-            crate::output::check_target(path)?;
+            crate::files::atomic::check_target(path)?;
         }
-        let probe = crate::output::temp_path(&self.exr);
+        let probe = crate::files::atomic::temp_path(&self.exr);
         std::fs::write(&probe, b"")
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", self.exr.display()))?;
         let _ = std::fs::remove_file(probe);
@@ -444,5 +446,5 @@ pub fn write_stats_csv(path: &std::path::Path, reports: &[PassReport]) -> Result
             r.update.raised
         );
     }
-    crate::output::write_atomic(path, |tmp| Ok(std::fs::write(tmp, text)?))
+    crate::files::atomic::write_atomic(path, |tmp| Ok(std::fs::write(tmp, text)?))
 }

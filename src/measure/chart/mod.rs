@@ -138,7 +138,7 @@ pub fn write(
     register_font();
     let size = (900, 600);
     let svg = stem.with_extension("svg");
-    crate::output::write_atomic(&svg, |tmp| {
+    crate::files::atomic::write_atomic(&svg, |tmp| {
         draw(
             SVGBackend::new(tmp, size).into_drawing_area(),
             title,
@@ -148,7 +148,7 @@ pub fn write(
         )
     })?;
     let png = stem.with_extension("png");
-    crate::output::write_atomic(&png, |tmp| {
+    crate::files::atomic::write_atomic(&png, |tmp| {
         // The bitmap backend picks the encoder from the file's extension.
         let with_ext = tmp.with_extension("png");
         draw(

@@ -2,7 +2,7 @@
 //! render settings in the header) and PNG previews (sRGB, with an exposure), both written
 //! atomically; and reading EXR back for comparisons.
 
-use crate::output::write_atomic;
+use crate::files::atomic::write_atomic;
 use anyhow::{Result, anyhow, bail};
 use exr::prelude::*;
 use glam::Vec3;

@@ -1,8 +1,8 @@
 //! `nulltrack compare`: the error of one image against another (MSE, relMSE, and where
 //! variance channels exist, the mean squared z-score), and an error heat map.
 
-use crate::film::Film;
-use crate::image::RgbImage;
+use crate::files::image::RgbImage;
+use crate::render::film::Film;
 use anyhow::{Result, bail};
 use glam::Vec3;
 

@@ -304,8 +304,8 @@ pub fn ladder(
     ref_spp: u32,
     out: &Path,
 ) -> Result<()> {
-    use crate::chart::Series;
-    use crate::converge::Method;
+    use crate::measure::chart::Series;
+    use crate::measure::converge::Method;
     use crate::scene::Scene;
     if levels == 0 || spp == 0 || ref_spp == 0 {
         anyhow::bail!("the bake ladder needs at least one level and one sample per pixel");
@@ -329,8 +329,8 @@ pub fn ladder(
     let error = |r: &crate::render::Renderer| {
         let (a, b) = (r.film(), reference.film());
         (
-            crate::compare::errors(&a.mean(), &b.mean()).1,
-            crate::compare::excess_rel_mse(a, b),
+            crate::measure::compare::errors(&a.mean(), &b.mean()).1,
+            crate::measure::compare::excess_rel_mse(a, b),
         )
     };
     println!(
@@ -389,7 +389,7 @@ pub fn ladder(
         );
         baked.push((bake + first, rel));
     }
-    crate::chart::write(
+    crate::measure::chart::write(
         &out.join("ladder"),
         "the bake ladder: relMSE at equal spp against time to the first image",
         "time to the first image (s)",
@@ -418,7 +418,7 @@ pub fn majorants(
     passes: u32,
     pass_spp: u32,
 ) -> Result<()> {
-    use crate::converge::Method;
+    use crate::measure::converge::Method;
     if passes == 0 || pass_spp == 0 {
         anyhow::bail!(
             "the majorant benchmark needs at least one pass of at least 1 spp (got {passes} passes of {pass_spp})"
@@ -498,8 +498,8 @@ pub fn accuracy(
     pass_sizes: &[u32],
     block: u32,
 ) -> Result<()> {
-    use crate::compare::agreement;
-    use crate::converge::Method;
+    use crate::measure::compare::agreement;
+    use crate::measure::converge::Method;
     use crate::render::Renderer;
     if spp == 0 || block == 0 || pass_sizes.contains(&0) {
         anyhow::bail!("the accuracy benchmark needs spp, block and pass sizes of at least 1");
@@ -564,7 +564,7 @@ impl crate::tracking::Extinction for Line {
 /// 65,536; `runs` repetitions each) against the lookups spent, charted into `out` as
 /// `transmittance.{svg,png}`, and each estimator's variance x lookups per estimate.
 pub fn transmittance(out: &Path, runs: usize) -> Result<()> {
-    use crate::chart::Series;
+    use crate::measure::chart::Series;
     use crate::tracking::Transmittance;
     type Profile = (&'static str, fn(f32) -> f32);
     let extinctions: [Profile; 4] = [
@@ -583,8 +583,12 @@ pub fn transmittance(out: &Path, runs: usize) -> Result<()> {
     );
     let mut series = Vec::new();
     for (name, sigma) in extinctions {
-        let tau =
-            crate::quadrature::adaptive_simpson(&mut |t| sigma(t as f32) as f64, 0.0, 1.0, 1e-10);
+        let tau = crate::measure::quadrature::adaptive_simpson(
+            &mut |t| sigma(t as f32) as f64,
+            0.0,
+            1.0,
+            1e-10,
+        );
         let t_exact = (-tau).exp();
         let max = (0..=10_000)
             .map(|i| sigma(i as f32 / 1e4))
@@ -643,7 +647,7 @@ pub fn transmittance(out: &Path, runs: usize) -> Result<()> {
         }
     }
     let stem = out.join("transmittance");
-    crate::chart::write(
+    crate::measure::chart::write(
         &stem,
         "Transmittance on [0, 1], majorant 1.5x the maximum: mean of N estimates",
         "density lookups",

@@ -136,7 +136,7 @@ impl EnvMap {
 
     /// Reads a lat-long EXR (its R, G, B channels).
     pub fn load(path: &Path, up: Vec3, rotate_degrees: f32, scale: Vec3) -> Result<EnvMap> {
-        let img = crate::image::RgbImage::read_exr(path)?;
+        let img = crate::files::image::RgbImage::read_exr(path)?;
         let what = format!("environment.map {}", path.display());
         EnvMap::new(
             &what,

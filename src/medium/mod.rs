@@ -17,13 +17,17 @@
 //! An albedo node (a colour grid's channel, e.g. Blender's `color`) is read at each
 //! collision, clamped to [0, 1] (NaN reads as 0, counted with the bad values).
 
+pub mod blackbody;
+pub mod emission;
+pub mod phase;
+
 use crate::bbox::{Aabb, Interval};
 use crate::check::check;
-use crate::emission::Emission;
 use crate::field::bake::voxel_center;
 use crate::field::input::{Input, Source};
 use crate::field::{Field, FieldEval};
-use crate::phase::HenyeyGreenstein;
+use crate::medium::emission::Emission;
+use crate::medium::phase::HenyeyGreenstein;
 use anyhow::Result;
 use glam::{IVec3, Vec3};
 use serde::{Deserialize, Serialize};

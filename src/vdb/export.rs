@@ -2,7 +2,7 @@
 //! against Mitsuba's `gridvolume` (which maps the grid onto its box with cell-centred voxels
 //! and clamps at the border, so the export pads the active box with one voxel of zeros).
 
-use crate::output::write_atomic;
+use crate::files::atomic::write_atomic;
 use crate::vdb::VdbFile;
 use anyhow::{Result, bail};
 use glam::{DVec3, IVec3, Vec3};

@@ -18,8 +18,8 @@
 //! they observe is learned once at the end and travels with the partial, and merged
 //! majorants are the cell-wise maximum.
 
-use crate::film::{Film, Pixel};
-use crate::image::RgbImage;
+use crate::files::image::RgbImage;
+use crate::render::film::{Film, Pixel};
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;

@@ -172,9 +172,9 @@ impl<'a> Integrator<'a> {
             let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
                 return l + self.escaped(throughput, d, phase_pdf);
             };
-            let mut along = self
-                .majorant
-                .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
+            let mut along =
+                self.majorant
+                    .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
             let segments = self.majorant.segments(o, d, t0, t1);
             let flight = free_flight(segments, rng, &mut along, self.medium.chroma, throughput);
             l += throughput * flight.emitted;
