@@ -166,13 +166,13 @@ def nulltrack_cmd(s, spp, seed, out, majorant):
            str(seed), "--no-png", "-o", out, "--set", f"render.max_depth={DEPTH}",
            "--set", f"medium.density_scale={s['medium']['density_scale']}",
            "--set", "sun.angular_radius=0"]
-    return cmd + ["--set", f"render.majorant.{majorant}"]
+    return cmd + ["--set", f"render.majorant={majorant}"]
 
 
 RENDERERS = {
-    "nulltrack default (progressive)": ("nulltrack", 'source="progressive"'),
-    "nulltrack, grid from the bake": ("nulltrack", 'source="bake"'),
-    "nulltrack, global majorant": ("nulltrack", 'kind="global"'),
+    "nulltrack default (progressive)": ("nulltrack", '{ kind = "grid", source = "progressive" }'),
+    "nulltrack, grid from the bake": ("nulltrack", '{ kind = "grid", source = "bake" }'),
+    "nulltrack, global majorant": ("nulltrack", '{ kind = "global" }'),
     "Mitsuba 3 scalar_rgb": ("mitsuba", None),
     "Cycles unbiased (null scattering)": ("cycles", False),
     "Cycles biased (ray marching)": ("cycles", True),

@@ -1,17 +1,34 @@
 #!/usr/bin/env bash
-# Installs the Debian packages nulltrack builds and tests with, if any is missing: a C++
-# compiler for the bridge, OpenVDB 10 (headers and library), the Boost headers it includes,
-# and OpenVDB's tools (vdb_print, used by the tests as an independent reader).
+# Installs what nulltrack builds with, if any of it is missing: a C++ compiler for the
+# bridge, OpenVDB 10 (headers and library), the Boost headers it includes, and OpenVDB's
+# tools (vdb_print, used by the tests as an independent reader).
+#   scripts/setup.sh           what the build needs
+#   scripts/setup.sh --tests   and what the test suite's scheduler tests run: Debian's
+#                              slurm-wlm and pip's openjd-cli (into $OPENJD_VENV)
 set -euo pipefail
 missing=()
 command -v c++ >/dev/null 2>&1 || missing+=(g++)
 [ -f /usr/include/openvdb/openvdb.h ] || missing+=(libopenvdb-dev)
 [ -f /usr/include/boost/version.hpp ] || missing+=(libboost-dev)
 command -v vdb_print >/dev/null 2>&1 || missing+=(libopenvdb-tools)
+tests=false
+[ "${1:-}" = "--tests" ] && tests=true
+if $tests; then
+    command -v slurmctld >/dev/null 2>&1 || missing+=(slurm-wlm)
+    python3 -c 'import venv' >/dev/null 2>&1 || missing+=(python3-venv)
+fi
+sudo=""
+[ "$(id -u)" -eq 0 ] || sudo="sudo"
 if [ ${#missing[@]} -gt 0 ]; then
     echo "setup: installing ${missing[*]}" >&2
-    sudo=""
-    [ "$(id -u)" -eq 0 ] || sudo="sudo"
     $sudo apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+if $tests; then
+    venv=${OPENJD_VENV:-/tmp/nulltrack-openjd-venv}
+    if [ ! -x "$venv/bin/openjd" ]; then
+        echo "setup: installing openjd-cli into $venv" >&2
+        python3 -m venv "$venv"
+        "$venv/bin/pip" install -q openjd-cli
+    fi
 fi

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The whole test suite: set-up, formatting, lints, then every test (release build: the
+# The whole test suite: set-up (with the scheduler tests' tools), formatting, lints, then every test (release build: the
 # statistical render tests need optimised code). Ends with one line counting all tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh
+scripts/setup.sh --tests
 cargo fmt --check
 cargo clippy --release --all-targets -- -D warnings
 log=$(mktemp)

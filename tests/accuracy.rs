@@ -28,8 +28,10 @@ fn render_with(name: &str, method: Method, seed: u64, pass_spp: u32, sets: &[&st
     let mut s = method.scene(&base, 0.0, Path::new("")).unwrap();
     s.file.render.seed = seed;
     let mut r = Renderer::new(&s).unwrap();
-    r.render(SPP, pass_spp, &AtomicBool::new(false), |_, _, _| Ok(()))
-        .unwrap();
+    r.render(SPP, pass_spp, None, &AtomicBool::new(false), |_, _, _| {
+        Ok(())
+    })
+    .unwrap();
     r
 }
 

@@ -97,14 +97,14 @@ fn converge_records_every_pass_charts_them_and_caches_its_reference() {
             &a.iter().map(String::as_str).collect::<Vec<_>>(),
         )
     };
-    let first = run("progressive,baked,global,unclamped");
+    let first = run("progressive,baked-grid,global,unclamped");
     assert!(
         first.status.success(),
         "{}",
         String::from_utf8_lossy(&first.stderr)
     );
     let csv = std::fs::read_to_string(out.join("converge.csv")).unwrap();
-    for method in ["progressive", "baked", "global", "unclamped"] {
+    for method in ["progressive", "baked-grid", "global", "unclamped"] {
         let rows: Vec<Vec<f64>> = csv
             .lines()
             .filter(|l| l.starts_with(&format!("{method},")))

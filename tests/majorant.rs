@@ -172,7 +172,7 @@ fn bound_and_bake_majorants_bound_the_density_in_every_cell() {
         &[
             GRID,
             "render.majorant.source=\"bake\"",
-            "render.majorant.reference=\"exact\"",
+            "render.majorant.reference=\"lattice\"",
         ],
     ))
     .unwrap();
@@ -517,7 +517,7 @@ fn a_pure_vdb_gets_its_exact_reference_only_where_its_majorant_can_fall_short() 
         None
     );
     assert!(pass(&[GRID, "render.majorant.source=\"progressive\"", COLD]).is_some());
-    let exact = "render.majorant.reference=\"exact\"";
+    let exact = "render.majorant.reference=\"lattice\"";
     assert_eq!(
         pass(&[GRID, "render.majorant.source=\"progressive\"", exact]),
         Some(1.0)

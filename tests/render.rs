@@ -650,9 +650,20 @@ fn bad_scenes_are_clear_errors_and_write_nothing() {
         &[
             "render.majorant.source",
             "bogus",
-            "`bound`, `bake`, `progressive`, `fixed`",
+            "\"bound\", \"bake\", \"progressive\" or \"fixed\"",
         ],
     );
+    // A key of another kind or source is refused by name, not ignored.
+    for (set, key) in [
+        ("render.majorant.value=3", "render.majorant.value"),
+        (
+            "render.majorant.voxel_size=0.1",
+            "render.majorant.voxel_size",
+        ),
+    ] {
+        let out = nulltrack(&["render", good.to_str().unwrap(), "--set", set]);
+        assert_clean_failure(&out, &[key, "does not apply to kind = \"grid\""]);
+    }
 }
 
 #[test]

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs the Open Job Description job scripts/farm/openjd.yaml end to end on this machine with
-# `openjd run` (pip's openjd-cli, installed into a venv here when missing): a pilot per frame,
+# `openjd run` (pip's openjd-cli in $OPENJD_VENV: scripts/setup.sh --tests installs it): a pilot per frame,
 # Parts partial renders per frame, a merge per frame, on tests/data/blob_sequence.toml
 # (three frames); then checks each merged frame against one machine's render of the same
 # passes with the same pilot (they must agree to float rounding).
@@ -9,8 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 venv=${OPENJD_VENV:-/tmp/nulltrack-openjd-venv}
 if [ ! -x "$venv/bin/openjd" ]; then
-    python3 -m venv "$venv"
-    "$venv/bin/pip" install -q openjd-cli
+    echo "openjd.sh: no $venv/bin/openjd: run scripts/setup.sh --tests (it installs openjd-cli there)" >&2
+    exit 1
 fi
 # shellcheck source=scripts/farm/common.sh
 . scripts/farm/common.sh

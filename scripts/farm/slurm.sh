@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Runs a nulltrack job on Slurm end to end on this machine: starts a one-node cluster on the
-# loopback address (munged, slurmctld, slurmd from Debian's slurm-wlm 22.05, installed when
-# missing; root needed), submits a pilot, a job array of partial renders that depends on it,
+# loopback address (munged, slurmctld, slurmd from Debian's slurm-wlm 22.05, which
+# scripts/setup.sh --tests installs; root needed), submits a pilot, a job array of partial renders that depends on it,
 # and a merge that depends on the array, for one frame of tests/data/blob_sequence.toml;
 # waits; checks the merged image against one machine's render of the same passes; stops the
 # cluster. On a studio's cluster only the three sbatch lines below are needed (with OUT on
@@ -10,8 +10,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 if ! command -v slurmctld > /dev/null; then
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -q > /dev/null && apt-get install -y -q slurm-wlm > /dev/null
+    echo "slurm.sh: no slurmctld: run scripts/setup.sh --tests (it installs Debian's slurm-wlm)" >&2
+    exit 1
 fi
 # shellcheck source=scripts/farm/common.sh
 . scripts/farm/common.sh

@@ -1,3 +1,337 @@
-//! What a render runs, and the farm's partial renders.
+//! A job: what one render runs, whether it is a whole render on one machine, a farm task
+//! (a range of passes, or part K of N), a resumed render or a frame sequence. The command
+//! line, a script and the tests build a [`Job`] from a scene and call [`Job::run`]; it
+//! chooses the passes, resumes from a partial, warm-starts each frame's majorant from the
+//! previous frame's, writes every image as a partial render (`partial`) and reports each
+//! pass. The pilot of a farm job is [`learn`]; [`merge_files`] joins the workers' partials.
 
+pub mod output;
 pub mod partial;
+
+use crate::render::{PassReport, Renderer};
+use crate::scene::Scene;
+use anyhow::{Result, bail};
+use output::{Output, OutputSpec};
+use partial::Partial;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Which of the render's passes a job renders.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Passes {
+    /// From the first (or the resumed partial's next) to the last, learning between them.
+    #[default]
+    All,
+    /// Passes `first..=last` (1-based), with the whole render's seeds and the majorant frozen
+    /// as it starts (`partial`).
+    Range { first: u32, last: u32 },
+    /// The `k`-th of `n` contiguous shares of the passes: a farm's task `k` of `n`.
+    Part { k: u32, n: u32 },
+}
+
+impl Passes {
+    /// The 1-based inclusive range of a render of `total` passes (`None`: all of them).
+    pub fn range(self, total: u32) -> Result<Option<(u32, u32)>> {
+        let (first, last) = match self {
+            Passes::All => return Ok(None),
+            Passes::Range { first, last } => {
+                if first < 1 || last < first {
+                    bail!("--passes {first}..{last}: expected A..B with 1 <= A <= B");
+                }
+                if first > total {
+                    bail!("--passes {first}..{last}: the render has only {total} passes");
+                }
+                (first, last)
+            }
+            Passes::Part { k, n } => {
+                if !(1..=n).contains(&k) {
+                    bail!("--part {k}/{n}: expected 1 <= K <= N");
+                }
+                let (first, last) = ((k - 1) * total / n + 1, k * total / n);
+                if last < first {
+                    bail!("--part {k}/{n}: the render has only {total} passes, none for this part");
+                }
+                (first, last)
+            }
+        };
+        Ok(Some((first, last)))
+    }
+
+    /// How an image of these passes is named beside the whole render's, if it is not named.
+    fn tag(self) -> Option<String> {
+        match self {
+            Passes::All => None,
+            Passes::Range { first, last } => Some(format!("passes-{first}-{last}")),
+            Passes::Part { k, n } => Some(format!("part-{k}-of-{n}")),
+        }
+    }
+}
+
+/// A render to run.
+#[derive(Clone, Debug)]
+pub struct Job {
+    pub scene: Scene,
+    pub passes: Passes,
+    /// A partial render of this scene to continue (its passes are kept).
+    pub resume: Option<PathBuf>,
+    /// Frames `first..=last` of a sequence, each into a numbered image, each frame's
+    /// majorant starting from the previous frame's learned one.
+    pub frames: Option<(u32, u32)>,
+    pub output: OutputSpec,
+    /// Worker threads (`None`: all cores).
+    pub threads: Option<usize>,
+}
+
+/// What a job tells as it runs.
+pub enum Event<'a> {
+    /// A frame (or the one image) starts: its renderer is built, `resumed` passes are kept.
+    Start {
+        frame: Option<u32>,
+        renderer: &'a Renderer,
+        resumed: u32,
+        threads: usize,
+    },
+    /// A pass is done, of `passes` in the render.
+    Pass { report: &'a PassReport, passes: u32 },
+}
+
+/// What a frame's render wrote.
+#[derive(Clone, Debug)]
+pub struct Rendered {
+    pub output: Output,
+    pub passes: Vec<PassReport>,
+    pub spp: u32,
+    pub majorant_seconds: f64,
+    /// Where the learned majorant was written, if the scene asked (`render.majorant.save`).
+    pub majorant_saved: Option<PathBuf>,
+    /// Stopped by `cancel` after the pass in flight (the image holds the finished passes).
+    pub interrupted: bool,
+}
+
+/// The most worker threads a job takes.
+pub const MAX_THREADS: usize = 1024;
+
+impl Job {
+    /// The whole render of `scene`, written where the scene says.
+    pub fn new(scene: Scene) -> Job {
+        Job {
+            scene,
+            passes: Passes::All,
+            resume: None,
+            frames: None,
+            output: OutputSpec::default(),
+            threads: None,
+        }
+    }
+
+    /// Runs the job: each frame in turn (stopping after an interrupted one), its images
+    /// written as `output` asks and always at the end. `cancel` stops it after the pass in
+    /// flight.
+    pub fn run(
+        &self,
+        cancel: &AtomicBool,
+        mut on: impl FnMut(Event) + Send,
+    ) -> Result<Vec<Rendered>> {
+        if let Some(n) = self.threads.filter(|n| *n > MAX_THREADS) {
+            bail!("--threads {n}: at most {MAX_THREADS}");
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.threads.unwrap_or(0))
+            .build()?;
+        // A range of passes goes beside the whole render's image, named by its passes.
+        let exr = self.output.exr.clone().or_else(|| {
+            let tag = self.passes.tag()?;
+            Some(
+                self.scene
+                    .output_path()
+                    .with_extension(format!("{tag}.exr")),
+            )
+        });
+        let Some((first, last)) = self.frames else {
+            let exr = exr.unwrap_or_else(|| self.scene.output_path());
+            let r = pool.install(|| self.frame(&self.scene, None, exr, None, cancel, &mut on))?;
+            return Ok(vec![r.0]);
+        };
+        if first > last {
+            bail!("--frames {first}-{last}: expected A-B with A <= B");
+        }
+        let mut done = Vec::new();
+        let mut warm: Option<(String, Vec<u8>)> = None;
+        for frame in first..=last {
+            let at = self.scene.at_frame(frame)?;
+            let base = exr.clone().unwrap_or_else(|| at.output_path());
+            let numbered = crate::scene::frame_path(&base, frame)
+                .unwrap_or_else(|| base.with_extension(format!("{frame:04}.exr")));
+            let prev = warm.as_ref().map(|(what, m)| (what.as_str(), m.as_slice()));
+            let (r, learned) =
+                pool.install(|| self.frame(&at, Some(frame), numbered, prev, cancel, &mut on))?;
+            let interrupted = r.interrupted;
+            done.push(r);
+            if interrupted {
+                break;
+            }
+            warm = Some((format!("frame {frame}"), learned));
+        }
+        Ok(done)
+    }
+
+    /// Renders one scene (a frame of a sequence: `warm` names the previous frame's learned
+    /// majorant and holds it) into `exr`; returns what it wrote and the majorant it ends
+    /// with.
+    fn frame(
+        &self,
+        scene: &Scene,
+        frame: Option<u32>,
+        exr: PathBuf,
+        warm: Option<(&str, &[u8])>,
+        cancel: &AtomicBool,
+        on: &mut (impl FnMut(Event) + Send),
+    ) -> Result<(Rendered, Vec<u8>)> {
+        let output = Output::new(&self.output, exr)?;
+        let mut renderer = Renderer::new(scene)?;
+        if let Some((what, grid)) = warm {
+            renderer.majorant.warm_start(grid, what)?;
+        }
+        let r = &scene.file.render;
+        let range = self.passes.range(r.passes())?;
+        let mut first_pass = 0;
+        if let Some((first, _)) = range {
+            renderer.freeze();
+            let film =
+                crate::render::film::Film::new(renderer.camera.width, renderer.camera.height);
+            renderer.continue_from(film, first - 1)?;
+            first_pass = first - 1;
+        }
+        let keys = partial::keys(scene)?;
+        if let Some(p) = &self.resume {
+            let what = p.display().to_string();
+            let partial = Partial::read(p)?;
+            partial::check_same_render(&keys, renderer.frozen(), &partial, &what)?;
+            let [(1, last)] = partial.passes[..] else {
+                bail!(
+                    "{what}: holds passes {:?}; a render resumes from passes 1..N without gaps",
+                    partial.passes
+                );
+            };
+            if !renderer.frozen()
+                && let Some(m) = &partial.majorant
+            {
+                renderer.majorant.load_bytes(m, &what)?;
+            }
+            renderer
+                .continue_from(partial.film, last)
+                .map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
+            first_pass = 0;
+        }
+        on(Event::Start {
+            frame,
+            renderer: &renderer,
+            resumed: if self.resume.is_some() {
+                renderer.passes_done()
+            } else {
+                0
+            },
+            threads: rayon::current_num_threads(),
+        });
+        let attributes = vec![
+            ("nulltrack.scene".to_string(), scene.to_toml()?),
+            (
+                "nulltrack.majorant".to_string(),
+                renderer.majorant.label.clone(),
+            ),
+        ];
+        let image = |renderer: &Renderer| {
+            let partial = Partial {
+                keys: keys.clone(),
+                passes: (renderer.passes_done() > first_pass)
+                    .then_some((first_pass + 1, renderer.passes_done()))
+                    .into_iter()
+                    .collect(),
+                frozen: renderer.frozen(),
+                film: renderer.film().clone(),
+                majorant: Some(renderer.majorant.to_bytes()),
+            };
+            partial.image(&attributes)
+        };
+        let mut reports = Vec::new();
+        let end = range.map(|(_, last)| last);
+        let interrupted = renderer.render(
+            r.spp,
+            r.pass_spp(),
+            end,
+            cancel,
+            |renderer, report, passes| {
+                on(Event::Pass { report, passes });
+                reports.push(report.clone());
+                let done = renderer.passes_done();
+                let last = done == passes || cancel.load(Ordering::SeqCst);
+                if !last && output.write_every.is_some_and(|n| n > 0 && done % n == 0) {
+                    output.write_images(&image(renderer))?;
+                }
+                if let Some(csv) = &output.stats_csv {
+                    output::write_stats_csv(csv, &reports)?;
+                }
+                Ok(())
+            },
+        )?;
+        renderer.finish_learning();
+        output.write_images(&image(&renderer))?;
+        let majorant_saved = match &r.majorant.save {
+            Some(p) => {
+                let path = scene.base.join(p);
+                renderer.majorant.save(&path)?;
+                Some(path)
+            }
+            None => None,
+        };
+        let rendered = Rendered {
+            output,
+            passes: reports,
+            spp: renderer.film().samples_per_pixel(),
+            majorant_seconds: renderer.majorant.build_seconds,
+            majorant_saved,
+            interrupted,
+        };
+        Ok((rendered, renderer.majorant.to_bytes()))
+    }
+}
+
+/// The pilot of a farm job: `passes` passes of 1 sample per pixel of `scene` (render it
+/// small: the majorant does not depend on the image size), learning; returns the renderer,
+/// whose majorant every worker loads.
+pub fn learn(scene: &Scene, passes: u32, cancel: &AtomicBool) -> Result<Renderer> {
+    let mut renderer = Renderer::new(scene)?;
+    renderer.render(passes.max(1), 1, None, cancel, |_, _, _| Ok(()))?;
+    Ok(renderer)
+}
+
+/// Merges partial renders into `output` (itself a partial, with a PNG preview if `png`), and
+/// their learned majorants into `majorant_out`; refuses partials of different renders and
+/// overlapping passes, naming the file.
+pub fn merge_files(
+    parts: &[PathBuf],
+    output: &Path,
+    majorant_out: Option<&Path>,
+    png: bool,
+) -> Result<Partial> {
+    let read: Vec<(String, Partial)> = parts
+        .iter()
+        .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
+        .collect::<Result<_>>()?;
+    let merged = partial::merge(&read)?;
+    let out = Output::new(
+        &OutputSpec {
+            png,
+            ..OutputSpec::default()
+        },
+        output.to_path_buf(),
+    )?;
+    if majorant_out.is_some() && merged.majorant.is_none() {
+        bail!("the partials carry no majorant grid to merge");
+    }
+    out.write_images(&merged.image(&[]))?;
+    if let (Some(m), Some(bytes)) = (majorant_out, &merged.majorant) {
+        crate::files::atomic::write_atomic(m, |tmp| Ok(std::fs::write(tmp, bytes)?))?;
+    }
+    Ok(merged)
+}

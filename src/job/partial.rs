@@ -19,6 +19,7 @@
 //! majorants are the cell-wise maximum.
 
 use crate::files::image::RgbImage;
+use crate::files::stable_hash;
 use crate::render::film::{Film, Pixel};
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
@@ -27,13 +28,6 @@ use std::path::Path;
 
 /// What must agree between partials of one render, in the order they are compared.
 pub const KEYS: [&str; 5] = ["resolution", "seed", "pass_spp", "settings", "scene"];
-
-/// FNV-1a, 64 bits: a hash that is the same on every machine and build.
-fn fnv(text: &str) -> u64 {
-    text.bytes().fold(0xcbf29ce484222325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100000001b3)
-    })
-}
 
 /// The values of `KEYS` for a scene.
 pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
@@ -49,20 +43,16 @@ pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
         r.transmittance,
         r.max_depth
     );
-    let mut rest = f.clone();
-    // What may differ between partials of one render: how many samples in all (a resumed
-    // render may ask for more), where the image goes, the majorant's load and save paths.
-    rest.render = Default::default();
     let [w, h] = f.camera.resolution;
     Ok(vec![
         ("resolution".into(), format!("{w}x{h}")),
         ("seed".into(), r.seed.to_string()),
         ("pass_spp".into(), r.pass_spp.to_string()),
-        ("settings".into(), format!("{:016x}", fnv(&settings))),
         (
-            "scene".into(),
-            format!("{:016x}", fnv(&toml::to_string(&rest)?)),
+            "settings".into(),
+            format!("{:016x}", stable_hash(&settings)),
         ),
+        ("scene".into(), scene.content_key()?),
     ])
 }
 

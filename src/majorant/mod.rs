@@ -25,7 +25,10 @@ use anyhow::{Context, Result, bail};
 use glam::{UVec3, Vec3};
 use grid::{Dda, MajorantGrid};
 use learn::{Learner, Rule};
-use spec::{Kind, MajorantSpec, Reference, ResolutionSpec, RuleKind, Source};
+use spec::{
+    BakeSpec, FixedSpec, GlobalSpec, GridSpec, Kind, LearnSpec, MajorantSpec, Reference,
+    ResolutionSpec, RuleKind, Source,
+};
 use std::path::Path;
 use std::time::Instant;
 
@@ -66,7 +69,7 @@ pub struct PassUpdate {
     pub bounding: Option<f64>,
 }
 
-fn resolution(spec: &MajorantSpec, medium: &Medium) -> Result<UVec3> {
+fn resolution(spec: &GridSpec, medium: &Medium) -> Result<UVec3> {
     let extent = medium.bounds.max - medium.bounds.min;
     let longest = |n: u32| {
         let cell = extent.max_element() / n as f32;
@@ -141,18 +144,18 @@ fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
 /// maximum at these points; for a graph the maximum there is a lower bound of the supremum
 /// (the noise between the points is not seen). Without an axis-aligned VDB input, the lattice
 /// of the default bake.
-fn exact_lattice(medium: &Medium) -> Lattice {
+fn maxima_lattice(medium: &Medium) -> Lattice {
     medium.field.voxel_lattice().unwrap_or(Lattice {
         origin: Vec3::ZERO,
         spacing: Vec3::splat(medium.field.bake_voxel()),
     })
 }
 
-/// Per cell, the maximum of sigma_t at the exact lattice's points (see `exact_lattice`): the
+/// Per cell, the maximum of sigma_t at the maxima lattice's points (see `maxima_lattice`): the
 /// exact majorant of a pure VDB medium on an axis-aligned grid, a near one for graphs. A
 /// rotated pure VDB takes its tree's range instead.
-fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
-    let lattice = exact_lattice(medium);
+fn lattice_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
+    let lattice = maxima_lattice(medium);
     let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
     let rotated = medium.field.is_pure_vdb() && medium.field.voxel_lattice().is_none();
     // Cells far coarser than the lattice (a global majorant), or a grid whose declared
@@ -179,15 +182,15 @@ fn exact_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
 
 /// Majorant grids of more cells than this are refused before they are allocated.
 const MAX_CELLS: u64 = 1 << 26;
-/// The most lattice points a cell gathers at once (the bake source and the exact reference).
+/// The most lattice points a cell gathers at once (the bake source and the lattice reference).
 const MAX_POINTS_PER_CELL: usize = 1 << 18;
-/// The most lookups the statistics' exact reference may take in all (about 3 s here).
+/// The most lookups the statistics' lattice reference may take in all (about 3 s here).
 const REFERENCE_LOOKUPS: f64 = (1u64 << 25) as f64;
 
 /// What a builder makes: the grid, its label, and a learner for learned grids.
 type Built = (MajorantGrid, String, Option<Learner>);
 
-fn global(spec: &MajorantSpec, medium: &Medium) -> Result<Built> {
+fn global(spec: &GlobalSpec, medium: &Medium) -> Result<Built> {
     let v = match spec.value {
         Some(v) => v,
         None => medium.sigma_t_range(&medium.bounds)?.hi,
@@ -203,7 +206,7 @@ fn global(spec: &MajorantSpec, medium: &Medium) -> Result<Built> {
 /// medium the bake at its own voxel size is the grid itself, whose exact majorant per cell is
 /// its tree's range there, at any transform (a lattice of ours would miss the voxels of a
 /// translated or rotated grid): that is what it takes.
-fn bake(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGrid, String)> {
+fn bake(spec: &BakeSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGrid, String)> {
     if medium.field.is_pure_vdb() && spec.voxel_size.is_none() {
         return Ok((bound_grid(medium, res)?, "bake (the tree's range)".into()));
     }
@@ -233,7 +236,7 @@ enum Pilot {
     Cold,
     /// A pure VDB medium: its tree's range (exact, nothing left to learn).
     Tree,
-    /// The exact lattice's points of each cell (see `exact_lattice`).
+    /// The exact lattice's points of each cell (see `maxima_lattice`).
     Lattice(Lattice),
     /// This many lookups at random points of each cell.
     Random(u32),
@@ -246,7 +249,7 @@ impl Pilot {
     /// `pilot` lookups at random points if given; else the tree for a pure VDB medium, the
     /// lattice of an axis-aligned VDB input if that fits the budget, or random points, 64 per
     /// cell or as many as the budget allows (at least 4).
-    fn choose(spec: &MajorantSpec, medium: &Medium, cap: &[f32], cell: Vec3) -> Pilot {
+    fn choose(spec: &LearnSpec, medium: &Medium, cap: &[f32], cell: Vec3) -> Pilot {
         let cells = cap.iter().filter(|c| **c > 0.0).count().max(1);
         match spec.pilot {
             Some(0) => Pilot::Cold,
@@ -274,7 +277,7 @@ impl Pilot {
 /// would never learn). Random points come from each cell's own seeded stream.
 fn start(
     pilot: &Pilot,
-    spec: &MajorantSpec,
+    spec: &LearnSpec,
     medium: &Medium,
     rule: Rule,
     cap: &[f32],
@@ -323,9 +326,9 @@ fn start(
         .collect()
 }
 
-/// The highest value each cell may take: the bound, or no limit.
-fn caps(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<Vec<f32>> {
-    Ok(if spec.cap {
+/// The highest value each cell may take: the bound (`cap`), or no limit.
+fn caps(cap: bool, medium: &Medium, res: UVec3) -> Result<Vec<f32>> {
+    Ok(if cap {
         bound_grid(medium, res)?.values
     } else {
         vec![f32::INFINITY; (res.x * res.y * res.z) as usize]
@@ -333,9 +336,9 @@ fn caps(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<Vec<f32>> {
 }
 
 /// `initial` everywhere, except where the bound is 0 (provably empty: skipped).
-fn fixed(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
+fn fixed(spec: &FixedSpec, medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     let mut g = MajorantGrid::constant(medium.bounds, res, spec.initial);
-    for (v, c) in g.values.iter_mut().zip(caps(spec, medium, res)?) {
+    for (v, c) in g.values.iter_mut().zip(caps(spec.cap, medium, res)?) {
         *v = v.min(c);
     }
     Ok(g)
@@ -343,11 +346,11 @@ fn fixed(spec: &MajorantSpec, medium: &Medium, res: UVec3) -> Result<MajorantGri
 
 /// A learned grid from its pilot, its learner, and how it started.
 fn learned(
-    spec: &MajorantSpec,
+    spec: &LearnSpec,
     medium: &Medium,
     res: UVec3,
 ) -> Result<(MajorantGrid, Learner, String)> {
-    let cap = caps(spec, medium, res)?;
+    let cap = caps(spec.cap, medium, res)?;
     let rule = match spec.rule {
         RuleKind::Relative => Rule::Relative(spec.eps),
         RuleKind::Margin => Rule::Margin(spec.margin),
@@ -370,32 +373,32 @@ impl Majorant {
         spec.validate()?;
         let start = Instant::now();
         let empty = medium.bounds.is_empty();
-        let (grid, label, learner): Built = match spec.kind {
+        let (grid, label, learner): Built = match &spec.kind {
             _ if empty => (
                 MajorantGrid::constant(Aabb::new(Vec3::ZERO, Vec3::ONE), UVec3::ONE, 0.0),
                 "empty medium".into(),
                 None,
             ),
-            Kind::Global => global(spec, medium)?,
-            Kind::Grid => {
-                let res = resolution(spec, medium)?;
+            Kind::Global(g) => global(g, medium)?,
+            Kind::Grid(g) => {
+                let res = resolution(g, medium)?;
                 let label = |what: &str| format!("grid {}x{}x{} {what}", res.x, res.y, res.z);
-                match spec.source {
+                match &g.source {
                     Source::Bound => (bound_grid(medium, res)?, label("bound"), None),
-                    Source::Bake => {
-                        let (g, what) = bake(spec, medium, res)?;
+                    Source::Bake(b) => {
+                        let (g, what) = bake(b, medium, res)?;
                         (g, label(&what), None)
                     }
-                    Source::Fixed => (
-                        fixed(spec, medium, res)?,
-                        label(&format!("fixed {}", spec.initial)),
+                    Source::Fixed(f) => (
+                        fixed(f, medium, res)?,
+                        label(&format!("fixed {}", f.initial)),
                         None,
                     ),
-                    Source::Progressive => {
-                        let (g, l, from) = learned(spec, medium, res)?;
+                    Source::Progressive(p) => {
+                        let (g, l, from) = learned(p, medium, res)?;
                         let what = format!(
                             "progressive from {from} ({:?}, learn rate {}, grow {}, snap {})",
-                            l.rule, spec.learn_rate, spec.grow, l.snap
+                            l.rule, p.learn_rate, p.grow, l.snap
                         );
                         (g, label(&what), Some(l))
                     }
@@ -412,25 +415,27 @@ impl Majorant {
         if let Some(path) = &spec.load {
             m.load(path)?;
         }
-        // Under `auto`, a pure VDB medium gets its exact reference only where the majorant can
+        // Under `auto`, a pure VDB medium gets its lattice reference only where the majorant can
         // fall short of it: one that starts at its bound (the tree's range: the default
         // progressive start, `bound`, `bake`; the global bound) bounds every cell by
         // construction, and saying so would cost a pass over the voxel lattice before the
         // first pixel (0.25 s on a 55M-voxel cloud).
         let can_fall_short = spec.load.is_some()
-            || match (&m.learner, spec.kind, spec.source) {
-                (Some(l), ..) => m.grid.values.iter().zip(l.caps()).any(|(v, c)| v < c),
-                (None, Kind::Global, _) => spec.value.is_some(),
-                (None, Kind::Grid, Source::Fixed) => true,
-                (None, Kind::Grid, Source::Bake) => spec.voxel_size.is_some(),
-                (None, Kind::Grid, _) => false,
+            || match (&m.learner, &spec.kind) {
+                (Some(l), _) => m.grid.values.iter().zip(l.caps()).any(|(v, c)| v < c),
+                (None, Kind::Global(g)) => g.value.is_some(),
+                (None, Kind::Grid(g)) => match &g.source {
+                    Source::Fixed(_) => true,
+                    Source::Bake(b) => b.voxel_size.is_some(),
+                    Source::Bound | Source::Progressive(_) => false,
+                },
             };
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
             (Reference::Auto, true) if can_fall_short => {
-                Some(exact_grid(medium, m.grid.res)?.values)
+                Some(lattice_grid(medium, m.grid.res)?.values)
             }
-            (Reference::Exact, _) => Some(exact_grid(medium, m.grid.res)?.values),
+            (Reference::Lattice, _) => Some(lattice_grid(medium, m.grid.res)?.values),
             (Reference::Bound, _) => Some(bound_grid(medium, m.grid.res)?.values),
             (Reference::Auto, _) | (Reference::None, _) => None,
         };

@@ -6,31 +6,30 @@
 
 use crate::files::image::RgbImage;
 use crate::majorant::Majorant;
-use crate::majorant::spec::{Kind, RuleKind, Source};
+use crate::majorant::spec::{FixedSpec, GridSpec, Kind, LearnSpec, RuleKind, Source};
 use crate::measure::chart::{self, Series};
 use crate::measure::compare::{REL_EPS, errors};
 use crate::render::Renderer;
 use crate::scene::{Scene, SceneFile};
 use crate::tracking::Estimator;
 use anyhow::{Result, bail};
-use std::hash::{Hash, Hasher};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// The methods compared: each one a majorant and an estimator for the same scene.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
     /// Learned grid majorant, density clamped (this renderer's default).
     Progressive,
     /// Learned grid, the paper prototype's rule: every cell from 0.01, observed + 0.2, no
     /// pilot, no learning lookups, no cap.
     Prototype,
-    /// Bake at the default bake voxel size, then render the baked grid with its exact
-    /// majorant (bake time counted).
-    Baked,
-    /// Grid of per-cell maxima of the baked density, on the unbaked graph.
-    Exact,
+    /// Bake the graph at the default bake voxel size, then render the baked grid under its
+    /// interval bound (its tree's range per cell: exact for a grid; bake time counted).
+    BakedGrid,
+    /// The unbaked graph under a grid of per-cell maxima of its bake (`source = "bake"`).
+    BakeMajorant,
     /// Grid of conservative interval bounds.
     Bound,
     /// One global bound.
@@ -43,47 +42,73 @@ pub enum Method {
 }
 
 impl Method {
-    pub fn name(self) -> String {
-        clap::ValueEnum::to_possible_value(&self)
-            .expect("no method is skipped")
-            .get_name()
-            .to_string()
+    pub const ALL: [Method; 8] = [
+        Method::Progressive,
+        Method::Prototype,
+        Method::BakedGrid,
+        Method::BakeMajorant,
+        Method::Bound,
+        Method::Global,
+        Method::Fixed,
+        Method::Unclamped,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Progressive => "progressive",
+            Method::Prototype => "prototype",
+            Method::BakedGrid => "baked-grid",
+            Method::BakeMajorant => "bake-majorant",
+            Method::Bound => "bound",
+            Method::Global => "global",
+            Method::Fixed => "fixed",
+            Method::Unclamped => "unclamped",
+        }
     }
 
-    /// Sets the scene's majorant and estimator for this method (other majorant keys, e.g. a
-    /// resolution, stay as the scene has them); `global_bound` sizes the fixed grids.
+    /// Sets the scene's majorant and estimator for this method (what the methods leave open,
+    /// e.g. a grid's resolution or a learning grid's start, stays as the scene has it);
+    /// `global_bound` sizes the fixed grids.
     pub fn configure(self, file: &mut SceneFile, global_bound: f32) {
         let r = &mut file.render;
-        let (estimator, m) = (&mut r.estimator, &mut r.majorant);
-        let grid = |m: &mut crate::scene::MajorantSpec, source| {
-            m.kind = Kind::Grid;
-            m.source = source;
+        let m = &mut r.majorant;
+        let resolution = m.grid_spec().and_then(|g| g.resolution);
+        let learn = m.learn_spec().cloned().unwrap_or_default();
+        let grid = |source| Kind::Grid(GridSpec { resolution, source });
+        let low = FixedSpec {
+            initial: (global_bound * 0.1).max(1e-6),
+            cap: false,
         };
-        *estimator = Estimator::Clamped;
-        match self {
-            Method::Progressive => grid(m, Source::Progressive),
-            Method::Prototype => {
-                grid(m, Source::Progressive);
-                (m.rule, m.margin, m.learn_rate) = (RuleKind::Margin, 0.2, 0.0);
-                (m.snap, m.cap, m.pilot) = (Some(1.0), false, Some(0));
+        r.estimator = Estimator::Clamped;
+        m.kind = match self {
+            Method::Progressive => grid(Source::Progressive(learn)),
+            Method::Prototype => grid(Source::Progressive(LearnSpec {
+                rule: RuleKind::Margin,
+                margin: 0.2,
+                learn_rate: 0.0,
+                snap: Some(1.0),
+                cap: false,
+                pilot: Some(0),
+                ..learn
+            })),
+            Method::BakeMajorant => grid(Source::Bake(Default::default())),
+            Method::Bound | Method::BakedGrid => grid(Source::Bound),
+            Method::Global => match &m.kind {
+                Kind::Global(g) => Kind::Global(g.clone()),
+                Kind::Grid(_) => Kind::Global(Default::default()),
+            },
+            Method::Fixed => grid(Source::Fixed(low)),
+            Method::Unclamped => {
+                r.estimator = Estimator::Unclamped;
+                grid(Source::Fixed(low))
             }
-            Method::Exact => grid(m, Source::Bake),
-            Method::Bound | Method::Baked => grid(m, Source::Bound),
-            Method::Global => m.kind = Kind::Global,
-            Method::Fixed | Method::Unclamped => {
-                grid(m, Source::Fixed);
-                (m.initial, m.cap) = ((global_bound * 0.1).max(1e-6), false);
-                if self == Method::Unclamped {
-                    *estimator = Estimator::Unclamped;
-                }
-            }
-        }
+        };
     }
 
     /// The scene this method renders: `base` configured, and for `baked` its baked twin
     /// (written into `dir`).
     pub fn scene(self, base: &Scene, global_bound: f32, dir: &Path) -> Result<Scene> {
-        let mut scene = if self == Method::Baked {
+        let mut scene = if self == Method::BakedGrid {
             base.baked_twin(dir)?.0
         } else {
             base.clone()
@@ -97,7 +122,7 @@ impl Method {
 fn global_bound(scene: &Scene) -> Result<f32> {
     let medium = scene.medium()?;
     let mut spec = scene.file.render.majorant.clone();
-    spec.kind = Kind::Global;
+    spec.kind = Kind::Global(Default::default());
     Ok(Majorant::new(&spec, &medium)?.grid.values[0])
 }
 
@@ -118,20 +143,11 @@ fn noise_floor(reference: &RgbImage) -> Option<f64> {
     )
 }
 
-fn scene_key(scene: &Scene) -> Result<String> {
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    let mut file = scene.file.clone();
-    file.render = Default::default();
-    toml::to_string(&file)?.hash(&mut h);
-    Ok(format!("{:016x}", h.finish()))
-}
-
-/// The reference: given, or rendered with an exact majorant (the conservative grid, which
-/// bounds, with the clamp a no-op) and cached beside the scene with its sample count. When
-/// `cancel` is set it stops after the pass in flight, an error, and caches nothing.
+/// The reference: given, or rendered under a bounding majorant (the conservative grid, with
+/// the clamp a no-op) and cached beside the scene with its sample count. When `cancel` is
+/// set it stops after the pass in flight, an error, and caches nothing.
 pub fn reference(
-    scene_path: &Path,
-    overrides: &[String],
+    base: &Scene,
     given: Option<&Path>,
     spp: u32,
     cancel: &AtomicBool,
@@ -139,11 +155,11 @@ pub fn reference(
     if let Some(path) = given {
         return RgbImage::read_exr(path);
     }
-    let mut scene = Scene::load_with(scene_path, overrides)?;
+    let mut scene = base.clone();
     Method::Bound.configure(&mut scene.file, 0.0);
     scene.file.render.seed = 7919;
-    let key = scene_key(&scene)?;
-    let cache = scene_path.with_extension("reference.exr");
+    let key = scene.content_key()?;
+    let cache = base.path.with_extension("reference.exr");
     if let Ok(img) = RgbImage::read_exr(&cache) {
         let attr = |k: &str| {
             img.attributes
@@ -161,7 +177,7 @@ pub fn reference(
     }
     let mut r = Renderer::new(&scene)?;
     let start = Instant::now();
-    if r.render(spp, 8, cancel, |_, _, _| Ok(()))? {
+    if r.render(spp, 8, None, cancel, |_, _, _| Ok(()))? {
         bail!(
             "interrupted while rendering the reference, after {} passes; nothing was cached",
             r.passes_done()
@@ -203,16 +219,17 @@ pub struct Row {
     pub rel_mse: f64,
 }
 
-pub struct ConvergeOptions {
+/// A convergence run: the methods, each rendering passes of `pass_spp` until `budget`
+/// seconds have passed.
+pub struct Converge {
     pub methods: Vec<Method>,
     /// Seconds per method.
     pub budget: f64,
     /// Samples per pixel per pass.
     pub pass_spp: u32,
-    pub overrides: Vec<String>,
 }
 
-impl ConvergeOptions {
+impl Converge {
     pub fn validate(&self) -> Result<()> {
         if !(self.budget > 0.0 && self.budget.is_finite()) {
             bail!(
@@ -233,23 +250,20 @@ impl ConvergeOptions {
 /// Runs every method; returns the rows, and the time spent computing errors (outside the
 /// timed passes). Stops after the pass in flight when `cancel` is set.
 pub fn run(
-    scene_path: &Path,
+    base: &Scene,
     reference: &RgbImage,
-    opts: &ConvergeOptions,
+    opts: &Converge,
     cancel: &AtomicBool,
 ) -> Result<(Vec<Row>, f64)> {
     opts.validate()?;
-    let base = Scene::load_with(scene_path, &opts.overrides)?;
-    let global_bound = global_bound(&base)?;
+    let global_bound = global_bound(base)?;
     let mut rows = Vec::new();
     let mut error_seconds = 0.0;
     for method in &opts.methods {
         let start = Instant::now();
         // Removed when dropped, on errors too.
-        let tmp = tempfile::Builder::new()
-            .prefix("nulltrack-converge-")
-            .tempdir()?;
-        let mut r = Renderer::new(&method.scene(&base, global_bound, tmp.path())?)?;
+        let tmp = crate::files::TempDir::new("converge")?;
+        let mut r = Renderer::new(&method.scene(base, global_bound, tmp.path())?)?;
         if (r.camera.width as usize, r.camera.height as usize)
             != (reference.width, reference.height)
         {
@@ -272,7 +286,7 @@ pub fn run(
             paused += spent;
             error_seconds += spent;
             rows.push(Row {
-                method: method.name(),
+                method: method.name().to_string(),
                 pass: r.passes_done(),
                 spp: report.spp_total,
                 seconds,
@@ -298,6 +312,44 @@ pub fn time_to(rows: &[Row], method: &str, target: f64) -> Option<f64> {
         .map(|r| r.seconds)
 }
 
+/// The table of a run: per method, the time to its first image, its passes, samples and
+/// final relMSE, and when it reached relMSE 1% and 0.2%; then the time spent on errors.
+pub fn summary(rows: &[Row], methods: &[Method], error_seconds: f64) -> String {
+    let mut out = format!(
+        "{:<14} {:>14} {:>8} {:>6} {:>13} {:>14} {:>16}\n",
+        "method",
+        "first image s",
+        "passes",
+        "spp",
+        "final relMSE",
+        "s to relMSE 1%",
+        "s to relMSE 0.2%"
+    );
+    let mut wall = 0.0;
+    for m in methods.iter().map(|m| m.name()) {
+        let mine: Vec<_> = rows.iter().filter(|r| r.method == m).collect();
+        let (Some(first), Some(last)) = (mine.first(), mine.last()) else {
+            continue;
+        };
+        wall += last.seconds;
+        let to = |target| time_to(rows, m, target).map_or("-".to_string(), |t| format!("{t:.2}"));
+        out += &format!(
+            "{m:<14} {:>14.3} {:>8} {:>6} {:>13.3e} {:>14} {:>16}\n",
+            first.seconds,
+            last.pass,
+            last.spp,
+            last.rel_mse,
+            to(0.01),
+            to(0.002)
+        );
+    }
+    out += &format!(
+        "error computation: {error_seconds:.3} s in all, {:.2}% of the timed {wall:.1} s (excluded from the times)\n",
+        100.0 * error_seconds / f64::max(wall, 1e-9)
+    );
+    out
+}
+
 /// Writes `converge.csv`, `converge_time.{png,svg}` and `converge_lookups.{png,svg}`.
 pub fn write(
     out: &Path,
@@ -320,7 +372,7 @@ pub fn write(
         methods
             .iter()
             .map(|m| Series {
-                name: m.name(),
+                name: m.name().to_string(),
                 points: rows
                     .iter()
                     .filter(|r| r.method == m.name())
@@ -344,4 +396,17 @@ pub fn write(
         &series(|r| r.lookups as f64),
         floor,
     )
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Method, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!("no method '{s}': expected one of {}", names.join(", "))
+            })
+    }
 }

@@ -191,15 +191,25 @@ pub struct Scene {
     pub base: PathBuf,
 }
 
-/// Names the place of a deserialization error: a density node, or a scene key.
-fn describe(path: &serde_path_to_error::Path) -> String {
-    let parts: Vec<String> = path.iter().map(|s| s.to_string()).collect();
+/// A deserialization error with its place: a density node, or a scene key. A table that
+/// checks its own keys (`render.majorant`) says "key 'name' ..." of one of them: the key
+/// named is the table's.
+fn describe(path: &serde_path_to_error::Path, message: &str) -> String {
+    let mut parts: Vec<String> = path.iter().map(|s| s.to_string()).collect();
+    let mut message = message;
+    if let Some((key, rest)) = message
+        .strip_prefix("key '")
+        .and_then(|m| m.split_once('\''))
+    {
+        parts.push(key.to_string());
+        message = rest.trim_start_matches(':').trim_start();
+    }
     match parts.as_slice() {
-        [] => String::new(),
+        [] => message.to_string(),
         [density, nodes, node, ..] if density == "density" && nodes == "nodes" => {
-            format!("density node '{node}': ")
+            format!("density node '{node}': {message}")
         }
-        _ => format!("scene key '{}': ", parts.join(".")),
+        _ => format!("scene key '{}': {message}", parts.join(".")),
     }
 }
 
@@ -240,14 +250,13 @@ impl Scene {
             // Parsed from the text itself so that errors carry line numbers.
             let de = toml::Deserializer::parse(text).map_err(|e| anyhow!("{where_}: {e}"))?;
             serde_path_to_error::deserialize::<_, SceneFile>(de)
-                .map_err(|e| anyhow!("{where_}: {}{}", describe(e.path()), e.inner()))?
+                .map_err(|e| anyhow!("{where_}: {}", describe(e.path(), &e.inner().to_string())))?
         } else {
             serde_path_to_error::deserialize::<_, SceneFile>(toml::Value::Table(doc)).map_err(
                 |e| {
                     anyhow!(
-                        "{where_} (with overrides): {}{}",
-                        describe(e.path()),
-                        e.inner().message()
+                        "{where_} (with overrides): {}",
+                        describe(e.path(), e.inner().message())
                     )
                 },
             )?
@@ -373,12 +382,31 @@ impl Scene {
         Ok(s)
     }
 
+    /// Checks the scene again after typed edits (the command line's flags).
+    pub fn validate(&self) -> Result<()> {
+        self.file
+            .validate()
+            .with_context(|| format!("scene {}", self.path.display()))
+    }
+
     /// Where the render's image goes: `render.output`, or the scene's name with `.exr`.
     pub fn output_path(&self) -> PathBuf {
         match &self.file.render.output {
             Some(o) => self.base.join(o),
             None => self.path.with_extension("exr"),
         }
+    }
+
+    /// A stable hash of everything but `[render]` (how many samples, where the image goes,
+    /// the majorant's files may differ between renders of one scene): what partial renders
+    /// and cached references key on.
+    pub fn content_key(&self) -> Result<String> {
+        let mut rest = self.file.clone();
+        rest.render = Default::default();
+        Ok(format!(
+            "{:016x}",
+            crate::files::stable_hash(&toml::to_string(&rest)?)
+        ))
     }
 
     /// The scene as TOML (for `--scene-out`).
@@ -417,10 +445,21 @@ pub fn frame_path(path: &Path, frame: u32) -> Option<PathBuf> {
 }
 
 /// Which axis is up in an auto-framed scene (Blender's files are Z-up).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Up {
     Y,
     Z,
+}
+
+impl std::str::FromStr for Up {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Up, String> {
+        match s {
+            "y" | "Y" => Ok(Up::Y),
+            "z" | "Z" => Ok(Up::Z),
+            _ => Err(format!("'{s}': expected y or z")),
+        }
+    }
 }
 
 /// The grid names pyro solvers give temperature (Blender, Houdini; older Houdini `heat`) and
@@ -621,7 +660,9 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
         emission,
         // The fast default: a progressive grid, which for a VDB starts from its tree's range.
         render: RenderSpec {
-            majorant: MajorantSpec::grid(crate::majorant::spec::Source::Progressive),
+            majorant: MajorantSpec::grid(crate::majorant::spec::Source::Progressive(
+                Default::default(),
+            )),
             ..RenderSpec::default()
         },
         density,

@@ -252,7 +252,7 @@ impl BoxSampler {
 }
 
 /// How a written grid stores its values.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Storage {
     #[default]
@@ -263,12 +263,24 @@ pub enum Storage {
 }
 
 impl Storage {
-    fn as_str(self) -> &'static str {
+    pub const ALL: [Storage; 3] = [Storage::Float, Storage::Half, Storage::Double];
+
+    pub fn as_str(self) -> &'static str {
         match self {
             Storage::Float => "float",
             Storage::Half => "half",
             Storage::Double => "double",
         }
+    }
+}
+
+impl std::str::FromStr for Storage {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Storage, String> {
+        Storage::ALL
+            .into_iter()
+            .find(|v| v.as_str() == s)
+            .ok_or_else(|| format!("'{s}': expected float, half or double"))
     }
 }
 

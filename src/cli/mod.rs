@@ -1,0 +1,143 @@
+//! The commands and their flags (clap lives here only): each command parses its flags,
+//! builds what the library needs (a scene with typed edits, a job) and prints the result.
+
+mod bench;
+mod render;
+mod tools;
+
+use anyhow::{Result, bail};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Parser)]
+#[command(
+    name = "nulltrack",
+    version,
+    about = "Volume renderer for OpenVDB grids and procedural noise, by progressive null tracking"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print a .vdb file's grids: type, class, voxels, transform, bounds, value range, metadata.
+    Info {
+        file: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Bake a scene's density graph into a sparse VDB fog volume (its "baked twin").
+    Bake(tools::BakeArgs),
+    /// Render a scene (.toml), or a .vdb file framed and lit automatically.
+    Render(render::RenderArgs),
+    /// Merge partial renders (`render --passes`, from any machines) of one render into its
+    /// image: the same, to float rounding, as one render of all their passes.
+    Merge(render::MergeArgs),
+    /// Learn a scene's majorant in a few cheap passes and write it: the pilot job whose grid
+    /// every farm worker loads (`render --majorant M`), so none averages in unlearned passes.
+    Learn(render::LearnArgs),
+    /// Render with several methods until a time budget runs out; chart error against time
+    /// and against density lookups.
+    Converge(bench::ConvergeArgs),
+    /// Compare an image with a reference: MSE, relMSE, mean squared z-score; an error map.
+    Compare(tools::CompareArgs),
+    /// Export a VDB grid as a dense Mitsuba 3 .vol grid (for cross-checks with Mitsuba).
+    ExportVol {
+        file: PathBuf,
+        #[arg(long, default_value = "density")]
+        grid: String,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Read a .vdb file and exit 0, or 1 on an error: run by nulltrack itself in a child
+    /// process before it reads a file, so that a file that crashes OpenVDB cannot take the
+    /// renderer down.
+    #[command(hide = true)]
+    CheckVdb {
+        file: PathBuf,
+        /// Read only these grids (all if none is named).
+        #[arg(long = "grid")]
+        grids: Vec<String>,
+    },
+    /// Benchmarks, printed with their baselines from the same run.
+    Bench {
+        #[command(subcommand)]
+        what: bench::BenchWhat,
+    },
+}
+
+/// Set by Ctrl-C once passes render: the pass in flight finishes, what is rendered is
+/// written, the command stops.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// Whether passes have started. Before that (loading, baking, building majorants, the
+/// pilot) nothing is rendered yet, and Ctrl-C ends the process at once, removing the
+/// temporary file of a write in progress (a bake's).
+static RENDERING: AtomicBool = AtomicBool::new(false);
+
+fn on_interrupt() {
+    if RENDERING.load(Ordering::SeqCst) {
+        INTERRUPTED.store(true, Ordering::SeqCst);
+    } else {
+        nulltrack::files::atomic::remove_unfinished();
+        eprintln!(
+            "error: interrupted before the first pass or the end of a bake; nothing was written"
+        );
+        std::process::exit(1);
+    }
+}
+
+/// From here on Ctrl-C stops after the pass in flight (it sets `INTERRUPTED`).
+fn rendering() {
+    RENDERING.store(true, Ordering::SeqCst);
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    let _ = ctrlc::set_handler(on_interrupt);
+    if !matches!(cli.command, Command::CheckVdb { .. }) {
+        match std::env::current_exe() {
+            Ok(exe) => nulltrack::vdb::check_files_with(exe),
+            Err(e) => bail!("cannot find this program's own file, to read VDB files safely: {e}"),
+        }
+    }
+    match cli.command {
+        Command::CheckVdb { file, grids } => tools::check_vdb(&file, &grids),
+        Command::Info { file, json } => tools::info(&file, json),
+        Command::Bake(args) => tools::bake(args),
+        Command::Render(args) => render::render(args),
+        Command::Merge(args) => render::merge(args),
+        Command::Learn(args) => render::learn(args),
+        Command::Converge(args) => bench::converge(args),
+        Command::Compare(args) => tools::compare(args),
+        Command::ExportVol { file, grid, output } => tools::export_vol(&file, &grid, &output),
+        Command::Bench { what } => bench::bench(what),
+    }
+}
+
+/// Parses WxH.
+fn parse_res(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or("expected WxH, e.g. 640x480")?;
+    Ok([
+        w.trim().parse().map_err(|_| "width is not a number")?,
+        h.trim().parse().map_err(|_| "height is not a number")?,
+    ])
+}
+
+/// A scene file with `--set` overrides and, where given, a resolution.
+fn load_scene(
+    path: &std::path::Path,
+    overrides: &[String],
+    res: Option<[u32; 2]>,
+) -> Result<nulltrack::scene::Scene> {
+    let mut scene = nulltrack::scene::Scene::load_with(path, overrides)?;
+    if let Some(res) = res {
+        scene.file.camera.resolution = res;
+        scene.validate()?;
+    }
+    Ok(scene)
+}

@@ -1,0 +1,66 @@
+//! `bench accuracy`: the progressive render's bias at finite samples, against renders under
+//! a bounding majorant.
+
+use crate::measure::compare::agreement;
+use crate::measure::converge::Method;
+use crate::render::Renderer;
+use crate::scene::Scene;
+use anyhow::Result;
+use std::path::Path;
+use std::time::Instant;
+
+/// The progressive render against exact-majorant renders of the same scene, at `spp` samples
+/// per pixel in passes of each of `pass_sizes`: mean ratio, block relMSE and block z² against
+/// an exact render (the conservative bound grid, seed 1), beside the same figures for a
+/// second exact render (seed 2), which show what noise alone gives.
+pub fn run(
+    path: &Path,
+    overrides: &[String],
+    spp: u32,
+    pass_sizes: &[u32],
+    block: u32,
+) -> Result<()> {
+    if spp == 0 || block == 0 || pass_sizes.contains(&0) {
+        anyhow::bail!("the accuracy benchmark needs spp, block and pass sizes of at least 1");
+    }
+    let scene = Scene::load_with(path, overrides)?;
+    let never = super::never();
+    let render = |method: Method, seed: u64, pass_spp: u32| -> Result<(Renderer, f64, f64)> {
+        let mut s = method.scene(&scene, 0.0, Path::new(""))?;
+        s.file.render.seed = seed;
+        let start = Instant::now();
+        let mut r = Renderer::new(&s)?;
+        let mut first = 0.0;
+        r.render(spp, pass_spp, None, &never, |_, _, _| {
+            if first == 0.0 {
+                first = start.elapsed().as_secs_f64();
+            }
+            Ok(())
+        })?;
+        Ok((r, first, start.elapsed().as_secs_f64()))
+    };
+    let (exact, _, _) = render(Method::Bound, 1, spp)?;
+    println!(
+        "{spp} spp, {}x{}, {block}x{block} blocks, against an exact (bound grid) render",
+        exact.camera.width, exact.camera.height
+    );
+    println!(
+        "{:<26} {:>11} {:>9} {:>14} {:>9} {:>12} {:>9}",
+        "render", "mean ratio", "± se", "block relMSE", "block z2", "1st image s", "total s"
+    );
+    let row = |name: String, (r, first, total): (Renderer, f64, f64)| {
+        let a = agreement(r.film(), exact.film(), block);
+        println!(
+            "{name:<26} {:>11.5} {:>9.5} {:>14.3e} {:>9.3} {first:>12.3} {total:>9.3}",
+            a.mean_ratio, a.mean_ratio_se, a.block_rel_mse, a.block_z2
+        );
+    };
+    row("exact, another seed".into(), render(Method::Bound, 2, spp)?);
+    for p in pass_sizes {
+        row(
+            format!("progressive, {p} spp/pass"),
+            render(Method::Progressive, 2, *p)?,
+        );
+    }
+    Ok(())
+}

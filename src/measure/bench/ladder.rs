@@ -1,0 +1,126 @@
+//! `bench ladder`: bake-then-render at ever finer voxel sizes against the unbaked
+//! progressive render.
+
+use super::{peak_rss_bytes, reset_peak_rss};
+use crate::measure::chart::Series;
+use crate::measure::converge::Method;
+use crate::render::Renderer;
+use crate::scene::Scene;
+use anyhow::Result;
+use std::path::Path;
+use std::time::Instant;
+
+/// The bake ladder: bake-then-render at voxel sizes from the scene's default bake size down
+/// by halves (`levels` of them), against the progressive render of the unbaked graph, all at
+/// `spp` in passes of 1: bake time, file size, peak memory, time to the first image (bake
+/// included), total time, and the error against an unbaked `ref_spp` reference: relMSE, and
+/// the part of it that both renders' noise does not explain (the squared bias: the bake's
+/// lost detail). Charted into `out` as `ladder.{svg,png}`: relMSE (at equal spp, so its
+/// differences are bias) against time to the first image.
+pub fn run(
+    path: &Path,
+    overrides: &[String],
+    levels: u32,
+    spp: u32,
+    ref_spp: u32,
+    out: &Path,
+) -> Result<()> {
+    if levels == 0 || spp == 0 || ref_spp == 0 {
+        anyhow::bail!("the bake ladder needs at least one level and one sample per pixel");
+    }
+    let base = Scene::load_with(path, overrides)?;
+    let never = super::never();
+    let render = |scene: &Scene, spp: u32| -> Result<(Renderer, f64, f64)> {
+        let t = Instant::now();
+        let mut r = Renderer::new(scene)?;
+        let mut first = None;
+        r.render(spp, 1, None, &never, |_, _, _| {
+            first.get_or_insert(t.elapsed().as_secs_f64());
+            Ok(())
+        })?;
+        Ok((r, first.unwrap_or(0.0), t.elapsed().as_secs_f64()))
+    };
+    // The reference with other random numbers than the renders it judges.
+    let mut other = base.clone();
+    other.file.render.seed = base.file.render.seed.wrapping_add(1);
+    let (reference, ..) = render(&other, ref_spp)?;
+    let error = |r: &Renderer| {
+        let (a, b) = (r.film(), reference.film());
+        (
+            crate::measure::compare::errors(&a.mean(), &b.mean()).1,
+            crate::measure::compare::excess_rel_mse(a, b),
+        )
+    };
+    println!(
+        "{}: {spp} spp in passes of 1 against an unbaked {ref_spp}-spp reference; bias^2 is the \
+         relMSE beyond both renders' noise",
+        path.display()
+    );
+    println!(
+        "{:<24} {:>11} {:>8} {:>9} {:>9} {:>12} {:>8} {:>10} {:>10}",
+        "render",
+        "voxels",
+        "bake s",
+        "file MiB",
+        "peak MiB",
+        "1st image s",
+        "total s",
+        "relMSE",
+        "bias^2"
+    );
+    let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+    reset_peak_rss();
+    let (r, first, total) = render(&base, spp)?;
+    let (rel, bias) = error(&r);
+    let progressive = (first, rel);
+    println!(
+        "{:<24} {:>11} {:>8} {:>9} {:>9.0} {first:>12.3} {total:>8.3} {rel:>10.3e} {bias:>10.2e}",
+        "progressive, unbaked",
+        "-",
+        "-",
+        "-",
+        mib(peak_rss_bytes())
+    );
+    drop(r);
+    let dir = crate::files::TempDir::new("bench")?;
+    let h = base.field()?.bake_voxel();
+    let mut baked = Vec::new();
+    for k in 0..levels {
+        let hk = h / (1u32 << k) as f32;
+        reset_peak_rss();
+        let t = Instant::now();
+        let (mut twin, report) = base.baked_twin_at(dir.path(), hk)?;
+        let bake = t.elapsed().as_secs_f64();
+        Method::BakedGrid.configure(&mut twin.file, 0.0);
+        let (r, first, total) = render(&twin, spp)?;
+        let (rel, bias) = error(&r);
+        println!(
+            "{:<24} {:>11} {bake:>8.3} {:>9.1} {:>9.0} {:>12.3} {:>8.3} {rel:>10.3e} {bias:>10.2e}",
+            format!("baked at {hk}"),
+            report.active_voxels,
+            mib(report.file_bytes),
+            mib(peak_rss_bytes()),
+            bake + first,
+            bake + total
+        );
+        baked.push((bake + first, rel));
+    }
+    crate::measure::chart::write(
+        &out.join("ladder"),
+        "the bake ladder: relMSE at equal spp against time to the first image",
+        "time to the first image (s)",
+        &[
+            Series {
+                name: "bake-then-render (voxel size halved at each point)".into(),
+                points: baked,
+            },
+            Series {
+                name: "progressive, unbaked".into(),
+                points: vec![progressive],
+            },
+        ],
+        None,
+    )?;
+    println!("wrote {}", out.join("ladder.png").display());
+    Ok(())
+}
