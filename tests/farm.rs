@@ -112,6 +112,56 @@ fn three_partials_merge_into_the_whole_render_in_any_order() {
     assert!(e < 1e-12, "MSE {e}");
 }
 
+/// The same as a library call (what a script or a Python module does): a job in parts K of
+/// N, the parts merged, is the whole job of those passes; a part that gets no pass is
+/// refused by name before anything renders.
+#[test]
+fn a_job_in_parts_through_the_library_merges_into_the_whole_job() {
+    use nulltrack::job::output::OutputSpec;
+    use nulltrack::job::{Event, Job, Passes, merge_files};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mut base = nulltrack::scene::Scene::load(&scene(SCENE)).unwrap();
+    base.file.camera.resolution = [32, 36];
+    (base.file.render.spp, base.file.render.pass_spp) = (5, 1);
+    base.validate().unwrap();
+    let job = |passes, name: &str| Job {
+        passes,
+        output: OutputSpec {
+            exr: Some(d.join(name)),
+            png: false,
+            ..OutputSpec::default()
+        },
+        ..Job::new(base.clone())
+    };
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let mut seen = 0;
+    let whole = job(Passes::Range { first: 1, last: 5 }, "whole.exr")
+        .run(&never, |e| seen += matches!(e, Event::Pass { .. }) as u32)
+        .unwrap();
+    assert_eq!((seen, whole[0].spp), (5, 5));
+    // Five passes in three contiguous shares: 1, 2 and 2 passes.
+    let mut parts = Vec::new();
+    for k in [3, 1, 2] {
+        let done = job(Passes::Part { k, n: 3 }, &format!("part{k}.exr"))
+            .run(&never, |_| {})
+            .unwrap();
+        assert_eq!(done[0].passes.len(), if k == 1 { 1 } else { 2 }, "part {k}");
+        parts.push(done[0].output.exr.clone());
+    }
+    let merged = merge_files(&parts, &d.join("merged.exr"), None, false).unwrap();
+    assert_eq!(merged.passes, vec![(1, 5)]);
+    assert_same_sums(&merged, &Partial::read(&d.join("whole.exr")).unwrap());
+    let err = job(Passes::Part { k: 1, n: 6 }, "none.exr")
+        .run(&never, |_| {})
+        .unwrap_err();
+    assert!(
+        format!("{err:#}").contains("--part 1/6: the render has only 5 passes, none for this part"),
+        "{err:#}"
+    );
+    assert!(!d.join("none.exr").exists());
+}
+
 #[test]
 fn partials_of_different_renders_and_overlapping_passes_are_refused() {
     let dir = tempfile::tempdir().unwrap();

@@ -57,7 +57,14 @@ struct Progress {
 }
 
 fn run(name: &str, passes: u32) -> Progress {
-    let mut exact = stress(name, &["render.majorant.source=\"bound\"", "render.seed=5"]);
+    // The whole table: the scene's own learning keys (a cold start's) do not apply to it.
+    let mut exact = stress(
+        name,
+        &[
+            "render.majorant={ kind = \"grid\", source = \"bound\" }",
+            "render.seed=5",
+        ],
+    );
     for _ in 0..4 {
         exact.pass(8);
     }

@@ -1,0 +1,243 @@
+//! The scene made for a bare `.vdb` file (`render FILE.vdb`): its density framed and lit, a
+//! pyro cache as fire, a colour grid as the albedo.
+
+use super::{CameraSpec, EmissionSpec, EnvironmentSpec, MajorantSpec, MediumSpec, RenderSpec};
+use super::{SceneFile, SunSpec};
+use crate::field::spec::GraphSpec;
+use anyhow::{Result, bail};
+use std::path::Path;
+
+/// Which axis is up in an auto-framed scene (Blender's files are Z-up).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Up {
+    Y,
+    Z,
+}
+
+impl std::str::FromStr for Up {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Up, String> {
+        match s {
+            "y" | "Y" => Ok(Up::Y),
+            "z" | "Z" => Ok(Up::Z),
+            _ => Err(format!("'{s}': expected y or z")),
+        }
+    }
+}
+
+/// The grid names pyro solvers give temperature (Blender, Houdini; older Houdini `heat`) and
+/// burning fuel, in order of preference.
+const TEMPERATURE_GRIDS: [&str; 3] = ["temperature", "heat", "temp"];
+const FLAME_GRIDS: [&str; 3] = ["flame", "fire", "burn"];
+/// Colour grids (vec3): Blender's smoke colour, Houdini's `Cd`.
+const COLOR_GRIDS: [&str; 3] = ["color", "Cd", "colour"];
+
+/// A scene made for a bare `.vdb` file: its density grid (`grid`, else `density`, else the
+/// first float fog volume), framed by the camera, lit by a default sun and sky; a pyro file
+/// (a temperature or flame grid beside the density) becomes a fire: blackbody emission from
+/// the temperature (kelvin = 1000 x the grid's value, Principled Volume's default, unless
+/// the grid already reads above 100), else the flame grid times an orange, darker smoke
+/// and a darker sky; a vec3 colour grid (`color`, `Cd`) becomes the albedo, channel by
+/// channel. Also returns a sentence saying what it chose.
+pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFile, String)> {
+    let vdb = crate::vdb::VdbFile::open(path)?;
+    let info = vdb.info()?;
+    let chosen = match grid {
+        Some(name) => info.grids.iter().find(|g| g.name == name),
+        None => info
+            .grids
+            .iter()
+            .find(|g| g.name == "density" && g.is_scalar())
+            .or_else(|| {
+                info.grids
+                    .iter()
+                    .find(|g| g.is_scalar() && g.grid_class != "level set" && !g.empty)
+            }),
+    };
+    let Some(g) = chosen else {
+        let names: Vec<&str> = info.grids.iter().map(|g| g.name.as_str()).collect();
+        match grid {
+            Some(name) => bail!(
+                "{}: no grid named '{name}'; the file has: {}",
+                path.display(),
+                names.join(", ")
+            ),
+            None => bail!(
+                "{}: no float or double fog volume to render (grids: {}); choose one with --grid",
+                path.display(),
+                names.join(", ")
+            ),
+        }
+    };
+    if g.empty {
+        bail!("{}: grid '{}' is empty", path.display(), g.name);
+    }
+    if g.has_range && g.range.max <= 0.0 {
+        bail!(
+            "{}: grid '{}' has no positive values (range {} .. {}): nothing to render as a density",
+            path.display(),
+            g.name,
+            g.range.min,
+            g.range.max
+        );
+    }
+    // Frame what has density, not the active box (a grid stored dense holds its smoke in a
+    // part of it).
+    let (lo, hi) = g.world_bounds();
+    let (lo, hi) = vdb
+        .scalar_grid(&g.name)?
+        .positive_bounds(lo, hi)?
+        .unwrap_or((lo, hi));
+    let far = lo.abs().max(hi.abs()).max_element();
+    if far.is_nan() || far > crate::camera::MAX_COORDINATE {
+        bail!(
+            "{}: grid '{}' lies {far:e} scene units from the origin (its box is {lo:?} .. {hi:?}): \
+             beyond 1e7, float positions are too coarse to render; check its transform (voxel size)",
+            path.display(),
+            g.name
+        );
+    }
+    let (center, extent) = ((lo + hi) * 0.5, hi - lo);
+    let fov: f32 = 35.0;
+    let distance = 0.5 * extent.length() / (fov.to_radians() * 0.5).sin() * 1.05;
+    // A key light from the camera's right and above, so that the asset's form shows in its
+    // shadows, under a darker, bluer sky.
+    let (view, up_v, sun) = match up {
+        Up::Z => (
+            glam::Vec3::new(0.35, -1.0, 0.3),
+            [0.0, 0.0, 1.0],
+            [-1.0, -0.05, -0.7],
+        ),
+        Up::Y => (
+            glam::Vec3::new(0.35, 0.3, 1.0),
+            [0.0, 1.0, 0.0],
+            [-1.0, -0.7, 0.05],
+        ),
+    };
+    let eye = center + view.normalize() * distance;
+    let max_value = if g.has_range && g.range.max > 0.0 {
+        g.range.max as f32
+    } else {
+        1.0
+    };
+    let file = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut density = single_vdb_graph(&file, &g.name)?;
+    let find = |names: &[&str]| {
+        names.iter().find_map(|n| {
+            info.grids
+                .iter()
+                .find(|x| x.name == *n && x.is_scalar() && !x.empty && x.name != g.name)
+        })
+    };
+    let mut chose = format!("grid '{}' as the density", g.name);
+    // A vdb node reading `grid` (channel `component` of a vec3 grid) times `scale`.
+    let mut add_node =
+        |grid: &crate::vdb::GridInfo, component: &str, scale: f32| -> Result<String> {
+            let node = format!("{}{component}_grid", grid.name);
+            let channel = match component {
+                "" => String::new(),
+                c => format!("component = \"{c}\"\n"),
+            };
+            let spec = toml::from_str(&format!(
+                "kind = \"vdb\"\nfile = {}\ngrid = {}\n{channel}value_scale = {scale}\n",
+                toml::Value::String(file.to_string_lossy().into_owned()),
+                toml::Value::String(grid.name.clone()),
+            ))?;
+            density.nodes.insert(node.clone(), spec);
+            Ok(node)
+        };
+    let colour = COLOR_GRIDS.iter().find_map(|n| {
+        info.grids
+            .iter()
+            .find(|x| x.name == *n && x.is_vec3() && !x.empty)
+    });
+    let albedo = match colour {
+        Some(c) => {
+            chose += &format!(
+                ", '{}' as the albedo (its channels clamped to [0, 1])",
+                c.name
+            );
+            let mut channel = |ch| add_node(c, ch, 1.0).map(crate::medium::emission::Input::Node);
+            Some([channel("r")?, channel("g")?, channel("b")?])
+        }
+        None => None,
+    };
+    let emission = if let Some(t) = find(&TEMPERATURE_GRIDS) {
+        let scale = if t.has_range && t.range.max > 100.0 {
+            1.0
+        } else {
+            1000.0
+        };
+        chose += &format!(
+            ", '{}' as the temperature of blackbody emission (kelvin = {scale} x value)",
+            t.name
+        );
+        Some(EmissionSpec {
+            temperature: Some(crate::medium::emission::Input::Node(add_node(
+                t, "", scale,
+            )?)),
+            ..EmissionSpec::flame()
+        })
+    } else if let Some(f) = find(&FLAME_GRIDS) {
+        chose += &format!(", '{}' as the strength of an orange emission", f.name);
+        Some(EmissionSpec {
+            strength: crate::medium::emission::Input::Node(add_node(f, "", 1.0)?),
+            ..EmissionSpec::flame()
+        })
+    } else {
+        None
+    };
+    // Fire reads against a darker sky and dark, absorbing smoke (its soot).
+    let (light, grey) = match emission {
+        Some(_) => {
+            chose += "; a darker sky and sun and smoke of albedo 0.6 so the fire reads";
+            (0.25, MediumSpec::grey(0.6))
+        }
+        None => (1.0, crate::medium::default_albedo()),
+    };
+    let albedo = albedo.unwrap_or(grey);
+    let scene = SceneFile {
+        camera: CameraSpec {
+            eye: eye.to_array(),
+            target: center.to_array(),
+            up: up_v,
+            fov,
+            resolution: crate::camera::default_resolution(),
+        },
+        sun: Some(SunSpec {
+            direction: sun,
+            irradiance: [4.0 * light, 3.8 * light, 3.4 * light],
+            angular_radius: 0.0,
+        }),
+        environment: Some(EnvironmentSpec::constant([
+            0.08 * light,
+            0.11 * light,
+            0.18 * light,
+        ])),
+        medium: MediumSpec {
+            density_scale: 60.0 / (max_value * extent.max_element()),
+            extinction: [1.0; 3],
+            albedo,
+            g: 0.3,
+        },
+        emission,
+        // The fast default: a progressive grid, which for a VDB starts from its tree's range.
+        render: RenderSpec {
+            majorant: MajorantSpec::grid(crate::majorant::spec::Source::Progressive(
+                Default::default(),
+            )),
+            ..RenderSpec::default()
+        },
+        density,
+    };
+    Ok((scene, chose))
+}
+
+/// A density graph of one VDB grid, read as is.
+pub fn single_vdb_graph(file: &Path, grid: &str) -> Result<GraphSpec> {
+    Ok(toml::from_str::<GraphSpec>(&format!(
+        "output = \"density\"\n[nodes.density]\nkind = \"vdb\"\nfile = {}\ngrid = {}\n",
+        toml::Value::String(file.to_string_lossy().into_owned()),
+        toml::Value::String(grid.to_string())
+    ))?)
+}
