@@ -46,11 +46,9 @@ pub struct CameraSpec {
 /// Positions farther from the origin than this are refused: an f32 step there exceeds 1.
 pub const MAX_COORDINATE: f32 = 1e7;
 
-/// Images of more pixels than this are refused before the film is allocated.
-const MAX_PIXELS: u64 = 1 << 26;
-
-/// Resolutions above this are refused as absurd.
-const MAX_RESOLUTION: u32 = 32768;
+/// Images of more pixels than this are refused before the film is allocated, and
+/// resolutions above `MAX_SIDE` as absurd (the largest image nulltrack reads, too).
+use crate::files::image::{MAX_PIXELS, MAX_SIDE};
 
 impl Camera {
     pub fn new(spec: &CameraSpec) -> Result<Camera> {
@@ -102,7 +100,7 @@ impl Camera {
             spec.resolution,
         )?;
         check(
-            w <= MAX_RESOLUTION && h <= MAX_RESOLUTION,
+            w as usize <= MAX_SIDE && h as usize <= MAX_SIDE,
             "camera.resolution",
             "at most 32768 on each axis",
             spec.resolution,

@@ -299,7 +299,11 @@ fn a_resumed_render_equals_an_uninterrupted_one() {
 #[test]
 fn frame_patterns_name_each_frame() {
     use nulltrack::scene::frame_path;
-    let p = |s: &str| frame_path(Path::new(s), 7).map(|p| p.display().to_string());
+    let p = |s: &str| {
+        frame_path(Path::new(s), 7)
+            .unwrap()
+            .map(|p| p.display().to_string())
+    };
     assert_eq!(
         p("cache/smoke_####.vdb").as_deref(),
         Some("cache/smoke_0007.vdb")
@@ -308,6 +312,43 @@ fn frame_patterns_name_each_frame() {
     assert_eq!(p("f{frame}.vdb").as_deref(), Some("f7.vdb"));
     assert_eq!(p("f{frame:03}.vdb").as_deref(), Some("f007.vdb"));
     assert_eq!(p("plain.vdb"), None);
+    // Absurd widths are refused by name (they panicked in the formatter), in a scene's node
+    // and in -o, before anything renders.
+    for bad in [
+        "f{frame:099999999}.vdb",
+        &format!("f{}.vdb", "#".repeat(11)),
+    ] {
+        let err = frame_path(Path::new(bad), 7).unwrap_err().to_string();
+        assert!(err.contains(bad) && err.contains("at most 10"), "{err}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let seq = test_data("blob_sequence.toml");
+    let text = std::fs::read_to_string(&seq)
+        .unwrap()
+        .replace("blob_####.vdb", "blob_{frame:099999999}.vdb");
+    let wide = dir.path().join("wide.toml");
+    std::fs::write(
+        &wide,
+        text.replace(
+            "\"blob_",
+            &format!("\"{}/blob_", seq.parent().unwrap().display()),
+        ),
+    )
+    .unwrap();
+    let out = nulltrack(&["render", wide.to_str().unwrap(), "--frames", "1-1"]);
+    assert_clean_failure(&out, &["density node", "at most 10"]);
+    let o = dir.path().join("out_{frame:099999999}.exr");
+    let out = nulltrack(&[
+        "render",
+        seq.to_str().unwrap(),
+        "--frames",
+        "1-1",
+        "--res",
+        "8x8",
+        "-o",
+        o.to_str().unwrap(),
+    ]);
+    assert_clean_failure(&out, &["out_{frame:099999999}.exr", "at most 10"]);
 }
 
 #[test]

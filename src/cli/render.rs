@@ -58,11 +58,17 @@ pub struct RenderArgs {
     scene_out: Option<PathBuf>,
     /// Render only passes A to B (1-based, inclusive) of the whole render, with the same
     /// seeds, the majorant frozen as it starts: a partial render for `merge` (farm work).
-    #[arg(long, value_parser = parse_range, value_name = "A..B")]
+    #[arg(long, value_parser = parse_range, value_name = "A..B", allow_hyphen_values = true)]
     passes: Option<(u32, u32)>,
     /// Render the K-th of N contiguous shares of the passes (as --passes): what a farm's
     /// K-th task of N renders.
-    #[arg(long, value_parser = parse_part, value_name = "K/N", conflicts_with = "passes")]
+    #[arg(
+        long,
+        value_parser = parse_part,
+        value_name = "K/N",
+        conflicts_with = "passes",
+        allow_hyphen_values = true
+    )]
     part: Option<(u32, u32)>,
     /// Continue the render a partial EXR holds (an interrupted or shorter render of this
     /// scene): its passes are kept, the rest rendered.
@@ -70,7 +76,7 @@ pub struct RenderArgs {
     resume: Option<PathBuf>,
     /// Render frames A to B of a sequence (vdb files named with #### or {frame:04}), into
     /// numbered images; each frame's majorant starts from the previous frame's learned one.
-    #[arg(long, value_parser = parse_range, value_name = "A-B")]
+    #[arg(long, value_parser = parse_range, value_name = "A-B", allow_hyphen_values = true)]
     frames: Option<(u32, u32)>,
     /// Start from this majorant grid (a pilot's, from `nulltrack learn`): render.majorant.load.
     #[arg(long, value_name = "M.ntmaj")]
@@ -119,7 +125,7 @@ fn parse_part(s: &str) -> Result<(u32, u32), String> {
     let num = |t: &str| {
         t.trim()
             .parse::<u32>()
-            .map_err(|_| format!("'{t}' is not a number"))
+            .map_err(|_| format!("'{s}': '{t}' is not a number from 1 up"))
     };
     let (k, n) = (num(k)?, num(n)?);
     if !(1..=n).contains(&k) {
@@ -128,15 +134,16 @@ fn parse_part(s: &str) -> Result<(u32, u32), String> {
     Ok((k, n))
 }
 
+/// A..B or A-B (passes or frames), each a number from 0.
 fn parse_range(s: &str) -> Result<(u32, u32), String> {
     let (a, b) = s
         .split_once("..")
-        .or_else(|| s.split_once('-'))
-        .ok_or("expected A..B, e.g. 1..4")?;
+        .or_else(|| s.split_once('-').filter(|(a, _)| !a.is_empty()))
+        .ok_or_else(|| format!("'{s}': expected A..B (or A-B), e.g. 1..4"))?;
     let n = |t: &str| {
         t.trim()
             .parse::<u32>()
-            .map_err(|_| format!("'{t}' is not a pass number"))
+            .map_err(|_| format!("'{s}': '{t}' is not a number from 0 up"))
     };
     Ok((n(a)?, n(b)?))
 }
@@ -169,6 +176,7 @@ fn scene(args: &RenderArgs) -> Result<Scene> {
 pub fn render(args: RenderArgs) -> Result<()> {
     let scene = scene(&args)?;
     if let Some(out) = &args.scene_out {
+        nulltrack::files::refuse_overwriting_inputs([out.as_path()], &scene.inputs())?;
         nulltrack::files::atomic::write_atomic(out, |tmp| {
             Ok(std::fs::write(tmp, scene.to_toml()?)?)
         })?;
@@ -293,6 +301,7 @@ pub fn learn(args: LearnArgs) -> Result<()> {
     if let Some(f) = args.frame {
         scene = scene.at_frame(f)?;
     }
+    nulltrack::files::refuse_overwriting_inputs([args.output.as_path()], &scene.inputs())?;
     let start = std::time::Instant::now();
     let renderer = nulltrack::job::learn(&scene, args.passes, &Default::default())?;
     renderer.majorant.save(&args.output)?;

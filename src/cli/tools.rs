@@ -55,6 +55,7 @@ pub fn info(file: &Path, json: bool) -> Result<()> {
 
 pub fn bake(args: BakeArgs) -> Result<()> {
     let scene = nulltrack::scene::Scene::load(&args.scene)?;
+    nulltrack::files::refuse_overwriting_inputs([args.output.as_path()], &scene.inputs())?;
     let field = scene.field()?;
     let h = args.voxel_size.unwrap_or(field.bake_voxel());
     let r = nulltrack::field::bake::bake(&field, h, &args.output, args.storage)?;

@@ -36,6 +36,13 @@ const KNOWN: [&str; 7] = [
     "samples",
 ];
 
+/// The largest image read or rendered: pixels a side; pixels of a render (its film holds 56
+/// bytes a pixel); values (pixels x channels) of an image read (8 GiB as f32: a 32768x16384
+/// HDR map, or a partial of the largest render).
+pub const MAX_SIDE: usize = 32768;
+pub const MAX_PIXELS: u64 = 1 << 26;
+const MAX_VALUES: u64 = 1 << 31;
+
 fn channel(name: &str, values: Vec<f32>) -> AnyChannel<FlatSamples> {
     AnyChannel::new(name, FlatSamples::F32(values))
 }
@@ -85,6 +92,23 @@ impl RgbImage {
     }
 
     pub fn read_exr(path: &Path) -> Result<RgbImage> {
+        super::check_input(path, "an EXR image")?;
+        // The header first: a declared size beyond any image of ours is refused before its
+        // pixels are allocated.
+        let meta = exr::meta::MetaData::read_from_file(path, false)
+            .map_err(|e| anyhow!("cannot read {} as EXR: {e}", path.display()))?;
+        for h in &meta.headers {
+            let (w, hgt) = (h.layer_size.width(), h.layer_size.height());
+            let values = w as u64 * hgt as u64 * h.channels.list.len() as u64;
+            if w > MAX_SIDE || hgt > MAX_SIDE || values > MAX_VALUES {
+                bail!(
+                    "{}: its header declares {w}x{hgt} pixels of {} channels; nulltrack reads at \
+                     most {MAX_SIDE} a side and {MAX_VALUES} values in all",
+                    path.display(),
+                    h.channels.list.len()
+                );
+            }
+        }
         let image = read()
             .no_deep_data()
             .largest_resolution_level()

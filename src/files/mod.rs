@@ -9,6 +9,50 @@ use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// Fails unless `path` is a regular file to read (`what` it should hold names it): a pipe or
+/// a device would block the read, a directory cannot be one.
+pub fn check_input(path: &Path, what: &str) -> Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(_) => anyhow::bail!(
+            "cannot read {}: not a regular file (a directory, pipe or device), expected {what}",
+            path.display()
+        ),
+        Err(e) => anyhow::bail!("cannot read {} ({what}): {e}", path.display()),
+    }
+}
+
+/// The same path, whether or not it exists yet: its directory made absolute and free of
+/// links, then its name (what two names of one file share).
+pub fn same_file_key(path: &Path) -> PathBuf {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    let full = dir.join(path.file_name().unwrap_or_default());
+    std::fs::canonicalize(&full).unwrap_or(full)
+}
+
+/// Fails if an output is one of the inputs (`(path, what it is)`): writing it would replace
+/// what the command reads, before or after reading it.
+pub fn refuse_overwriting_inputs<'a>(
+    outputs: impl IntoIterator<Item = &'a Path>,
+    inputs: &[(PathBuf, String)],
+) -> Result<()> {
+    for out in outputs {
+        let key = same_file_key(out);
+        if let Some((_, what)) = inputs.iter().find(|(i, _)| same_file_key(i) == key) {
+            anyhow::bail!(
+                "the output {} is the command's input ({what}): writing it would replace it; \
+                 give another output name",
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// FNV-1a, 64 bits: a hash that is the same on every machine, build and Rust release (what
 /// partial renders and cached references are keyed on).
 pub fn stable_hash(text: &str) -> u64 {

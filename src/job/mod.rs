@@ -8,6 +8,7 @@
 pub mod output;
 pub mod partial;
 
+use crate::files;
 use crate::render::{PassReport, Renderer};
 use crate::scene::Scene;
 use anyhow::{Result, bail};
@@ -47,7 +48,9 @@ impl Passes {
                 if !(1..=n).contains(&k) {
                     bail!("--part {k}/{n}: expected 1 <= K <= N");
                 }
-                let (first, last) = ((k - 1) * total / n + 1, k * total / n);
+                // In u64: k * total overflows u32 for large parts.
+                let share = |k: u32| (k as u64 * total as u64 / n as u64) as u32;
+                let (first, last) = (share(k - 1) + 1, share(k));
                 if last < first {
                     bail!("--part {k}/{n}: the render has only {total} passes, none for this part");
                 }
@@ -160,7 +163,7 @@ impl Job {
         for frame in first..=last {
             let at = self.scene.at_frame(frame)?;
             let base = exr.clone().unwrap_or_else(|| at.output_path());
-            let numbered = crate::scene::frame_path(&base, frame)
+            let numbered = crate::scene::frame_path(&base, frame)?
                 .unwrap_or_else(|| base.with_extension(format!("{frame:04}.exr")));
             let prev = warm.as_ref().map(|(what, m)| (what.as_str(), m.as_slice()));
             let (r, learned) =
@@ -188,6 +191,29 @@ impl Job {
         on: &mut (impl FnMut(Event) + Send),
     ) -> Result<(Rendered, Vec<u8>)> {
         let output = Output::new(&self.output, exr)?;
+        let save = scene
+            .file
+            .render
+            .majorant
+            .save
+            .as_ref()
+            .map(|p| scene.base.join(p));
+        // A resume in place is allowed: the partial is read whole before the image that
+        // replaces it is written (atomically).
+        let mut inputs = scene.inputs();
+        files::refuse_overwriting_inputs([output.exr.as_path()], &inputs)?;
+        if let Some(p) = &self.resume {
+            inputs.push((p.clone(), "--resume".into()));
+        }
+        let others = [
+            output.png.as_ref(),
+            output.stats_csv.as_ref(),
+            save.as_ref(),
+        ];
+        files::refuse_overwriting_inputs(
+            others.into_iter().flatten().map(|p| p.as_path()),
+            &inputs,
+        )?;
         let mut renderer = Renderer::new(scene)?;
         if let Some((what, grid)) = warm {
             renderer.majorant.warm_start(grid, what)?;
@@ -276,20 +302,15 @@ impl Job {
         )?;
         renderer.finish_learning();
         output.write_images(&image(&renderer))?;
-        let majorant_saved = match &r.majorant.save {
-            Some(p) => {
-                let path = scene.base.join(p);
-                renderer.majorant.save(&path)?;
-                Some(path)
-            }
-            None => None,
-        };
+        if let Some(path) = &save {
+            renderer.majorant.save(path)?;
+        }
         let rendered = Rendered {
             output,
             passes: reports,
             spp: renderer.film().samples_per_pixel(),
             majorant_seconds: renderer.majorant.build_seconds,
-            majorant_saved,
+            majorant_saved: save,
             interrupted,
         };
         Ok((rendered, renderer.majorant.to_bytes()))
@@ -319,6 +340,10 @@ pub fn merge_files(
         .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
         .collect::<Result<_>>()?;
     let merged = partial::merge(&read)?;
+    let inputs: Vec<(PathBuf, String)> = parts
+        .iter()
+        .map(|p| (p.clone(), "a partial to merge".to_string()))
+        .collect();
     let out = Output::new(
         &OutputSpec {
             png,
@@ -326,6 +351,8 @@ pub fn merge_files(
         },
         output.to_path_buf(),
     )?;
+    let outputs = [Some(out.exr.as_path()), out.png.as_deref(), majorant_out];
+    files::refuse_overwriting_inputs(outputs.into_iter().flatten(), &inputs)?;
     if majorant_out.is_some() && merged.majorant.is_none() {
         bail!("the partials carry no majorant grid to merge");
     }

@@ -189,22 +189,57 @@ impl Partial {
                 .map(|(h, l)| f64::from_bits(((*h as u64) << 32) | *l as u64))
                 .collect())
         };
+        // The resolution it claims is the image it holds.
+        let resolution = &keys[0].1;
+        if *resolution != format!("{}x{}", img.width, img.height) {
+            bail!(
+                "{what}: its resolution attribute says {resolution}, its image is {}x{}: not a \
+                 partial nulltrack wrote",
+                img.width,
+                img.height
+            );
+        }
         let counts = word("count")?;
         let mut sums = Vec::new();
         for c in ["R", "G", "B"] {
             sums.push((wide(&format!("sum.{c}"))?, wide(&format!("sum_sq.{c}"))?));
         }
-        let pixels = (0..n)
+        let pixels: Vec<Pixel> = (0..n)
             .map(|i| Pixel {
                 sum: DVec3::new(sums[0].0[i], sums[1].0[i], sums[2].0[i]),
                 sum_sq: DVec3::new(sums[0].1[i], sums[1].1[i], sums[2].1[i]),
                 count: counts[i],
             })
             .collect();
+        if let Some(i) = pixels.iter().position(|p| p.count != counts[0]) {
+            bail!(
+                "{what}: pixel ({}, {}) holds {} samples, pixel (0, 0) {}: a render gives every \
+                 pixel the same; not a partial nulltrack wrote",
+                i % img.width,
+                i / img.width,
+                counts[i],
+                counts[0]
+            );
+        }
+        if let Some(i) = pixels.iter().position(|p| !plausible(p)) {
+            bail!(
+                "{what}: pixel ({}, {}) holds sums {} and squares {} of {} samples, which no \
+                 render makes (non-finite, negative squares, or a mean or variance beyond \
+                 f32): not a partial nulltrack wrote",
+                i % img.width,
+                i / img.width,
+                pixels[i].sum,
+                pixels[i].sum_sq,
+                pixels[i].count
+            );
+        }
         let majorant = match attr("majorant_grid") {
-            Some(h) => Some(
-                unhex(&h).with_context(|| format!("{what}: its majorant grid is unreadable"))?,
-            ),
+            Some(h) => {
+                let bytes = unhex(&h)
+                    .with_context(|| format!("{what}: its majorant grid is unreadable"))?;
+                crate::majorant::check_grid(&bytes, &what)?;
+                Some(bytes)
+            }
             None => None,
         };
         Ok(Partial {
@@ -219,6 +254,26 @@ impl Partial {
             majorant,
         })
     }
+}
+
+/// Whether a pixel's sums could come from a render: finite, squares non-negative and at
+/// least the square of the sum over the count (Cauchy-Schwarz, to rounding), a mean and a
+/// variance that f32 holds, and no more samples than a render takes.
+fn plausible(p: &Pixel) -> bool {
+    let n = p.count as f64;
+    let finite = p.sum.is_finite() && p.sum_sq.is_finite();
+    if !finite || p.sum_sq.min_element() < 0.0 || p.count > crate::scene::MAX_SPP {
+        return false;
+    }
+    if p.count == 0 {
+        return p.sum == DVec3::ZERO && p.sum_sq == DVec3::ZERO;
+    }
+    let mean = p.sum / n;
+    let spread = p.sum_sq / n - mean * mean;
+    let limit = f32::MAX as f64;
+    mean.abs().max_element() < limit
+        && (p.sum_sq / n).max_element() < limit
+        && spread.min_element() >= -1e-6 * (p.sum_sq / n).max_element()
 }
 
 /// Fails unless `other` (from `what`) belongs to the render whose partials share `keys` and

@@ -78,6 +78,10 @@ pub struct EnvMap {
     columns: Vec<Distribution>,
 }
 
+/// The brightest pixel a map may hold (a sun disc in an HDR sky is about 1e5; beyond this
+/// the squares of the samples leave f32, and the image's variance with them).
+const MAX_RADIANCE: f32 = 1e9;
+
 impl EnvMap {
     /// From pixels (row by row from the top), checked: finite, non-negative, width twice the
     /// height; `what` names them in errors. The radiance is the pixels times `scale`.
@@ -96,10 +100,10 @@ impl EnvMap {
         }
         if let Some(i) = pixels
             .iter()
-            .position(|p| !p.is_finite() || p.min_element() < 0.0)
+            .position(|p| !p.is_finite() || p.min_element() < 0.0 || p.max_element() > MAX_RADIANCE)
         {
             bail!(
-                "{what}: pixel ({}, {}) is {} (an environment map's radiance must be finite and non-negative)",
+                "{what}: pixel ({}, {}) is {} (an environment map's radiance must be finite, non-negative and at most {MAX_RADIANCE:e})",
                 i % width,
                 i / width,
                 pixels[i]

@@ -180,6 +180,8 @@ fn lattice_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     ))
 }
 
+/// A majorant whose tracking would take more steps than this across a cell is refused.
+const MAX_STEPS_PER_CELL: f32 = 1e7;
 /// Majorant grids of more cells than this are refused before they are allocated.
 const MAX_CELLS: u64 = 1 << 26;
 /// The most lattice points a cell gathers at once (the bake source and the lattice reference).
@@ -439,26 +441,22 @@ impl Majorant {
             (Reference::Bound, _) => Some(bound_grid(medium, m.grid.res)?.values),
             (Reference::Auto, _) | (Reference::None, _) => None,
         };
-        // Tracking takes about majorant * length steps across a cell: refuse what would hang.
-        let diagonal = (m.grid.bounds.max - m.grid.bounds.min).length()
-            / m.grid.res.as_vec3().length().max(1.0);
         let caps = m.learner.as_ref().map(|l| l.caps()).unwrap_or_default();
-        if let Some(v) = m
-            .grid
-            .values
-            .iter()
-            .chain(caps.iter().filter(|c| c.is_finite()))
-            .find(|v| !v.is_finite() || **v * diagonal > 1e7)
-        {
+        if let Some((v, n)) = m.absurd(caps.iter().copied().filter(|c| c.is_finite())) {
             bail!(
-                "the majorant reaches {v} (sigma_t), about {:.0e} tentative collisions per cell: \
+                "the majorant reaches {v} (sigma_t), about {n:.0e} tentative collisions per cell: \
                  medium.density_scale ({}) or render.majorant.value is absurd for this medium",
-                v * diagonal,
                 medium.density_scale
             );
         }
         m.build_seconds = start.elapsed().as_secs_f64();
         Ok(m)
+    }
+
+    /// A value of the grid (or of `more`) that tracking cannot take (see [`absurd`]).
+    fn absurd(&self, more: impl Iterator<Item = f32>) -> Option<(f32, f32)> {
+        let values = self.grid.values.iter().copied().chain(more);
+        absurd(self.grid.res, &self.grid.bounds, values)
     }
 
     /// The segments of the ray `o + t d` between `t0` and `t1` (inside the medium's bounds).
@@ -531,6 +529,7 @@ impl Majorant {
 
     /// Replaces the values with a saved grid's (same resolution and bounds).
     pub fn load(&mut self, path: &Path) -> Result<()> {
+        crate::files::check_input(path, "a majorant grid (`nulltrack learn` writes one)")?;
         let bytes = std::fs::read(path)
             .with_context(|| format!("cannot read majorant grid {}", path.display()))?;
         self.load_bytes(&bytes, &path.display().to_string())?;
@@ -553,7 +552,26 @@ impl Majorant {
                 self.grid.bounds
             );
         }
-        self.grid.values = values;
+        let mut values = values;
+        if let Some(v) = values.iter().find(|v| !v.is_finite() || **v < 0.0) {
+            bail!("{what}: its majorant grid holds {v} (values must be finite and non-negative)");
+        }
+        // A learned grid never exceeds its cap (the bound): neither does a loaded one, so a
+        // file of huge values costs no more than the bound.
+        if let Some(l) = &self.learner {
+            for (v, c) in values.iter_mut().zip(l.caps()) {
+                *v = v.min(*c);
+            }
+        }
+        let old = std::mem::replace(&mut self.grid.values, values);
+        if let Some((v, n)) = self.absurd(std::iter::empty()) {
+            self.grid.values = old;
+            bail!(
+                "{what}: its majorant grid holds {v} (sigma_t), about {n:.0e} tentative \
+                 collisions per cell: not a majorant of this scene (values must be finite, \
+                 non-negative and below {MAX_STEPS_PER_CELL:.0e} steps per cell)"
+            );
+        }
         Ok(())
     }
 }
@@ -589,6 +607,33 @@ impl Majorant {
         self.label += &format!(", warm-started from {what} ({raised} cells raised)");
         Ok(raised)
     }
+}
+
+/// A value that is not finite, negative, or so large that tracking would take about
+/// `majorant * length` steps across a cell of a grid of `res` cells over `bounds` past 1e7
+/// (a hang), with those steps.
+fn absurd(res: UVec3, bounds: &Aabb, mut values: impl Iterator<Item = f32>) -> Option<(f32, f32)> {
+    let diagonal = (bounds.max - bounds.min).length() / res.as_vec3().length().max(1.0);
+    values
+        .find(|v| !v.is_finite() || *v < 0.0 || *v * diagonal > MAX_STEPS_PER_CELL)
+        .map(|v| (v, v * diagonal))
+}
+
+/// Fails unless `bytes` are a majorant grid whose values tracking can take (a partial's saved
+/// grid, before it is merged); `what` names them.
+pub fn check_grid(bytes: &[u8], what: &str) -> Result<()> {
+    let (res, bounds, values) = parse_grid(bytes, what)?;
+    if !bounds.min.is_finite() || !bounds.max.is_finite() {
+        bail!("{what}: its majorant grid's bounds are not finite");
+    }
+    if let Some((v, n)) = absurd(res, &bounds, values.into_iter()) {
+        bail!(
+            "{what}: its majorant grid holds {v} (sigma_t), about {n:.0e} tentative collisions \
+             per cell (values must be finite, non-negative and below {MAX_STEPS_PER_CELL:.0e} \
+             steps per cell)"
+        );
+    }
+    Ok(())
 }
 
 /// A grid's bytes (`Majorant::to_bytes`): resolution, bounds, values; `what` names them.

@@ -371,9 +371,10 @@ impl Scene {
     pub fn at_frame(&self, frame: u32) -> Result<Scene> {
         let mut s = self.clone();
         let mut any = false;
-        for node in s.file.density.nodes.values_mut() {
+        for (name, node) in s.file.density.nodes.iter_mut() {
             if let crate::field::spec::NodeSpec::Vdb(v) = node
                 && let Some(p) = frame_path(&v.file, frame)
+                    .with_context(|| format!("density node '{name}', key 'file'"))?
             {
                 (v.file, any) = (p, true);
             }
@@ -386,6 +387,31 @@ impl Scene {
             );
         }
         Ok(s)
+    }
+
+    /// The files the scene reads, each with what it is: the scene file, every vdb node's
+    /// file (a sequence's pattern as written), the environment map, the majorant it loads.
+    /// An output must be none of them.
+    pub fn inputs(&self) -> Vec<(PathBuf, String)> {
+        let mut inputs = vec![(self.path.clone(), "the scene file".to_string())];
+        for (name, node) in &self.file.density.nodes {
+            if let crate::field::spec::NodeSpec::Vdb(v) = node {
+                inputs.push((
+                    self.base.join(&v.file),
+                    format!("density node '{name}''s file"),
+                ));
+            }
+        }
+        if let Some(map) = self.file.environment.as_ref().and_then(|e| e.map.as_ref()) {
+            inputs.push((self.base.join(map), "environment.map".into()));
+        }
+        if let Some(m) = &self.file.render.majorant.load {
+            inputs.push((
+                self.base.join(m),
+                "render.majorant.load (--majorant)".into(),
+            ));
+        }
+        inputs
     }
 
     /// Checks the scene again after typed edits (the command line's flags).
