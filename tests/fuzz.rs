@@ -209,3 +209,381 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
         "most of these values are bad: {failed} of 120 refused"
     );
 }
+
+/// What a run of the farm's surfaces ended with, counted for the report.
+#[derive(Default, Debug)]
+struct Outcomes {
+    ok: u32,
+    refused: u32,
+}
+
+impl Outcomes {
+    /// Checks `out` as `check` does and, where it succeeded, that the EXR `written` (if any)
+    /// holds finite pixels and variances; counts the outcome.
+    fn record(&mut self, out: &Output, what: &str, names: &[&str], written: Option<&Path>) {
+        if !check(out, what, names) {
+            self.refused += 1;
+            return;
+        }
+        self.ok += 1;
+        if let Some(exr) = written {
+            let img = RgbImage::read_exr(exr).unwrap();
+            let variance = img.variance.unwrap_or_default();
+            assert!(
+                img.rgb.iter().chain(&variance).all(|c| c.is_finite()),
+                "{what}: non-finite pixels or variances"
+            );
+            std::fs::remove_file(exr).unwrap();
+        }
+    }
+}
+
+use std::path::Path;
+
+/// A tiny learning scene (the smoke plume at 8x8, 4 passes of 1 spp) in `dir`, lit by `map`
+/// where given.
+fn farm_scene(dir: &Path, map: Option<&Path>) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(scene("plume_vdb.toml"))
+        .unwrap()
+        .replace("assets/", &format!("{}/", asset("").display()));
+    let mut doc: toml::Table = text.parse().unwrap();
+    let camera = doc["camera"].as_table_mut().unwrap();
+    camera.insert("resolution".into(), toml::Value::try_from([8, 8]).unwrap());
+    let render = doc["render"].as_table_mut().unwrap();
+    render.insert("spp".into(), 4.into());
+    render.insert("pass_spp".into(), 1.into());
+    if let Some(map) = map {
+        let env = doc["environment"].as_table_mut().unwrap();
+        env.insert("map".into(), map.to_str().unwrap().into());
+    }
+    let path = dir.join("farm.toml");
+    std::fs::write(&path, toml::to_string(&doc).unwrap()).unwrap();
+    path
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn mutated_partials_are_refused_by_name_or_merge_into_finite_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sc = farm_scene(d, None);
+    let s = sc.to_str().unwrap();
+    let (a, b) = (d.join("a.exr"), d.join("b.exr"));
+    for (p, range) in [(&a, "1..2"), (&b, "3..4")] {
+        ok(&nulltrack(&[
+            "render",
+            s,
+            "--passes",
+            range,
+            "--no-png",
+            "-o",
+            p.to_str().unwrap(),
+        ]));
+    }
+    let bytes = std::fs::read(&b).unwrap();
+    let img = RgbImage::read_exr(&b).unwrap();
+    let mut rng = Rng::new(2026, 28);
+    let mut outcomes = Outcomes::default();
+    let out = d.join("merged.exr");
+    for k in 0..160 {
+        let path = d.join(format!("p{k}.exr"));
+        if k < 80 {
+            // The file's bytes: flips, zeroed runs, truncations, patched integers.
+            std::fs::write(&path, mutate(&bytes, k % 4, &mut rng)).unwrap();
+        } else {
+            // Its contents, written as a valid EXR: attributes, the grid's hex, channels,
+            // pixel words.
+            let mut m = img.clone();
+            match k % 4 {
+                0 => {
+                    let i = below(&mut rng, m.attributes.len());
+                    let junk = ["", "0", "-1", "1-2,2-1", "99999999x1", "zz", "1-4294967295"];
+                    m.attributes[i].1 = junk[below(&mut rng, junk.len())].into();
+                }
+                1 => {
+                    let grid = m
+                        .attributes
+                        .iter_mut()
+                        .find(|(n, _)| n.ends_with("majorant_grid"));
+                    let hex = &mut grid.unwrap().1;
+                    let at = below(&mut rng, hex.len());
+                    match below(&mut rng, 3) {
+                        0 => hex.truncate(at),
+                        1 => hex.replace_range(at..at + 1, "g"),
+                        _ => hex.replace_range(at..(at + 8).min(hex.len()), "ffffffff"),
+                    }
+                }
+                2 => {
+                    let i = below(&mut rng, m.words.len());
+                    m.words.remove(i);
+                }
+                _ => {
+                    for _ in 0..1 + below(&mut rng, 4) {
+                        let c = below(&mut rng, m.words.len());
+                        let p = below(&mut rng, m.words[c].1.len());
+                        let v = [u32::MAX, 0x7ff00000, 0x7ff80000, 0x48000000, rng.next_u32()];
+                        m.words[c].1[p] = v[below(&mut rng, v.len())];
+                    }
+                }
+            }
+            m.write_exr(&path).unwrap();
+        }
+        let p = path.to_str().unwrap();
+        let what = format!("partial mutation {k}");
+        let names = [p, "merged.exr"];
+        let run = nulltrack_within(
+            LIMIT,
+            &[
+                "merge",
+                a.to_str().unwrap(),
+                p,
+                "-o",
+                out.to_str().unwrap(),
+                "--no-png",
+            ],
+        );
+        outcomes.record(&run, &what, &names, Some(&out));
+        if k % 2 == 0 {
+            let run = nulltrack_within(
+                LIMIT,
+                &[
+                    "render",
+                    s,
+                    "--resume",
+                    p,
+                    "--no-png",
+                    "-o",
+                    out.to_str().unwrap(),
+                ],
+            );
+            outcomes.record(&run, &format!("{what}, resumed"), &names, Some(&out));
+        }
+    }
+    assert_no_temp_files(d);
+    eprintln!("partials: {outcomes:?}");
+    assert_eq!(outcomes.ok + outcomes.refused, 240);
+}
+
+#[test]
+fn mutated_majorant_files_are_refused_by_name_or_render_finite_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sc = farm_scene(d, None);
+    let s = sc.to_str().unwrap();
+    let pilot = d.join("pilot.ntmaj");
+    ok(&nulltrack(&[
+        "learn",
+        s,
+        "-o",
+        pilot.to_str().unwrap(),
+        "--passes",
+        "1",
+    ]));
+    let bytes = std::fs::read(&pilot).unwrap();
+    let mut rng = Rng::new(2026, 29);
+    let mut outcomes = Outcomes::default();
+    let out = d.join("out.exr");
+    for k in 0..110 {
+        let mut m = if k % 5 < 4 {
+            mutate(&bytes, k % 4, &mut rng)
+        } else {
+            bytes.clone()
+        };
+        if k % 5 == 4 && m.len() > 48 {
+            // Values a file may hold: NaN, inf, negative, huge, just under the hang limit.
+            let v = [f32::NAN, f32::INFINITY, -1.0, 1e30, 9e6, 1e-30][below(&mut rng, 6)];
+            let cell = 44 + 4 * below(&mut rng, (m.len() - 44) / 4);
+            m[cell..cell + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        let path = d.join(format!("m{k}.ntmaj"));
+        std::fs::write(&path, m).unwrap();
+        let p = path.to_str().unwrap();
+        let run = render_tiny(s, &out, &["--majorant", p]);
+        outcomes.record(&run, &format!("majorant mutation {k}"), &[p], Some(&out));
+    }
+    assert_no_temp_files(d);
+    eprintln!("majorant files: {outcomes:?}");
+    assert_eq!(outcomes.ok + outcomes.refused, 110);
+}
+
+#[test]
+fn mutated_environment_maps_are_refused_by_name_or_render_finite_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let map = d.join("map.exr");
+    let sc = farm_scene(d, Some(&map));
+    let s = sc.to_str().unwrap();
+    let base = RgbImage {
+        width: 64,
+        height: 32,
+        rgb: (0..64 * 32)
+            .map(|i| glam::Vec3::new(0.2, 0.3, 0.5 + (i % 7) as f32))
+            .collect(),
+        variance: None,
+        samples: None,
+        extra: Vec::new(),
+        words: Vec::new(),
+        attributes: Vec::new(),
+    };
+    base.write_exr(&map).unwrap();
+    let bytes = std::fs::read(&map).unwrap();
+    let shipped = std::fs::read(asset("sunset_sky.exr")).unwrap();
+    // The header's fields (sizes, channels, compression) lie in the first few hundred bytes.
+    let header = 400.min(bytes.len());
+    let mut rng = Rng::new(2026, 30);
+    let mut outcomes = Outcomes::default();
+    let out = d.join("out.exr");
+    for k in 0..120 {
+        let m = match k % 6 {
+            // Flips in the header (its fields: sizes, channels, compression), then anywhere.
+            0 => {
+                let mut m = bytes.clone();
+                for _ in 0..1 + below(&mut rng, 4) {
+                    let i = below(&mut rng, header);
+                    m[i] ^= 1 << below(&mut rng, 8);
+                }
+                m
+            }
+            1 => mutate(&bytes, below(&mut rng, 4), &mut rng),
+            2 => mutate(&shipped, below(&mut rng, 4), &mut rng),
+            // Pixels no sky holds.
+            3 => {
+                let mut img = base.clone();
+                let v = [f32::NAN, f32::INFINITY, -1.0, f32::MAX, 1e20, 1e8][below(&mut rng, 6)];
+                let i = below(&mut rng, img.rgb.len());
+                img.rgb[i] = glam::Vec3::splat(v);
+                img.write_exr(&map).unwrap();
+                std::fs::read(&map).unwrap()
+            }
+            // Sizes: not 2:1, tiny, one row.
+            4 => {
+                let (w, h) = [(64, 64), (2, 1), (1, 1), (128, 32), (4096, 1)][below(&mut rng, 5)];
+                let img = RgbImage {
+                    width: w,
+                    height: h,
+                    rgb: vec![glam::Vec3::ONE; w * h],
+                    ..base.clone()
+                };
+                img.write_exr(&map).unwrap();
+                std::fs::read(&map).unwrap()
+            }
+            // The data window declared anew.
+            _ => {
+                let mut m = shipped.clone();
+                let key = b"dataWindow\0box2i\0";
+                let at = m.windows(key.len()).position(|w| w == key).unwrap() + key.len() + 4;
+                let v = [-1i32, 0, 1 << 20, i32::MAX, 65535, 1023][below(&mut rng, 6)];
+                let field = below(&mut rng, 4) * 4;
+                m[at + field..at + field + 4].copy_from_slice(&v.to_le_bytes());
+                m
+            }
+        };
+        std::fs::write(&map, m).unwrap();
+        let run = render_tiny(s, &out, &[]);
+        let p = map.to_str().unwrap();
+        outcomes.record(
+            &run,
+            &format!("environment map mutation {k}"),
+            &[p],
+            Some(&out),
+        );
+    }
+    assert_no_temp_files(d);
+    eprintln!("environment maps: {outcomes:?}");
+    assert_eq!(outcomes.ok + outcomes.refused, 120);
+}
+
+#[test]
+fn bad_farm_flags_name_the_flag_or_render_finite_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sc = farm_scene(d, None);
+    let s = sc.to_str().unwrap();
+    let out = d.join("out.exr");
+    let partial = d.join("partial.exr");
+    ok(&nulltrack(&[
+        "render",
+        s,
+        "--passes",
+        "1..2",
+        "--no-png",
+        "-o",
+        partial.to_str().unwrap(),
+    ]));
+    let fifo = d.join("fifo");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a NUL-terminated path; mkfifo only creates a file.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+    let numbers = [
+        "0",
+        "1",
+        "2",
+        "4",
+        "5",
+        "-1",
+        "-3",
+        "4294967295",
+        "4294967296",
+        "99999999999",
+        "1e3",
+        "x",
+        "",
+        " 2",
+        "٣",
+        "1.5",
+        "+2",
+    ];
+    let files = [
+        d.to_str().unwrap().to_string(),
+        fifo.to_str().unwrap().to_string(),
+        "/nonexistent/p.exr".to_string(),
+        partial.to_str().unwrap().to_string(),
+        s.to_string(),
+        "/dev/null".to_string(),
+    ];
+    let mut rng = Rng::new(2026, 31);
+    let mut outcomes = Outcomes::default();
+    for k in 0..130 {
+        let pick = |rng: &mut Rng| numbers[below(rng, numbers.len())].to_string();
+        let (flag, value) = match k % 6 {
+            0 => ("--part", format!("{}/{}", pick(&mut rng), pick(&mut rng))),
+            1 => (
+                "--passes",
+                format!("{}..{}", pick(&mut rng), pick(&mut rng)),
+            ),
+            2 => ("--frames", format!("{}-{}", pick(&mut rng), pick(&mut rng))),
+            3 => ("--resume", files[below(&mut rng, files.len())].clone()),
+            4 => ("--majorant", files[below(&mut rng, files.len())].clone()),
+            _ => (
+                ["--threads", "--spp", "--write-every", "--pass-spp"][below(&mut rng, 4)],
+                pick(&mut rng),
+            ),
+        };
+        let what = format!("{flag} {value:?}");
+        let run = nulltrack_within(
+            LIMIT,
+            &[
+                "render",
+                s,
+                flag,
+                &value,
+                "--no-png",
+                "-o",
+                out.to_str().unwrap(),
+            ],
+        );
+        let names = [flag, value.as_str(), "farm.toml"];
+        let written = run.status.success().then_some(out.as_path());
+        outcomes.record(&run, &what, &names, written);
+    }
+    assert_no_temp_files(d);
+    eprintln!("farm flags: {outcomes:?}");
+    assert_eq!(outcomes.ok + outcomes.refused, 130);
+}

@@ -672,3 +672,21 @@ fn a_channel_of_a_vec3_grid_reads_as_a_float_grid() {
     let e = fixtures.component_grid("vel", 3).err().unwrap().to_string();
     assert!(e.contains("channels 0, 1 and 2"), "{e}");
 }
+
+/// OpenVDB's logger wrote its warning about a newer file version to stdout, so `info --json`
+/// printed something that is not JSON: warnings go to stderr.
+#[test]
+fn openvdb_warnings_never_reach_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(asset(SMOKE)).unwrap();
+    bytes[8] ^= 1; // the file format version: 224 becomes 225
+    let path = dir.path().join("newer.vdb");
+    std::fs::write(&path, bytes).unwrap();
+    let out = nulltrack(&["info", path.to_str().unwrap(), "--json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        serde_json::from_str::<serde_json::Value>(&stdout).is_ok(),
+        "not JSON: {stdout}"
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("version"));
+}

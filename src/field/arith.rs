@@ -7,7 +7,7 @@
 //! ```
 //! Kinds and keys (defaults in brackets):
 //! - `constant`: `value`.
-//! - `add`, `mul`, `min`, `max`: `inputs` (two or more), folded left to right;
+//! - `add`, `mul`, `min`, `max`: `inputs` (2 to 64), folded left to right;
 //!   `sub`: `inputs = [a, b]` is `a - b`. A product that is zero skips its other inputs.
 //! - `clamp`: `input`, `min` [0], `max` [1]. `affine`: `input`, `scale` [1], `bias` [0].
 //! - `remap`, `smoothstep`: `input`, `from = [lo, hi]`, `to = [lo, hi]` [[0,1]]: maps `from`
@@ -74,14 +74,22 @@ pub enum FoldOp {
     Max,
 }
 
+/// The most inputs a fold takes: every lookup evaluates each (a fold of 10,000 made a 16x16
+/// render take minutes); more terms are a chain of folds, which is what they cost.
+const MAX_INPUTS: usize = 64;
+
 impl FoldSpec {
     pub fn validate(&self, node: &str, op: FoldOp) -> Result<()> {
         let (n, exact) = (self.inputs.len(), op == FoldOp::Sub);
-        let ok = if exact { n == 2 } else { n >= 2 };
+        let ok = if exact {
+            n == 2
+        } else {
+            (2..=MAX_INPUTS).contains(&n)
+        };
         let expected = if exact {
             "a list of 2 node names"
         } else {
-            "a list of 2 or more node names"
+            "a list of 2 to 64 node names (chain folds for more)"
         };
         check(ok, node, "inputs", expected, n)
     }

@@ -75,6 +75,35 @@ pub struct VdbFile {
     inner: UniquePtr<bridge::VdbFile>,
 }
 
+/// Runs `f` with standard output sent to standard error. OpenVDB's logger writes its
+/// warnings (an unsupported file version, say) to standard output, where the commands' own
+/// output goes (`info --json` must stay JSON). Calls are serialised: the redirection is the
+/// process's.
+fn warnings_to_stderr<T>(f: impl FnOnce() -> T) -> T {
+    static STDOUT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _held = STDOUT.lock().unwrap_or_else(|e| e.into_inner());
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    // SAFETY: plain descriptor calls on the process's own standard streams; C's buffered
+    // output (where OpenVDB's std::cout lands) is flushed on each side of the swap.
+    let saved = unsafe {
+        libc::fflush(std::ptr::null_mut());
+        let saved = libc::dup(1);
+        libc::dup2(2, 1);
+        saved
+    };
+    let out = f();
+    // SAFETY: as above; `saved` is the descriptor dup returned (or -1, then nothing to undo).
+    unsafe {
+        libc::fflush(std::ptr::null_mut());
+        if saved >= 0 {
+            libc::dup2(saved, 1);
+            libc::close(saved);
+        }
+    }
+    out
+}
+
 impl VdbFile {
     /// Opens the file and reads every grid.
     pub fn open(path: &Path) -> Result<Self> {
@@ -103,8 +132,10 @@ impl VdbFile {
         }
         initialize();
         guard::check_in_child(path, grids)?;
-        let inner = bridge::open_vdb(path_str(path)?, grids.unwrap_or(&[]), grids.is_none())
-            .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        let name = path_str(path)?;
+        let inner =
+            warnings_to_stderr(|| bridge::open_vdb(name, grids.unwrap_or(&[]), grids.is_none()))
+                .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(Self {
             path: path.to_path_buf(),
             inner,
