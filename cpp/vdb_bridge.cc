@@ -138,9 +138,25 @@ struct RangeOverBox {
     }
 
     // The root's entries are disjoint; where they do not cover the box, lookups read the
-    // background.
+    // background. A box that spans fewer root slots than the root has entries (a grid of
+    // tens of thousands of root tiles, asked about one majorant cell) looks up its slots;
+    // otherwise the entries are walked.
     void visit_root(const FloatGrid::TreeType::RootNodeType& root) {
         using Child = FloatGrid::TreeType::RootNodeType::ChildNodeType;
+        const Coord lo = box.min() >> Child::TOTAL, hi = box.max() >> Child::TOTAL;
+        const double slots = double(hi.x() - lo.x() + 1) * double(hi.y() - lo.y() + 1) *
+                             double(hi.z() - lo.z() + 1);
+        if (slots < double(root.getTableSize())) {
+            for (int x = lo.x(); x <= hi.x(); ++x)
+                for (int y = lo.y(); y <= hi.y(); ++y)
+                    for (int z = lo.z(); z <= hi.z(); ++z) {
+                        const int d = int(Child::DIM);
+                        const Coord origin(x * d, y * d, z * d);
+                        if (auto* child = root.probeConstNode<Child>(origin)) visit(*child);
+                        else add(root.getValue(origin)); // a tile's value, or the background
+                    }
+            return;
+        }
         uint64_t covered = 0;
         auto overlap = [&](CoordBBox b) {
             b.intersect(box);

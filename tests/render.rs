@@ -866,6 +866,36 @@ fn tiles_declaring_huge_regions_render_in_time_proportional_to_what_is_stored() 
 }
 
 #[test]
+fn a_grid_of_thousands_of_root_tiles_renders_in_seconds() {
+    // tests/data/root_tiles.vdb (make_fixtures.py): 16^3 root tiles of 1.0 (2.8e14 voxels).
+    // Each majorant cell's range query walked every root entry: 50 s to the first pixel of a
+    // 16x16 render (2.3e15 voxels in 32^3 tiles: past two minutes); now a cell looks up its
+    // own root slots.
+    let dir = tempfile::tempdir().unwrap();
+    let exr = dir.path().join("roots.exr");
+    let file = test_data("root_tiles.vdb");
+    let args = [
+        "render",
+        file.to_str().unwrap(),
+        "--res",
+        "16x16",
+        "--spp",
+        "1",
+    ];
+    let out = nulltrack_within(
+        15,
+        &[&args[..], &["--no-png", "-o", exr.to_str().unwrap()]].concat(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = RgbImage::read_exr(&exr).unwrap();
+    assert!(img.rgb.iter().all(|c| c.is_finite()));
+}
+
+#[test]
 fn the_excess_relmse_is_zero_for_noise_alone_and_the_squared_bias_for_a_shift() {
     // 400 pixels of 64 samples, uniform around 0.5 with variance 0.35^2 / 12; each pixel's
     // term has a standard deviation of about 1.7e-3, their mean over 1200 channels 5e-5.

@@ -129,3 +129,13 @@ for frame in (1, 2, 3):
                 if v > 0.01:
                     acc.setValueOn((i, j, k), v)
     vdb.write(f"blob_{frame:04}.vdb", grids=[blob], metadata={"creator": "make_fixtures.py"})
+
+# A grid of many root tiles: 16^3 tiles of 4096^3 voxels (2.8e14 voxels of 1.0), the shape
+# of a mutated file that made every majorant cell's range query walk all 4096 root entries
+# (minutes for a 16x16 render).
+roots = vdb.FloatGrid()
+roots.name = "density"
+roots.gridClass = vdb.GridClass.FOG_VOLUME
+roots.fill((0, 0, 0), (65535, 65535, 65535), 1.0)
+roots.transform = vdb.createLinearTransform(voxelSize=1.0)
+vdb.write("root_tiles.vdb", grids=[roots], metadata={"creator": "make_fixtures.py"})
