@@ -1,7 +1,7 @@
 //! A pinhole camera looking from `eye` at `target`, with a vertical field of view and a box
 //! pixel filter (uniform jitter inside each pixel).
 
-use crate::check::check;
+use crate::check::{MAX_COORDINATE, check};
 use anyhow::Result;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -42,9 +42,6 @@ pub struct CameraSpec {
     #[serde(default = "default_resolution")]
     pub resolution: [u32; 2],
 }
-
-/// Positions farther from the origin than this are refused: an f32 step there exceeds 1.
-pub const MAX_COORDINATE: f32 = 1e7;
 
 /// Images of more pixels than this are refused before the film is allocated, and
 /// resolutions above `MAX_SIDE` as absurd (the largest image nulltrack reads, too).

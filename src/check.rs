@@ -2,6 +2,9 @@
 
 use anyhow::{Result, bail};
 
+/// Positions farther from the origin than this are refused: an f32 step there exceeds 1.
+pub const MAX_COORDINATE: f32 = 1e7;
+
 /// Checks a value, naming its scene key.
 pub fn check(ok: bool, key: &str, expected: &str, got: impl std::fmt::Debug) -> Result<()> {
     if !ok {

@@ -342,3 +342,49 @@ fn farm_flags_name_themselves_and_large_parts_do_not_overflow() {
     let p = nulltrack::job::partial::Partial::read(&part).unwrap();
     assert_eq!(p.passes, vec![(4, 4)]);
 }
+
+/// An exploding estimator's samples (unclamped weights growing geometrically) are counted
+/// as 0 beyond 1e18, so the partials its render writes are ones `merge` accepts: finite, and
+/// squares within reach.
+#[test]
+fn an_exploding_estimators_partials_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let stress = scene("stress/huge_scale.toml");
+    let sets = [
+        "--set",
+        "render.estimator=\"unclamped\"",
+        "--set",
+        "render.majorant={ kind = \"grid\", source = \"fixed\", initial = 20.0, cap = false }",
+        "--res",
+        "16x16",
+        "--spp",
+        "2",
+        "--pass-spp",
+        "1",
+    ];
+    let parts: Vec<PathBuf> = ["1..1", "2..2"]
+        .iter()
+        .map(|range| {
+            render(
+                &stress,
+                d,
+                &format!("p{}.exr", &range[..1]),
+                &[&sets[..], &["--passes", range]].concat(),
+            )
+        })
+        .collect();
+    let merged = d.join("merged.exr");
+    let r = run(&[
+        "merge",
+        s(&parts[0]),
+        s(&parts[1]),
+        "-o",
+        s(&merged),
+        "--no-png",
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let img = RgbImage::read_exr(&merged).unwrap();
+    let variance = img.variance.unwrap();
+    assert!(img.rgb.iter().chain(&variance).all(|c| c.is_finite()));
+}

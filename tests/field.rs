@@ -386,7 +386,7 @@ fn bad_graphs_are_clear_errors_naming_the_node_and_key() {
         (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"fbm\"\noctaves = 0\n"), vec!["'n'", "octaves", "between 1 and 24"]),
         (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"ridged\"\nfrequency = -1.0\n"), vec!["'n'", "frequency", "positive"]),
         (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"add\"\ninputs = [\"smoke\", \"smok\"]\n"), vec!["'n'", "input 'smok' is not a node"]),
-        (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"add\"\ninputs = [\"smoke\"]\n"), vec!["'n'", "inputs", "2 or more"]),
+        (format!("output = \"n\"\n{SMOKE_NODE}\n[nodes.n]\nkind = \"add\"\ninputs = [\"smoke\"]\n"), vec!["'n'", "inputs", "2 to 64"]),
         ("output = \"a\"\n[nodes.a]\nkind = \"affine\"\ninput = \"b\"\n[nodes.b]\nkind = \"clamp\"\ninput = \"a\"\n".into(), vec!["cycle", "a -> b -> a"]),
         ("output = \"a\"\n[nodes.a]\nkind = \"vdb\"\nfile = \"assets/smoke_plume_res64_f60_full.vdb\"\ngrid = \"dens\"\n".into(), vec!["'a'", "grid", "no grid named 'dens'", "density, flame"]),
         ("output = \"a\"\n[nodes.a]\nkind = \"vdb\"\nfile = \"assets/nope.vdb\"\n".into(), vec!["'a'", "file", "nope.vdb", "no such file"]),
@@ -441,5 +441,24 @@ fn bad_scene_files_name_the_node_the_key_and_the_line() {
     assert!(
         !dir.path().join("o.vdb").exists(),
         "nothing written on error"
+    );
+}
+
+/// A fold evaluates every input at every lookup: one of 10,000 inputs (all one node) made a
+/// 16x16 render take minutes. Folds take at most 64, and the error names the node.
+#[test]
+fn folds_of_more_than_64_inputs_are_refused_by_name() {
+    let fold = |n: usize| {
+        let inputs = vec!["\"s\""; n].join(", ");
+        format!(
+            "output = \"a\"\n[nodes.s]\nkind = \"sphere\"\nradius = 1.0\n\
+             [nodes.a]\nkind = \"add\"\ninputs = [{inputs}]\n"
+        )
+    };
+    graph(&fold(64));
+    let e = graph_err(&fold(65));
+    assert!(
+        e.contains("'a'") && e.contains("inputs") && e.contains("2 to 64"),
+        "{e}"
     );
 }

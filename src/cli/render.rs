@@ -215,8 +215,8 @@ pub fn render(args: RenderArgs) -> Result<()> {
             ..
         } => {
             rendering();
-            if resumed > 0 {
-                eprintln!("resuming after {resumed} passes");
+            if let Some(p) = args.resume.as_ref().filter(|_| resumed > 0) {
+                eprintln!("resuming {} after {resumed} passes", p.display());
             }
             bar.reset();
             eprintln!(
@@ -240,32 +240,32 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 bar.inc(1);
             }
         }
-    })?;
-    bar.finish_and_clear();
-    for r in &rendered {
-        let total: f64 = r.passes.iter().map(|p| p.seconds).sum();
-        let pngs = r
-            .output
-            .png
-            .as_ref()
-            .map(|p| format!(" and {}", p.display()))
-            .unwrap_or_default();
-        println!(
-            "wrote {}{pngs}: {} spp in {total:.2} s (majorant built in {:.3} s), peak memory {:.0} MiB",
-            r.output.exr.display(),
-            r.spp,
-            r.majorant_seconds,
-            nulltrack::measure::bench::peak_rss_bytes() as f64 / 1048576.0
-        );
-        if let Some(path) = &r.majorant_saved {
-            println!("wrote the majorant grid to {}", path.display());
-        }
-        if r.interrupted {
-            bail!(
-                "interrupted after {} passes; the image holds the finished passes",
-                r.passes.len()
+        Event::Finished { rendered: r } => {
+            bar.finish_and_clear();
+            let total: f64 = r.passes.iter().map(|p| p.seconds).sum();
+            let pngs = r
+                .output
+                .png
+                .as_ref()
+                .map(|p| format!(" and {}", p.display()))
+                .unwrap_or_default();
+            println!(
+                "wrote {}{pngs}: {} spp in {total:.2} s (majorant built in {:.3} s), peak memory {:.0} MiB",
+                r.output.exr.display(),
+                r.spp,
+                r.majorant_seconds,
+                nulltrack::measure::bench::peak_rss_bytes() as f64 / 1048576.0
             );
+            if let Some(path) = &r.majorant_saved {
+                println!("wrote the majorant grid to {}", path.display());
+            }
         }
+    })?;
+    if let Some(r) = rendered.last().filter(|r| r.interrupted) {
+        bail!(
+            "interrupted after {} passes; the image holds the finished passes",
+            r.passes.len()
+        );
     }
     Ok(())
 }

@@ -96,6 +96,17 @@ pub enum Event<'a> {
     },
     /// A pass is done, of `passes` in the render.
     Pass { report: &'a PassReport, passes: u32 },
+    /// A frame (or the one image) is written.
+    Finished { rendered: &'a Rendered },
+}
+
+/// One image a job renders: its frame, scene, outputs and where its majorant is saved.
+#[derive(Clone)]
+struct Planned {
+    frame: Option<u32>,
+    scene: Scene,
+    output: Output,
+    save: Option<PathBuf>,
 }
 
 /// What a frame's render wrote.
@@ -110,6 +121,9 @@ pub struct Rendered {
     /// Stopped by `cancel` after the pass in flight (the image holds the finished passes).
     pub interrupted: bool,
 }
+
+/// The most frames one job renders.
+pub const MAX_FRAMES: u32 = 100_000;
 
 /// The most worker threads a job takes.
 pub const MAX_THREADS: usize = 1024;
@@ -150,46 +164,63 @@ impl Job {
                     .with_extension(format!("{tag}.exr")),
             )
         });
-        let Some((first, last)) = self.frames else {
-            let exr = exr.unwrap_or_else(|| self.scene.output_path());
-            let r = pool.install(|| self.frame(&self.scene, None, exr, None, cancel, &mut on))?;
-            return Ok(vec![r.0]);
+        // Every frame's scene and outputs, named and checked before anything renders.
+        let frames: Vec<(Option<u32>, Scene, PathBuf)> = match self.frames {
+            None => {
+                let exr = exr.unwrap_or_else(|| self.scene.output_path());
+                vec![(None, self.scene.clone(), exr)]
+            }
+            Some((first, last)) => {
+                if first > last {
+                    bail!("--frames {first}-{last}: expected A-B with A <= B");
+                }
+                if last - first >= MAX_FRAMES {
+                    bail!("--frames {first}-{last}: at most {MAX_FRAMES} frames in one job");
+                }
+                (first..=last)
+                    .map(|frame| {
+                        let at = self.scene.at_frame(frame)?;
+                        let base = exr.clone().unwrap_or_else(|| at.output_path());
+                        let numbered = crate::scene::frame_path(&base, frame)?
+                            .unwrap_or_else(|| base.with_extension(format!("{frame:04}.exr")));
+                        Ok((Some(frame), at, numbered))
+                    })
+                    .collect::<Result<_>>()?
+            }
         };
-        if first > last {
-            bail!("--frames {first}-{last}: expected A-B with A <= B");
-        }
+        let planned = frames
+            .into_iter()
+            .map(|(frame, scene, exr)| {
+                let (output, save) = self.outputs(&scene, exr)?;
+                Ok(Planned {
+                    frame,
+                    scene,
+                    output,
+                    save,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
         let mut done = Vec::new();
         let mut warm: Option<(String, Vec<u8>)> = None;
-        for frame in first..=last {
-            let at = self.scene.at_frame(frame)?;
-            let base = exr.clone().unwrap_or_else(|| at.output_path());
-            let numbered = crate::scene::frame_path(&base, frame)?
-                .unwrap_or_else(|| base.with_extension(format!("{frame:04}.exr")));
+        for plan in planned {
             let prev = warm.as_ref().map(|(what, m)| (what.as_str(), m.as_slice()));
-            let (r, learned) =
-                pool.install(|| self.frame(&at, Some(frame), numbered, prev, cancel, &mut on))?;
+            let (r, learned) = pool.install(|| self.frame(plan.clone(), prev, cancel, &mut on))?;
+            on(Event::Finished { rendered: &r });
             let interrupted = r.interrupted;
             done.push(r);
             if interrupted {
                 break;
             }
-            warm = Some((format!("frame {frame}"), learned));
+            warm = plan.frame.map(|f| (format!("frame {f}"), learned));
         }
         Ok(done)
     }
 
-    /// Renders one scene (a frame of a sequence: `warm` names the previous frame's learned
-    /// majorant and holds it) into `exr`; returns what it wrote and the majorant it ends
-    /// with.
-    fn frame(
-        &self,
-        scene: &Scene,
-        frame: Option<u32>,
-        exr: PathBuf,
-        warm: Option<(&str, &[u8])>,
-        cancel: &AtomicBool,
-        on: &mut (impl FnMut(Event) + Send),
-    ) -> Result<(Rendered, Vec<u8>)> {
+    /// The outputs of `scene`'s render into `exr` and where its learned majorant goes,
+    /// checked: writable, and none of them one of the render's inputs (a resume in place is
+    /// allowed: the partial is read whole before the image that replaces it is written,
+    /// atomically).
+    fn outputs(&self, scene: &Scene, exr: PathBuf) -> Result<(Output, Option<PathBuf>)> {
         let output = Output::new(&self.output, exr)?;
         let save = scene
             .file
@@ -198,8 +229,6 @@ impl Job {
             .save
             .as_ref()
             .map(|p| scene.base.join(p));
-        // A resume in place is allowed: the partial is read whole before the image that
-        // replaces it is written (atomically).
         let mut inputs = scene.inputs();
         files::refuse_overwriting_inputs([output.exr.as_path()], &inputs)?;
         if let Some(p) = &self.resume {
@@ -214,6 +243,25 @@ impl Job {
             others.into_iter().flatten().map(|p| p.as_path()),
             &inputs,
         )?;
+        Ok((output, save))
+    }
+
+    /// Renders one planned image (a frame of a sequence: `warm` names the previous frame's
+    /// learned majorant and holds it); returns what it wrote and the majorant it ends with.
+    fn frame(
+        &self,
+        plan: Planned,
+        warm: Option<(&str, &[u8])>,
+        cancel: &AtomicBool,
+        on: &mut (impl FnMut(Event) + Send),
+    ) -> Result<(Rendered, Vec<u8>)> {
+        let Planned {
+            frame,
+            scene,
+            output,
+            save,
+        } = plan;
+        let scene = &scene;
         let mut renderer = Renderer::new(scene)?;
         if let Some((what, grid)) = warm {
             renderer.majorant.warm_start(grid, what)?;

@@ -47,7 +47,7 @@ pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
     Ok(vec![
         ("resolution".into(), format!("{w}x{h}")),
         ("seed".into(), r.seed.to_string()),
-        ("pass_spp".into(), r.pass_spp.to_string()),
+        ("pass_spp".into(), r.pass_spp().to_string()),
         (
             "settings".into(),
             format!("{:016x}", stable_hash(&settings)),
@@ -258,7 +258,7 @@ impl Partial {
 
 /// Whether a pixel's sums could come from a render: finite, squares non-negative and at
 /// least the square of the sum over the count (Cauchy-Schwarz, to rounding), a mean and a
-/// variance that f32 holds, and no more samples than a render takes.
+/// mean square no film's samples exceed, and no more samples than a render takes.
 fn plausible(p: &Pixel) -> bool {
     let n = p.count as f64;
     let finite = p.sum.is_finite() && p.sum_sq.is_finite();
@@ -270,9 +270,10 @@ fn plausible(p: &Pixel) -> bool {
     }
     let mean = p.sum / n;
     let spread = p.sum_sq / n - mean * mean;
-    let limit = f32::MAX as f64;
-    mean.abs().max_element() < limit
-        && (p.sum_sq / n).max_element() < limit
+    // Every sample a film takes is at most MAX_SAMPLE in magnitude.
+    let limit = crate::render::MAX_SAMPLE as f64;
+    mean.abs().max_element() <= limit
+        && (p.sum_sq / n).max_element() <= limit * limit
         && spread.min_element() >= -1e-6 * (p.sum_sq / n).max_element()
 }
 

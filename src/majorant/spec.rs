@@ -143,6 +143,8 @@ pub enum RuleKind {
 pub enum Reference {
     #[default]
     Auto,
+    /// Called `exact` before it was named for what it is.
+    #[serde(alias = "exact")]
     Lattice,
     Bound,
     None,

@@ -158,7 +158,17 @@ pub fn reference(
     let mut scene = base.clone();
     Method::Bound.configure(&mut scene.file, 0.0);
     scene.file.render.seed = 7919;
-    let key = scene.content_key()?;
+    // The scene, and the render settings the reference keeps from it.
+    let r = &scene.file.render;
+    let settings = format!(
+        "max_depth {}, transmittance {:?}",
+        r.max_depth, r.transmittance
+    );
+    let key = format!(
+        "{}-{:016x}",
+        scene.content_key()?,
+        crate::files::stable_hash(&settings)
+    );
     let cache = base.path.with_extension("reference.exr");
     if let Ok(img) = RgbImage::read_exr(&cache) {
         let attr = |k: &str| {

@@ -133,7 +133,7 @@ impl Medium {
             field.support()
         };
         let far = bounds.min.abs().max(bounds.max.abs()).max_element();
-        if !bounds.is_empty() && far > crate::camera::MAX_COORDINATE {
+        if !bounds.is_empty() && far > crate::check::MAX_COORDINATE {
             anyhow::bail!(
                 "the medium reaches {far:e} scene units from the origin (its box is {:?} .. {:?}): \
                  beyond 1e7, float positions are too coarse to render; check the density \

@@ -23,6 +23,10 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+/// The largest sample a film takes (its square stays within f32, and with it the variance
+/// a partial holds); larger ones come only from an exploding estimator and count as 0.
+pub const MAX_SAMPLE: f32 = 1e18;
+
 /// Everything a pass needs, built from a scene, and the film the passes fill: the pass
 /// driver. Which passes a render runs, what it resumes from and where it writes are the
 /// job's (`crate::job`).
@@ -243,8 +247,9 @@ impl Renderer {
                             let d = cam.ray_dir(x as u32, y as u32, rng.next_f32(), rng.next_f32());
                             let l = integrator.radiance(ctx, &mut rng, cam.eye, d);
                             // An exploding estimator (unclamped weights) must not poison the
-                            // image: a non-finite sample counts as 0, and is reported.
-                            if l.is_finite() {
+                            // image: a non-finite sample, or one whose square would leave f32
+                            // (the variance written), counts as 0, and is reported.
+                            if l.is_finite() && l.abs().max_element() <= MAX_SAMPLE {
                                 pixel.add(l);
                             } else {
                                 ctx.stats.non_finite += 1;

@@ -89,7 +89,7 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
         .positive_bounds(lo, hi)?
         .unwrap_or((lo, hi));
     let far = lo.abs().max(hi.abs()).max_element();
-    if far.is_nan() || far > crate::camera::MAX_COORDINATE {
+    if far.is_nan() || far > crate::check::MAX_COORDINATE {
         bail!(
             "{}: grid '{}' lies {far:e} scene units from the origin (its box is {lo:?} .. {hi:?}): \
              beyond 1e7, float positions are too coarse to render; check its transform (voxel size)",

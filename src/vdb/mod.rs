@@ -84,24 +84,42 @@ fn warnings_to_stderr<T>(f: impl FnOnce() -> T) -> T {
     let _held = STDOUT.lock().unwrap_or_else(|e| e.into_inner());
     use std::io::Write;
     let _ = std::io::stdout().flush();
-    // SAFETY: plain descriptor calls on the process's own standard streams; C's buffered
-    // output (where OpenVDB's std::cout lands) is flushed on each side of the swap.
-    let saved = unsafe {
-        libc::fflush(std::ptr::null_mut());
-        let saved = libc::dup(1);
-        libc::dup2(2, 1);
-        saved
-    };
-    let out = f();
-    // SAFETY: as above; `saved` is the descriptor dup returned (or -1, then nothing to undo).
-    unsafe {
-        libc::fflush(std::ptr::null_mut());
-        if saved >= 0 {
-            libc::dup2(saved, 1);
-            libc::close(saved);
+    let _swap = StdoutSwap::to_stderr();
+    f()
+}
+
+/// Standard output sent to standard error until dropped (on a panic too); nothing is
+/// swapped if the descriptor cannot be saved.
+struct StdoutSwap(libc::c_int);
+
+impl StdoutSwap {
+    fn to_stderr() -> StdoutSwap {
+        // SAFETY: descriptor calls on the process's own standard streams. C's buffered output
+        // (where OpenVDB's std::cout lands) is flushed first; the saved copy is close-on-exec,
+        // so a child started meanwhile does not inherit it.
+        unsafe {
+            libc::fflush(std::ptr::null_mut());
+            let saved = libc::fcntl(1, libc::F_DUPFD_CLOEXEC, 3);
+            if saved >= 0 {
+                libc::dup2(2, 1);
+            }
+            StdoutSwap(saved)
         }
     }
-    out
+}
+
+impl Drop for StdoutSwap {
+    fn drop(&mut self) {
+        if self.0 < 0 {
+            return;
+        }
+        // SAFETY: as above; `self.0` is the descriptor saved by `to_stderr`.
+        unsafe {
+            libc::fflush(std::ptr::null_mut());
+            libc::dup2(self.0, 1);
+            libc::close(self.0);
+        }
+    }
 }
 
 impl VdbFile {
