@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes scenes/assets/sunset_sky.exr: a lat-long HDR sky for the environment-map scenes.
 
-Z-up, Blender's orientation (the image's centre column looks along -x): a deep blue zenith
+Z-up, Blender's orientation (the image's centre column looks along +x): a deep blue zenith
 fading to a warm horizon, a low sun (a disc of 1.5 degrees radius, 12 degrees above the
 horizon, towards -x+y, its limb darkened) carrying most of the energy, and a dark ground.
 1024x512, half floats.
@@ -21,7 +21,10 @@ v = (np.arange(H) + 0.5) / H  # 0 at the zenith
 u = (np.arange(W) + 0.5) / W
 theta = np.pi * v[:, None] * np.ones((1, W))
 phi = 2 * np.pi * (u[None, :] - 0.5) * np.ones((H, 1))
-d = np.stack([-np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], -1)
+# Blender's orientation (Cycles' u = 0.5 - atan2(y, x) / 2pi): the centre column looks along
+# +x, u grows clockwise seen from above.
+phi = 2 * np.pi * (0.5 - u[None, :]) * np.ones((H, 1))
+d = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], -1)
 
 elev = math.radians(12.0)
 az = math.radians(40.0)

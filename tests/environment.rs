@@ -73,8 +73,8 @@ fn the_map_density_integrates_to_one_and_follows_the_map() {
     // Proportional to the brightest channel within a row (same solid angle per pixel): the
     // patch against the sky beside it.
     let at = |u: f32, v: f32| {
-        let (t, p) = (std::f32::consts::PI * v, std::f32::consts::TAU * (u - 0.5));
-        Vec3::new(-t.sin() * p.cos(), t.sin() * p.sin(), t.cos())
+        let (t, p) = (std::f32::consts::PI * v, std::f32::consts::TAU * (0.5 - u));
+        Vec3::new(t.sin() * p.cos(), t.sin() * p.sin(), t.cos())
     };
     let (patch, sky) = (at(0.64, 0.3), at(0.2, 0.3));
     let ratio = map.pdf(patch) / map.pdf(sky);
@@ -136,11 +136,13 @@ fn map_samples_follow_the_density_by_chi_square() {
 #[test]
 fn the_map_is_oriented_like_blender_and_rotates_about_up() {
     let map = softbox(Vec3::Z, 0.0);
-    // The patch's centre column 20.5 of 32: u = 0.64, at azimuth 2 pi (u - 0.5) from -x.
-    let az = std::f32::consts::TAU * (20.5 / 32.0 - 0.5);
-    let v = 5.0 / 16.0;
+    // Blender's (Cycles') convention, u = 0.5 - atan2(y, x) / 2 pi: the patch's centre column
+    // 20.5 of 32 (u = 0.64) lies at azimuth 2 pi (0.5 - u) from +x, clockwise seen from above.
+    let az = std::f32::consts::TAU * (0.5 - 20.5 / 32.0);
+    // Row 5's middle (its top edge would be a rounding away from row 4).
+    let v = 5.5 / 16.0;
     let t = std::f32::consts::PI * v;
-    let dir = Vec3::new(-t.sin() * az.cos(), t.sin() * az.sin(), t.cos());
+    let dir = Vec3::new(t.sin() * az.cos(), t.sin() * az.sin(), t.cos());
     let patch = softbox_pixels()[5 * 32 + 20];
     assert_eq!(map.radiance(dir), patch);
     // Rotated by 90 degrees about +z, the patch moves 90 degrees anticlockwise.
@@ -148,9 +150,9 @@ fn the_map_is_oriented_like_blender_and_rotates_about_up() {
     let turned = Vec3::new(-dir.y, dir.x, dir.z);
     assert_eq!(rotated.radiance(turned), patch);
     assert_ne!(rotated.radiance(dir), patch);
-    // With y up, the zenith row is seen along +y.
+    // With y up, the zenith row is seen along +y (at a pole, any of its columns).
     let y_up = softbox(Vec3::Y, 0.0);
-    assert_eq!(y_up.radiance(Vec3::Y), softbox_pixels()[0]);
+    assert!(softbox_pixels()[..32].contains(&y_up.radiance(Vec3::Y)));
     // The nadir is in the bottom row (at a pole, any of its columns).
     assert!(softbox_pixels()[32 * 15..].contains(&y_up.radiance(-Vec3::Y)));
 }
@@ -273,5 +275,70 @@ fn bad_maps_are_clear_errors_naming_the_file() {
             Scene::parse(&text, &scene("test.toml"), &[]).unwrap_err()
         );
         assert!(err.contains(needle), "{extra}: {err}");
+    }
+}
+
+/// As in Blender: a camera looking along +x (z up) sees the map's centre column at the
+/// horizon, one looking along +y the column a quarter of the way across (u = 0.25), along
+/// -x the edges. Rendered, through an empty stretch of sky, with a map whose columns all
+/// differ.
+#[test]
+fn a_camera_looking_along_plus_x_sees_the_maps_centre_column_as_in_blender() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (64, 32);
+    let columns: Vec<Vec3> = (0..w)
+        .map(|c| Vec3::new(c as f32 / w as f32, 1.0 - c as f32 / w as f32, 0.5))
+        .collect();
+    let img = RgbImage {
+        width: w,
+        height: h,
+        rgb: (0..w * h).map(|i| columns[i % w]).collect(),
+        variance: None,
+        samples: None,
+        extra: Vec::new(),
+        words: Vec::new(),
+        attributes: Vec::new(),
+    };
+    let map = dir.path().join("columns.exr");
+    img.write_exr(&map).unwrap();
+    // +x, +y and -y, each turned half a column clockwise (seen from above) so that the ray
+    // meets the middle of the column that starts there.
+    for (azimuth, column) in [(0.0f32, w / 2), (90.0, w / 4), (-90.0, 3 * w / 4)] {
+        let a = (azimuth - 180.0 / w as f32).to_radians();
+        let look = [a.cos(), a.sin()];
+        let text = format!(
+            r#"
+[camera]
+eye = [0.0, 0.0, 0.0]
+target = [{}, {}, 0.0]
+up = [0.0, 0.0, 1.0]
+fov = 0.01
+resolution = [1, 1]
+[environment]
+map = "{}"
+[medium]
+density_scale = 1.0
+[render]
+spp = 1
+[density]
+output = "far"
+[density.nodes.far]
+kind = "sphere"
+center = [0.0, 0.0, -50.0]
+radius = 1.0
+"#,
+            look[0],
+            look[1],
+            map.display()
+        );
+        let scene = Scene::parse(&text, &dir.path().join("s.toml"), &[]).unwrap();
+        let mut r = Renderer::new(&scene).unwrap();
+        r.pass(1);
+        let seen = r.film().pixels[0].mean().as_vec3();
+        assert!(
+            (seen - columns[column]).abs().max_element() < 1e-6,
+            "looking {azimuth} degrees from +x: saw {seen}, column {column} is {}",
+            columns[column]
+        );
     }
 }

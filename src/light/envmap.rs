@@ -3,9 +3,10 @@
 //! channel times its solid angle (a marginal distribution over rows, a conditional one within
 //! each row), so next-event estimation finds the bright parts of the sky.
 //!
-//! Orientation follows Blender's world textures: with `up` the zenith (the image's top row),
-//! the image's centre column looks along the frame's -x axis and u grows anticlockwise seen
-//! from above (towards +y at u = 0.75); `rotate` turns the map about `up` by that many degrees
+//! Orientation follows Blender's world textures (Cycles' `u = 0.5 - atan2(y, x) / 2 pi`):
+//! with `up` the zenith (the image's top row), the image's centre column looks along the
+//! frame's +x axis and u grows clockwise seen from above (towards +y at u = 0.25, -x at the
+//! image's left and right edges); `rotate` turns the map about `up` by that many degrees
 //! (anticlockwise seen from above). The frame's x axis is the world's x made perpendicular to
 //! `up` (the world's y where `up` is nearly x); its y axis is `up` x x.
 
@@ -161,7 +162,7 @@ impl EnvMap {
     fn uv(&self, w: Vec3) -> (f32, f32) {
         let [fx, fy, up] = self.frame;
         let (x, y, z) = (w.dot(fx), w.dot(fy), w.dot(up).clamp(-1.0, 1.0));
-        let u = 0.5 + y.atan2(-x) / TAU;
+        let u = 0.5 - y.atan2(x) / TAU;
         (u.rem_euclid(1.0), z.acos() / PI)
     }
 
@@ -198,9 +199,9 @@ impl EnvMap {
         let u = (c as f32 + fc) / self.width as f32;
         let v = (r as f32 + fr) / self.height as f32;
         let (sin_t, cos_t) = (PI * v).sin_cos();
-        let (sin_p, cos_p) = (TAU * (u - 0.5)).sin_cos();
+        let (sin_p, cos_p) = (TAU * (0.5 - u)).sin_cos();
         let [fx, fy, up] = self.frame;
-        let w = (-sin_t * cos_p * fx + sin_t * sin_p * fy + cos_t * up).normalize();
+        let w = (sin_t * cos_p * fx + sin_t * sin_p * fy + cos_t * up).normalize();
         let p = self.rows.mass(r) * self.columns[r].mass(c) * (self.width * self.height) as f32;
         (w, p / (2.0 * PI * PI * sin_t.max(1e-7)))
     }
