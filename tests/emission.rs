@@ -236,7 +236,7 @@ fn negative_or_nan_temperatures_emit_nothing_and_are_counted() {
 fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
     use nulltrack::medium::emission::Input;
     use nulltrack::scene::{Up, scene_for_vdb};
-    let (fire, chose) = scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Up::Z).unwrap();
+    let (fire, chose) = scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Some(Up::Z)).unwrap();
     let e = fire.emission.as_ref().expect("the fire emits");
     let Some(Input::Node(t)) = &e.temperature else {
         panic!("temperature from a grid: {e:?}")
@@ -248,7 +248,7 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
     };
     // Mantaflow's heat reads 0..3: kelvin = 1000 x value, Principled Volume's default.
     assert_eq!(scale, ("temperature".to_string(), 1000.0));
-    let (smoke, chose) = scene_for_vdb(&asset(CLOUD), None, Up::Z).unwrap();
+    let (smoke, chose) = scene_for_vdb(&asset(CLOUD), None, Some(Up::Z)).unwrap();
     assert!(smoke.emission.is_none(), "{chose}");
     // The fire's scene renders: the emission lights pixels that no light reaches (no sun, no
     // sky), where the smoke alone would be black.
@@ -285,7 +285,7 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
 fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
     use nulltrack::medium::emission::Input;
     use nulltrack::scene::{Up, scene_for_vdb};
-    let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Up::Z).unwrap();
+    let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Some(Up::Z)).unwrap();
     assert!(chose.contains("'color' as the albedo"), "{chose}");
     let channels: Vec<_> = file
         .medium
@@ -322,4 +322,38 @@ fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
         centre.x > 1.2 * centre.y && centre.y > 1.2 * centre.z,
         "{centre}"
     );
+}
+
+/// Blender's smoke colour comes as three float grids, `color_r`, `color_g`, `color_b`
+/// (tests/data/blender_colour.vdb, make_fixtures.py: red growing with x, blue falling, with the
+/// grid metadata of Blender's caches): the one-liner takes them as the albedo and, since
+/// Blender wrote the file, z as up, without flags.
+#[test]
+fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
+    use nulltrack::medium::emission::Input;
+    use nulltrack::scene::scene_for_vdb;
+    let (file, chose) = scene_for_vdb(&test_data("blender_colour.vdb"), None, None).unwrap();
+    assert!(
+        chose.contains("'color_r', 'color_g', 'color_b' as the albedo"),
+        "{chose}"
+    );
+    assert!(chose.contains("z up (Blender wrote it)"), "{chose}");
+    assert_eq!(file.camera.up, [0.0, 0.0, 1.0]);
+    let grids: Vec<String> = file
+        .medium
+        .albedo
+        .iter()
+        .map(|a| match a {
+            Input::Node(n) => match &file.density.nodes[n] {
+                nulltrack::field::spec::NodeSpec::Vdb(v) => v.grid.clone(),
+                other => panic!("{other:?}"),
+            },
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(grids, ["color_r", "color_g", "color_b"]);
+    // A file Blender did not write (no such metadata) keeps y up.
+    let (plain, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, None).unwrap();
+    assert!(chose.contains("y up"), "{chose}");
+    assert_eq!(plain.camera.up, [0.0, 1.0, 0.0]);
 }

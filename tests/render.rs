@@ -774,7 +774,8 @@ fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
     }
     assert_eq!(blob_voxels, 216);
     write_block(&path, 0.1, n, &values);
-    let (scene, _) = nulltrack::scene::scene_for_vdb(&path, None, nulltrack::scene::Up::Y).unwrap();
+    let (scene, _) =
+        nulltrack::scene::scene_for_vdb(&path, None, Some(nulltrack::scene::Up::Y)).unwrap();
     let target = Vec3::from(scene.camera.target);
     let centre = Vec3::new(5.25, 0.75, 2.25);
     assert!(

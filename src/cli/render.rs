@@ -47,9 +47,10 @@ pub struct RenderArgs {
     /// For a .vdb input: the grid to render (default: density, else the first fog volume).
     #[arg(long)]
     grid: Option<String>,
-    /// For a .vdb input: the up axis, y or z (Blender's files are Z-up).
-    #[arg(long, default_value = "y")]
-    up: Up,
+    /// For a .vdb input: the up axis, y or z [z for a file Blender wrote (Blender is Z-up),
+    /// else y].
+    #[arg(long)]
+    up: Option<Up>,
     /// Write per-pass statistics (lookups, collisions, majorant learning) as CSV.
     #[arg(long)]
     stats: Option<PathBuf>,

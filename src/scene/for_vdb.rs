@@ -29,6 +29,8 @@ impl std::str::FromStr for Up {
 /// burning fuel, in order of preference.
 const TEMPERATURE_GRIDS: [&str; 3] = ["temperature", "heat", "temp"];
 const FLAME_GRIDS: [&str; 3] = ["flame", "fire", "burn"];
+/// Blender's smoke colour as Mantaflow writes it: one float grid per channel.
+const SPLIT_COLOR_GRIDS: [&str; 3] = ["color_r", "color_g", "color_b"];
 /// Colour grids (vec3): Blender's smoke colour, Houdini's `Cd`.
 const COLOR_GRIDS: [&str; 3] = ["color", "Cd", "colour"];
 
@@ -37,11 +39,19 @@ const COLOR_GRIDS: [&str; 3] = ["color", "Cd", "colour"];
 /// (a temperature or flame grid beside the density) becomes a fire: blackbody emission from
 /// the temperature (kelvin = 1000 x the grid's value, Principled Volume's default, unless
 /// the grid already reads above 100), else the flame grid times an orange, darker smoke
-/// and a darker sky; a vec3 colour grid (`color`, `Cd`) becomes the albedo, channel by
-/// channel. Also returns a sentence saying what it chose.
-pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFile, String)> {
+/// and a darker sky; a vec3 colour grid (`color`, `Cd`), or Blender's `color_r/g/b` grids,
+/// becomes the albedo, channel by channel. `up` where given, else z for a file Blender wrote
+/// (its Mantaflow cache's grid metadata, or a creator naming Blender), else y. Also returns a
+/// sentence saying what it chose.
+pub fn scene_for_vdb(
+    path: &Path,
+    grid: Option<&str>,
+    up: Option<Up>,
+) -> Result<(SceneFile, String)> {
     let vdb = crate::vdb::VdbFile::open(path)?;
     let info = vdb.info()?;
+    let blender = written_by_blender(&info);
+    let up = up.unwrap_or(if blender { Up::Z } else { Up::Y });
     let chosen = match grid {
         Some(name) => info.grids.iter().find(|g| g.name == name),
         None => info
@@ -130,6 +140,11 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
         })
     };
     let mut chose = format!("grid '{}' as the density", g.name);
+    chose += match (up, blender) {
+        (Up::Z, true) => ", z up (Blender wrote it)",
+        (Up::Z, false) => ", z up",
+        (Up::Y, _) => ", y up",
+    };
     // A vdb node reading `grid` (channel `component` of a vec3 grid) times `scale`.
     let mut add_node =
         |grid: &crate::vdb::GridInfo, component: &str, scale: f32| -> Result<String> {
@@ -151,8 +166,10 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
             .iter()
             .find(|x| x.name == *n && x.is_vec3() && !x.empty)
     });
-    let albedo = match colour {
-        Some(c) => {
+    // Blender's smoke colour as three float grids (`color_r`, `color_g`, `color_b`).
+    let split = SPLIT_COLOR_GRIDS.map(|n| find(&[n]));
+    let albedo = match (colour, split) {
+        (Some(c), _) => {
             chose += &format!(
                 ", '{}' as the albedo (its channels clamped to [0, 1])",
                 c.name
@@ -160,7 +177,12 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
             let mut channel = |ch| add_node(c, ch, 1.0).map(crate::medium::emission::Input::Node);
             Some([channel("r")?, channel("g")?, channel("b")?])
         }
-        None => None,
+        (None, [Some(r), Some(g), Some(b)]) => {
+            chose += ", 'color_r', 'color_g', 'color_b' as the albedo (clamped to [0, 1])";
+            let mut channel = |c| add_node(c, "", 1.0).map(crate::medium::emission::Input::Node);
+            Some([channel(r)?, channel(g)?, channel(b)?])
+        }
+        _ => None,
     };
     let emission = if let Some(t) = find(&TEMPERATURE_GRIDS) {
         let scale = if t.has_range && t.range.max > 100.0 {
@@ -231,6 +253,19 @@ pub fn scene_for_vdb(path: &Path, grid: Option<&str>, up: Up) -> Result<(SceneFi
         density,
     };
     Ok((scene, chose))
+}
+
+/// Whether Blender wrote the file: a creator naming it, or the grid metadata its Mantaflow
+/// caches carry (`file_base_resolution`, which OpenVDB itself never writes).
+fn written_by_blender(info: &crate::vdb::FileInfo) -> bool {
+    let names_blender = |m: &[crate::vdb::MetaEntry]| {
+        m.iter()
+            .any(|e| e.key == "creator" && e.value.to_lowercase().contains("blender"))
+    };
+    names_blender(&info.metadata)
+        || info.grids.iter().any(|g| {
+            names_blender(&g.metadata) || g.metadata.iter().any(|e| e.key == "file_base_resolution")
+        })
 }
 
 /// A density graph of one VDB grid, read as is.

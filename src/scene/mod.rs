@@ -355,7 +355,7 @@ impl Scene {
     pub fn for_vdb(
         path: &Path,
         grid: Option<&str>,
-        up: Up,
+        up: Option<Up>,
         overrides: &[String],
     ) -> Result<(Scene, String)> {
         let (file, chose) = scene_for_vdb(path, grid, up)?;

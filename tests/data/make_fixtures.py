@@ -139,3 +139,30 @@ roots.gridClass = vdb.GridClass.FOG_VOLUME
 roots.fill((0, 0, 0), (65535, 65535, 65535), 1.0)
 roots.transform = vdb.createLinearTransform(voxelSize=1.0)
 vdb.write("root_tiles.vdb", grids=[roots], metadata={"creator": "make_fixtures.py"})
+
+# A Blender smoke cache's colour as Mantaflow writes it: three float grids color_r, color_g,
+# color_b beside the density (a 16^3 ball: red on one side, blue on the other), with the
+# grid metadata Blender's caches carry (file_base_resolution), which marks the file Z-up.
+ball = vdb.FloatGrid()
+ball.name = "density"
+ball.gridClass = vdb.GridClass.FOG_VOLUME
+channels = {c: vdb.FloatGrid() for c in ("color_r", "color_g", "color_b")}
+acc = ball.getAccessor()
+caccs = {c: g.getAccessor() for c, g in channels.items()}
+for i in range(16):
+    for j in range(16):
+        for k in range(16):
+            d = math.dist((i, j, k), (7.5, 7.5, 7.5))
+            if d < 7.5:
+                acc.setValueOn((i, j, k), 1.0 - d / 7.5)
+                caccs["color_r"].setValueOn((i, j, k), i / 15.0)
+                caccs["color_g"].setValueOn((i, j, k), 0.2)
+                caccs["color_b"].setValueOn((i, j, k), 1.0 - i / 15.0)
+grids = [ball]
+for c, g in channels.items():
+    g.name = c
+    grids.append(g)
+for g in grids:
+    g.transform = vdb.createLinearTransform(voxelSize=0.1)
+    g["file_base_resolution"] = (16, 16, 16)
+vdb.write("blender_colour.vdb", grids=grids)
