@@ -3,8 +3,10 @@
 # bridge, OpenVDB 10 (headers and library), the Boost headers it includes, and OpenVDB's
 # tools (vdb_print, used by the tests as an independent reader).
 #   scripts/setup.sh           what the build needs
-#   scripts/setup.sh --tests   and what the test suite's scheduler tests run: Debian's
-#                              slurm-wlm and pip's openjd-cli (into $OPENJD_VENV)
+#   scripts/setup.sh --tests   and what the test suite runs beside nulltrack: Debian's
+#                              slurm-wlm and pip's openjd-cli (into $OPENJD_VENV) for the
+#                              scheduler tests, Debian's blender for the comparison with
+#                              Blender's own renders
 set -euo pipefail
 missing=()
 command -v c++ >/dev/null 2>&1 || missing+=(g++)
@@ -15,6 +17,7 @@ tests=false
 [ "${1:-}" = "--tests" ] && tests=true
 if $tests; then
     command -v slurmctld >/dev/null 2>&1 || missing+=(slurm-wlm)
+    command -v blender >/dev/null 2>&1 || missing+=(blender)
     python3 -c 'import venv' >/dev/null 2>&1 || missing+=(python3-venv)
 fi
 sudo=""

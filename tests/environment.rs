@@ -278,13 +278,9 @@ fn bad_maps_are_clear_errors_naming_the_file() {
     }
 }
 
-/// As in Blender: a camera looking along +x (z up) sees the map's centre column at the
-/// horizon, one looking along +y the column a quarter of the way across (u = 0.25), along
-/// -x the edges. Rendered, through an empty stretch of sky, with a map whose columns all
-/// differ.
-#[test]
-fn a_camera_looking_along_plus_x_sees_the_maps_centre_column_as_in_blender() {
-    let dir = tempfile::tempdir().unwrap();
+/// A 64x32 map whose columns all differ (red rising, green falling across), written into
+/// `dir`; with its column colours.
+fn column_map(dir: &std::path::Path) -> (std::path::PathBuf, Vec<Vec3>) {
     let (w, h) = (64, 32);
     let columns: Vec<Vec3> = (0..w)
         .map(|c| Vec3::new(c as f32 / w as f32, 1.0 - c as f32 / w as f32, 0.5))
@@ -299,15 +295,29 @@ fn a_camera_looking_along_plus_x_sees_the_maps_centre_column_as_in_blender() {
         words: Vec::new(),
         attributes: Vec::new(),
     };
-    let map = dir.path().join("columns.exr");
+    let map = dir.join("columns.exr");
     img.write_exr(&map).unwrap();
-    // +x, +y and -y, each turned half a column clockwise (seen from above) so that the ray
-    // meets the middle of the column that starts there.
-    for (azimuth, column) in [(0.0f32, w / 2), (90.0, w / 4), (-90.0, 3 * w / 4)] {
-        let a = (azimuth - 180.0 / w as f32).to_radians();
-        let look = [a.cos(), a.sin()];
-        let text = format!(
-            r#"
+    (map, columns)
+}
+
+/// The views the orientation tests take, (name, azimuth in degrees anticlockwise from +x seen
+/// from above, the column it sees): +x, +y and -y, each turned half a column clockwise so that
+/// the ray meets the middle of the column that starts there.
+fn views() -> [(&'static str, f32, usize); 3] {
+    let half = 180.0 / 64.0;
+    [
+        ("px", -half, 32),
+        ("py", 90.0 - half, 16),
+        ("ny", -90.0 - half, 48),
+    ]
+}
+
+/// What nulltrack's camera at the origin (z up, field of view 0.01 degrees) sees of `map`
+/// looking horizontally at `azimuth`, through an empty stretch of sky.
+fn nulltrack_view(map: &std::path::Path, azimuth: f32) -> Vec3 {
+    let a = azimuth.to_radians();
+    let text = format!(
+        r#"
 [camera]
 eye = [0.0, 0.0, 0.0]
 target = [{}, {}, 0.0]
@@ -327,18 +337,80 @@ kind = "sphere"
 center = [0.0, 0.0, -50.0]
 radius = 1.0
 "#,
-            look[0],
-            look[1],
-            map.display()
-        );
-        let scene = Scene::parse(&text, &dir.path().join("s.toml"), &[]).unwrap();
-        let mut r = Renderer::new(&scene).unwrap();
-        r.pass(1);
-        let seen = r.film().pixels[0].mean().as_vec3();
+        a.cos(),
+        a.sin(),
+        map.display()
+    );
+    let scene = Scene::parse(&text, &map.with_extension("toml"), &[]).unwrap();
+    let mut r = Renderer::new(&scene).unwrap();
+    r.pass(1);
+    r.film().pixels[0].mean().as_vec3()
+}
+
+/// As in Blender: a camera looking along +x (z up) sees the map's centre column at the
+/// horizon, one looking along +y the column a quarter of the way across (u = 0.25), along
+/// -y three quarters.
+#[test]
+fn a_camera_looking_along_plus_x_sees_the_maps_centre_column_as_in_blender() {
+    let dir = tempfile::tempdir().unwrap();
+    let (map, columns) = column_map(dir.path());
+    for (name, azimuth, column) in views() {
+        let seen = nulltrack_view(&map, azimuth);
         assert!(
             (seen - columns[column]).abs().max_element() < 1e-6,
-            "looking {azimuth} degrees from +x: saw {seen}, column {column} is {}",
+            "{name}: saw {seen}, column {column} is {}",
             columns[column]
         );
+    }
+}
+
+/// Blender itself (Debian's blender 3.4, Cycles) renders the same views of the same map
+/// (scripts/blender/envmap_views.py) and sees what nulltrack sees.
+#[test]
+fn blender_sees_a_map_along_each_direction_as_nulltrack_does() {
+    let has_blender = std::process::Command::new("blender")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        has_blender,
+        "no blender on PATH: run scripts/setup.sh --tests (it installs Debian's blender)"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let (map, _) = column_map(dir.path());
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/blender/envmap_views.py");
+    let mut args: Vec<String> = [
+        "-b",
+        "--factory-startup",
+        "--python-exit-code",
+        "1",
+        "--python",
+        script.to_str().unwrap(),
+        "--",
+        map.to_str().unwrap(),
+        dir.path().to_str().unwrap(),
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend(views().map(|(name, azimuth, _)| format!("{name}:{azimuth}")));
+    let out = std::process::Command::new("blender")
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    for (name, azimuth, _) in views() {
+        let img = RgbImage::read_exr(&dir.path().join(format!("{name}.exr"))).unwrap();
+        let ours = nulltrack_view(&map, azimuth);
+        for p in &img.rgb {
+            assert!(
+                (*p - ours).abs().max_element() < 1e-4,
+                "{name}: Blender sees {p}, nulltrack {ours}"
+            );
+        }
     }
 }
