@@ -281,14 +281,12 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
     assert!(lit > 10, "{lit} pixels glow");
 }
 
-#[test]
-fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
+/// The grid (and channel) each albedo channel of a bare VDB's scene reads.
+fn albedo_grids(
+    file: &nulltrack::scene::SceneFile,
+) -> Vec<(String, Option<nulltrack::field::vdb::Channel>)> {
     use nulltrack::medium::emission::Input;
-    use nulltrack::scene::{Up, scene_for_vdb};
-    let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Some(Up::Z)).unwrap();
-    assert!(chose.contains("'color' as the albedo"), "{chose}");
-    let channels: Vec<_> = file
-        .medium
+    file.medium
         .albedo
         .iter()
         .map(|a| match a {
@@ -298,7 +296,15 @@ fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
             },
             other => panic!("{other:?}"),
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
+    use nulltrack::scene::{Up, scene_for_vdb};
+    let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Some(Up::Z)).unwrap();
+    assert!(chose.contains("'color' as the albedo"), "{chose}");
+    let channels = albedo_grids(&file);
     use nulltrack::field::vdb::Channel;
     let color = |c| ("color".to_string(), Some(c));
     assert_eq!(
@@ -330,7 +336,6 @@ fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
 /// Blender wrote the file, z as up, without flags.
 #[test]
 fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
-    use nulltrack::medium::emission::Input;
     use nulltrack::scene::scene_for_vdb;
     let (file, chose) = scene_for_vdb(&test_data("blender_colour.vdb"), None, None).unwrap();
     assert!(
@@ -339,18 +344,7 @@ fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
     );
     assert!(chose.contains("z up (Blender wrote it)"), "{chose}");
     assert_eq!(file.camera.up, [0.0, 0.0, 1.0]);
-    let grids: Vec<String> = file
-        .medium
-        .albedo
-        .iter()
-        .map(|a| match a {
-            Input::Node(n) => match &file.density.nodes[n] {
-                nulltrack::field::spec::NodeSpec::Vdb(v) => v.grid.clone(),
-                other => panic!("{other:?}"),
-            },
-            other => panic!("{other:?}"),
-        })
-        .collect();
+    let grids: Vec<String> = albedo_grids(&file).into_iter().map(|(g, _)| g).collect();
     assert_eq!(grids, ["color_r", "color_g", "color_b"]);
     // A file Blender did not write (no such metadata) keeps y up.
     let (plain, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, None).unwrap();
