@@ -101,7 +101,6 @@ pub enum Event<'a> {
 }
 
 /// One image a job renders: its frame, scene, outputs and where its majorant is saved.
-#[derive(Clone)]
 struct Planned {
     frame: Option<u32>,
     scene: Scene,
@@ -204,14 +203,15 @@ impl Job {
         let mut warm: Option<(String, Vec<u8>)> = None;
         for plan in planned {
             let prev = warm.as_ref().map(|(what, m)| (what.as_str(), m.as_slice()));
-            let (r, learned) = pool.install(|| self.frame(plan.clone(), prev, cancel, &mut on))?;
+            let frame = plan.frame;
+            let (r, learned) = pool.install(|| self.frame(plan, prev, cancel, &mut on))?;
             on(Event::Finished { rendered: &r });
             let interrupted = r.interrupted;
             done.push(r);
             if interrupted {
                 break;
             }
-            warm = plan.frame.map(|f| (format!("frame {f}"), learned));
+            warm = frame.map(|f| (format!("frame {f}"), learned));
         }
         Ok(done)
     }
@@ -383,11 +383,6 @@ pub fn merge_files(
     majorant_out: Option<&Path>,
     png: bool,
 ) -> Result<Partial> {
-    let read: Vec<(String, Partial)> = parts
-        .iter()
-        .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
-        .collect::<Result<_>>()?;
-    let merged = partial::merge(&read)?;
     let inputs: Vec<(PathBuf, String)> = parts
         .iter()
         .map(|p| (p.clone(), "a partial to merge".to_string()))
@@ -401,6 +396,11 @@ pub fn merge_files(
     )?;
     let outputs = [Some(out.exr.as_path()), out.png.as_deref(), majorant_out];
     files::refuse_overwriting_inputs(outputs.into_iter().flatten(), &inputs)?;
+    let read: Vec<(String, Partial)> = parts
+        .iter()
+        .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
+        .collect::<Result<_>>()?;
+    let merged = partial::merge(&read)?;
     if majorant_out.is_some() && merged.majorant.is_none() {
         bail!("the partials carry no majorant grid to merge");
     }

@@ -539,7 +539,7 @@ impl Majorant {
 
     /// Replaces the values with those of a grid's bytes (`to_bytes`); `what` names them.
     pub fn load_bytes(&mut self, bytes: &[u8], what: &str) -> Result<()> {
-        let (res, bounds, values) = parse_grid(bytes, what)?;
+        let (res, bounds, mut values) = parse_grid(bytes, what)?;
         if res != self.grid.res
             || !bounds.min.abs_diff_eq(self.grid.bounds.min, 1e-5)
             || !bounds.max.abs_diff_eq(self.grid.bounds.max, 1e-5)
@@ -552,7 +552,6 @@ impl Majorant {
                 self.grid.bounds
             );
         }
-        let mut values = values;
         if let Some(v) = values.iter().find(|v| !v.is_finite() || **v < 0.0) {
             bail!("{what}: its majorant grid holds {v} (values must be finite and non-negative)");
         }
@@ -563,15 +562,14 @@ impl Majorant {
                 *v = v.min(*c);
             }
         }
-        let old = std::mem::replace(&mut self.grid.values, values);
-        if let Some((v, n)) = self.absurd(std::iter::empty()) {
-            self.grid.values = old;
+        if let Some((v, n)) = absurd(res, &bounds, values.iter().copied()) {
             bail!(
                 "{what}: its majorant grid holds {v} (sigma_t), about {n:.0e} tentative \
                  collisions per cell: not a majorant of this scene (values must be finite, \
                  non-negative and below {MAX_STEPS_PER_CELL:.0e} steps per cell)"
             );
         }
+        self.grid.values = values;
         Ok(())
     }
 }
