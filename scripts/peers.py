@@ -21,10 +21,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NT = os.path.join(ROOT, "target", "release", "nulltrack")
 ASSETS = {"smoke": ("plume_vdb", 15.0), "cloud": ("cloud_vdb", 10.0)}
 RES, SPP, DEPTH, REF_SPP = 256, 64, 16, 1024
+# The fire row (--fire): the shipped explosion's emission alone (sun and sky off) at half its
+# resolution, Cycles 5.3 against nulltrack in both emission looks, channel means compared.
+FIRE = {"scene": "fire", "scale": 16.0, "res": (200, 260), "spp": 256, "depth": 32}
 
 
 def scene_of(asset):
-    name, scale = ASSETS[asset]
+    name, scale = (FIRE["scene"], FIRE["scale"]) if asset == "fire" else ASSETS[asset]
     path = os.path.join(ROOT, "scenes", name + ".toml")
     with open(path, "rb") as f:
         s = tomllib.load(f)
@@ -75,7 +78,15 @@ def render_mitsuba(s, spp, seed, out, vol):
     mi.util.write_bitmap(out, mi.render(scene), write_async=False)
 
 
-def render_cycles(s, spp, seed, out, biased, half_voxel=0.0):
+def set_attribute(node, name, value):
+    """A Principled Volume attribute: a string socket in Blender 5, a property in 3.4."""
+    if name in node.inputs:
+        node.inputs[name].default_value = value
+    else:
+        setattr(node, name.lower().replace(" ", "_"), value)
+
+
+def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), depth=DEPTH):
     """`half_voxel`: Blender 3.4 puts voxel ijk's value at index ijk + 0.5 (Cycles 5 at ijk,
     as OpenVDB does), so its volume is moved back by that much."""
     import bpy
@@ -98,6 +109,20 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0):
     pv.inputs["Density"].default_value = med["density_scale"]
     pv.inputs["Anisotropy"].default_value = med["g"]
     pv.inputs["Absorption Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    if "emission" in s:
+        # Blackbody emission weighted by absorption, so that it is nulltrack's sigma_a * Le:
+        # intensity = density grid x density scale x (1 - albedo); the temperature grid
+        # scaled as the scene's kelvin node scales it.
+        kelvin = s["density"]["nodes"][s["emission"]["temperature"]]
+        pv.inputs["Temperature"].default_value = kelvin.get("value_scale", 1.0)
+        set_attribute(pv, "Temperature Attribute", kelvin["grid"])
+        attr = nodes.new("ShaderNodeAttribute")
+        attr.attribute_name = "density"
+        weight = nodes.new("ShaderNodeMath")
+        weight.operation = "MULTIPLY"
+        weight.inputs[1].default_value = med["density_scale"] * (1.0 - med["albedo"][0])
+        mat.node_tree.links.new(attr.outputs["Fac"], weight.inputs[0])
+        mat.node_tree.links.new(weight.outputs["Value"], pv.inputs["Blackbody Intensity"])
     output = nodes.new("ShaderNodeOutputMaterial")
     mat.node_tree.links.new(pv.outputs["Volume"], output.inputs["Volume"])
     volume.materials.append(mat)
@@ -111,13 +136,14 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0):
 
     # A sun lamp's strength is its irradiance; it shines along its local -Z.
     e = max(sun["irradiance"])
-    lamp = bpy.data.lights.new("sun", "SUN")
-    lamp.energy = e
-    lamp.color = [c / e for c in sun["irradiance"]]
-    lamp.angle = 0.0
-    lamp_obj = bpy.data.objects.new("sun", lamp)
-    lamp_obj.rotation_euler = Vector(sun["direction"]).to_track_quat("-Z", "Y").to_euler()
-    scene.collection.objects.link(lamp_obj)
+    if e > 0.0:
+        lamp = bpy.data.lights.new("sun", "SUN")
+        lamp.energy = e
+        lamp.color = [c / e for c in sun["irradiance"]]
+        lamp.angle = 0.0
+        lamp_obj = bpy.data.objects.new("sun", lamp)
+        lamp_obj.rotation_euler = Vector(sun["direction"]).to_track_quat("-Z", "Y").to_euler()
+        scene.collection.objects.link(lamp_obj)
 
     camera = bpy.data.cameras.new("camera")
     camera.lens_unit = "FOV"
@@ -140,8 +166,8 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0):
     c.light_sampling_threshold = 0.0
     c.sample_clamp_direct = 0.0
     c.sample_clamp_indirect = 0.0
-    c.max_bounces = DEPTH
-    c.volume_bounces = DEPTH - 1
+    c.max_bounces = depth
+    c.volume_bounces = depth - 1
     c.transparent_max_bounces = 64
     if hasattr(c, "volume_biased"):  # Blender 3.4 always ray-marches
         c.volume_biased = biased
@@ -150,7 +176,7 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0):
     c.filter_width = 1.0
     scene.render.threads_mode = "FIXED"
     scene.render.threads = 2
-    scene.render.resolution_x = scene.render.resolution_y = RES
+    scene.render.resolution_x, scene.render.resolution_y = res
     scene.render.resolution_percentage = 100
     scene.view_settings.view_transform = "Standard"
     scene.view_settings.look = "None"
@@ -214,9 +240,13 @@ def main():
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--out", default="peers")
     ap.add_argument("--png", help="write the 64-spp images side by side here (DIR/ASSET.png)")
+    ap.add_argument("--fire", action="store_true",
+                    help="only the fire row: emission, Cycles 5.3 against both looks")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    if args.fire:
+        return fire(args)
     rows = []
     for asset in ASSETS:
         s = scene_of(asset)
@@ -266,6 +296,41 @@ def main():
         print(f"{a}: nulltrack default / best peer = {ours / best[a]:.2f}x")
 
 
+def channel_means(exr):
+    import mitsuba as mi
+    import numpy as np
+    mi.set_variant("scalar_rgb")
+    return np.array(mi.Bitmap(exr), dtype=np.float64)[..., :3].reshape(-1, 3).mean(0)
+
+
+def fire(args):
+    """The explosion's emission (sun and sky off): Cycles 5.3 (null scattering) against
+    nulltrack with the default look and with Blender's, each channel's image mean."""
+    w, h = FIRE["res"]
+    s = scene_of("fire")
+    cycles = os.path.join(args.out, "fire_cycles.exr")
+    start = time.perf_counter()
+    subprocess.run([sys.executable, os.path.abspath(__file__), "cycles", "fire",
+                    str(FIRE["spp"]), "1", cycles, "false", args.out], check=True,
+                   capture_output=True)
+    print(f"Cycles 5.3: {time.perf_counter() - start:.1f} s", flush=True)
+    ref = channel_means(cycles)
+    for look in ("interpolated", "blender"):
+        img = os.path.join(args.out, f"fire_{look}.exr")
+        start = time.perf_counter()
+        subprocess.run([NT, "render", s["path"], "--res", f"{w}x{h}", "--spp",
+                        str(FIRE["spp"]), "--no-png", "-o", img,
+                        "--set", f"render.max_depth={FIRE['depth']}",
+                        "--set", "sun.irradiance=[0, 0, 0]",
+                        "--set", "environment.radiance=[0, 0, 0]",
+                        "--set", f"emission.look=\"{look}\""], check=True, capture_output=True)
+        ours = channel_means(img)
+        ratio = ref / ours
+        print(f"fire emission, look {look:12}: Cycles / nulltrack per channel "
+              f"{ratio[0]:.4f} {ratio[1]:.4f} {ratio[2]:.4f} "
+              f"({time.perf_counter() - start:.1f} s)", flush=True)
+
+
 def voxel_size(vdb):
     info = json.loads(subprocess.run([NT, "info", vdb, "--json"], check=True,
                                      capture_output=True, text=True).stdout)
@@ -277,7 +342,12 @@ if __name__ == "__main__":
     if argv and argv[0] in ("mitsuba", "cycles", "cycles34"):
         kind, asset, spp, seed, out, option, work = argv[:7]
         s = scene_of(asset)
-        if kind == "mitsuba":
+        if asset == "fire":
+            s["sun"]["irradiance"] = [0.0, 0.0, 0.0]
+            s["environment"]["radiance"] = [0.0, 0.0, 0.0]
+            render_cycles(s, int(spp), int(seed), out, False, res=FIRE["res"],
+                          depth=FIRE["depth"])
+        elif kind == "mitsuba":
             render_mitsuba(s, int(spp), int(seed), out, os.path.join(work, f"{asset}.vol"))
         elif kind == "cycles":
             render_cycles(s, int(spp), int(seed), out, json.loads(option))

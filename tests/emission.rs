@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
+use nulltrack::files::image::RgbImage;
 use nulltrack::medium::blackbody;
 use nulltrack::render::Renderer;
 use nulltrack::scene::Scene;
@@ -57,12 +58,13 @@ fn total_blackbody_radiance_is_plancks_law_integrated() {
 
 #[test]
 fn blackbody_colours_match_the_planckian_locus() {
-    // CIE illuminant A is Planck's law at 2856 K: chromaticity (0.44757, 0.40745). The
-    // colour matching functions are a fit (Wyman et al.: within about 1% of the tables).
+    // CIE illuminant A is Planck's law at 2856 K (today's radiation constants; the CIE
+    // writes it as 2848 K with c2 = 1.435e-2 m K): chromaticity (0.44757, 0.40745). The CIE
+    // table summed every 5 nm over 360-830 nm lands within 5e-5 of it.
     let [x, y, z] = blackbody::xyz(2856.0);
     let (cx, cy) = (x / (x + y + z), y / (x + y + z));
     assert!(
-        (cx - 0.44757).abs() < 0.002 && (cy - 0.40745).abs() < 0.002,
+        (cx - 0.44757).abs() < 1e-4 && (cy - 0.40745).abs() < 1e-4,
         "2856 K at ({cx}, {cy}), illuminant A at (0.44757, 0.40745)"
     );
     // About 6500 K a blackbody is near D65, the white of Rec.709: all channels near 1.
@@ -205,6 +207,11 @@ fn bad_emission_input_is_a_clear_error() {
         ),
         ("[emission]\nblackbody_intensity = 2.0", "nothing emits"),
         ("[emission]\nheat = 2.0", "unknown field `heat`"),
+        (
+            "[emission]\ntemperature = 1500.0\nlook = \"cycles\"",
+            "expected `interpolated` or `blender`",
+        ),
+        ("[emission]\ntemperature = 1500.0\nlook = 1", "look"),
     ];
     for (extra, needle) in cases {
         let text = emitting_cube(1.0, 0.5, extra);
@@ -234,8 +241,9 @@ fn negative_or_nan_temperatures_emit_nothing_and_are_counted() {
 
 #[test]
 fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
-    use nulltrack::medium::emission::Input;
+    use nulltrack::medium::emission::{Input, Look};
     use nulltrack::scene::{Up, scene_for_vdb};
+    use nulltrack::vdb::Storage;
     let (fire, chose) = scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Some(Up::Z)).unwrap();
     let e = fire.emission.as_ref().expect("the fire emits");
     let Some(Input::Node(t)) = &e.temperature else {
@@ -248,6 +256,27 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
     };
     // Mantaflow's heat reads 0..3: kelvin = 1000 x value, Principled Volume's default.
     assert_eq!(scale, ("temperature".to_string(), 1000.0));
+    // Blender wrote it: it emits in Blender's look. A pyro file nobody names keeps the
+    // default look.
+    assert_eq!(e.look, Look::Blender, "{chose}");
+    assert!(chose.contains("in Blender's look"), "{chose}");
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("pyro.vdb");
+    let mut w = nulltrack::vdb::VdbWriter::default();
+    for grid in ["density", "temperature"] {
+        w.add_grid(
+            grid,
+            glam::DMat4::from_scale(glam::DVec3::splat(0.1)),
+            Storage::Float,
+        )
+        .unwrap();
+        w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(4), &[2.0; 64])
+            .unwrap();
+    }
+    w.write(&plain).unwrap();
+    let (pyro, chose) = scene_for_vdb(&plain, None, None).unwrap();
+    let e = pyro.emission.expect("a temperature grid emits");
+    assert_eq!(e.look, Look::Interpolated, "{chose}");
     let (smoke, chose) = scene_for_vdb(&asset(CLOUD), None, Some(Up::Z)).unwrap();
     assert!(smoke.emission.is_none(), "{chose}");
     // The fire's scene renders: the emission lights pixels that no light reaches (no sun, no
@@ -350,4 +379,75 @@ fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
     let (plain, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, None).unwrap();
     assert!(chose.contains("y up"), "{chose}");
     assert_eq!(plain.camera.up, [0.0, 1.0, 0.0]);
+}
+
+/// Blender's Cycles (Debian's blender 3.4; its Principled Volume's blackbody is the same as
+/// 5.3's, scripts/blender/blackbody_slab.py) renders a slab that absorbs (sigma_a = 1, unit
+/// thickness) and emits at a uniform temperature as nulltrack renders the same slab (sigma_a
+/// = 0.5 over 2 units): both see `E (1 - exp(-1))`. Cycles integrates a homogeneous slab in
+/// closed form (its 64 pixels agree to 1e-6), so the tolerance is nulltrack's 4 sigma plus
+/// the difference between Cycles' fit of the blackbody and the CIE table's integral, 1e-3 of
+/// the value (measured: at most 4e-4 from 1500 K up). Cycles emits its fit's negative blue
+/// below about 1900 K, where nulltrack emits none: compared as 0.
+#[test]
+fn cycles_renders_an_emitting_slab_as_nulltrack_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let kelvins = [1500, 3000, 6000];
+    let mut args = vec![dir.path().to_str().unwrap().to_string(), "4".to_string()];
+    args.extend(kelvins.map(|k| k.to_string()));
+    run_blender("blackbody_slab.py", &args);
+    for k in kelvins {
+        let img = RgbImage::read_exr(&dir.path().join(format!("K{k}.exr"))).unwrap();
+        let cycles = (img.rgb.iter().copied().sum::<Vec3>() / img.rgb.len() as f32).max(Vec3::ZERO);
+        let text = emitting_cube(0.5, 0.0, &format!("[emission]\ntemperature = {k}.0"));
+        let (ours, var) = pixel(&text, 40_000);
+        let allowed = 4.0 * var.powf(0.5) + 1e-3 * cycles.abs();
+        assert!(
+            ((ours - cycles).abs() - allowed).max_element() <= 0.0,
+            "{k} K: nulltrack {ours}, Cycles {cycles} (allowed {allowed})"
+        );
+    }
+}
+
+/// A temperature grid whose voxel layers alternate between 1000 K and 3000 K along x, seen
+/// along y halfway between two layers through a box of absorbing density: the default look
+/// emits the blackbody of the interpolated 2000 K, Blender's the mean of the two layers'
+/// blackbodies (each lookup reads one of the two voxels, with weight 1/2), 5x more in red.
+#[test]
+fn blenders_look_averages_the_voxels_blackbody_where_the_default_interpolates() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("layers.vdb");
+    let (n, h) = (32, 0.1);
+    let mut values = Vec::new();
+    for x in 0..n {
+        for _ in 0..n * n {
+            values.push(if x % 2 == 0 { 1000.0 } else { 3000.0 });
+        }
+    }
+    let mut w = nulltrack::vdb::VdbWriter::default();
+    let to_world = glam::DMat4::from_scale(glam::DVec3::splat(h))
+        * glam::DMat4::from_translation(glam::DVec3::splat(-(n / 2) as f64));
+    w.add_grid("temperature", to_world, nulltrack::vdb::Storage::Float)
+        .unwrap();
+    w.set_block(glam::IVec3::ZERO, glam::IVec3::splat(n), &values)
+        .unwrap();
+    w.write(&path).unwrap();
+    // World x = 0.05 is index 16.5: halfway between layer 16 (1000 K) and 17 (3000 K).
+    let opacity = 1.0 - (-1.0f32).exp();
+    for (look, le) in [
+        ("interpolated", blackbody::radiance(2000.0)),
+        (
+            "blender",
+            0.5 * (blackbody::radiance(1000.0) + blackbody::radiance(3000.0)),
+        ),
+    ] {
+        let extra = format!(
+            "[emission]\ntemperature = \"kelvin\"\nlook = \"{look}\"\n\
+             [density.nodes.kelvin]\nkind = \"vdb\"\nfile = {:?}\ngrid = \"temperature\"",
+            path.to_str().unwrap()
+        );
+        let (got, var) = pixel(&cube_scene(0.5, 0.0, &extra, [0.05, 0.0]), 40_000);
+        let z = z_max(got, le * opacity, var);
+        assert!(z < 4.0, "{look}: {got} against {} (z = {z})", le * opacity);
+    }
 }

@@ -368,41 +368,14 @@ fn a_camera_looking_along_plus_x_sees_the_maps_centre_column_as_in_blender() {
 /// (scripts/blender/envmap_views.py) and sees what nulltrack sees.
 #[test]
 fn blender_sees_a_map_along_each_direction_as_nulltrack_does() {
-    let has_blender = std::process::Command::new("blender")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        has_blender,
-        "no blender on PATH: run scripts/setup.sh --tests (it installs Debian's blender)"
-    );
     let dir = tempfile::tempdir().unwrap();
     let (map, _) = column_map(dir.path());
-    let script =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/blender/envmap_views.py");
-    let mut args: Vec<String> = [
-        "-b",
-        "--factory-startup",
-        "--python-exit-code",
-        "1",
-        "--python",
-        script.to_str().unwrap(),
-        "--",
-        map.to_str().unwrap(),
-        dir.path().to_str().unwrap(),
-    ]
-    .map(String::from)
-    .to_vec();
+    let mut args = vec![
+        map.to_str().unwrap().to_string(),
+        dir.path().to_str().unwrap().to_string(),
+    ];
     args.extend(views().map(|(name, azimuth, _)| format!("{name}:{azimuth}")));
-    let out = std::process::Command::new("blender")
-        .args(&args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stdout)
-    );
+    run_blender("envmap_views.py", &args);
     for (name, azimuth, _) in views() {
         let img = RgbImage::read_exr(&dir.path().join(format!("{name}.exr"))).unwrap();
         let ours = nulltrack_view(&map, azimuth);

@@ -20,6 +20,7 @@ pub mod vdb;
 pub mod warp;
 
 use crate::bbox::{Aabb, Interval};
+use crate::rng::Rng;
 use crate::vdb::{Sampler, ScalarGrid};
 use anyhow::{Context, Result, bail};
 use glam::Vec3;
@@ -93,6 +94,9 @@ pub struct Field {
 pub struct FieldEval<'a> {
     field: &'a Field,
     samplers: Vec<Sampler>,
+    /// While set, each grid lookup reads one voxel of its trilinear stencil, picked with its
+    /// weight by this generator (see [`FieldEval::one_tap`]).
+    picks: Option<Rng>,
 }
 
 /// Fails with a message naming the node and key, unless `ok`.
@@ -175,6 +179,7 @@ impl Field {
         FieldEval {
             field: self,
             samplers: self.grids.iter().map(ScalarGrid::sampler).collect(),
+            picks: None,
         }
     }
 
@@ -212,7 +217,30 @@ impl FieldEval<'_> {
         with_node!(&field.nodes[i].op, n => n.eval(self, p))
     }
 
-    pub(crate) fn sampler(&mut self, slot: usize) -> &mut Sampler {
-        &mut self.samplers[slot]
+    /// Runs `f` with one-tap grid lookups: every grid `f` reads reads one voxel of the 8 its
+    /// trilinear lookup weighs, picked with its weight, independently per lookup (Cycles 5's
+    /// stochastic filtering). A lookup's expectation is unchanged; a non-linear function of
+    /// lookups becomes the weighted average of that function over the voxels. The picks come
+    /// from a generator seeded by `p`'s bits, so a render stays the same for any number of
+    /// threads.
+    pub fn one_tap<T>(&mut self, p: Vec3, f: impl FnOnce(&mut Self) -> T) -> T {
+        let seed = (p.x.to_bits() as u64) << 32 | p.y.to_bits() as u64;
+        self.picks = Some(Rng::new(seed, p.z.to_bits() as u64));
+        let v = f(self);
+        self.picks = None;
+        v
+    }
+
+    /// Grid `slot`'s value at `q` (the grid's world space): trilinear, or one tap while
+    /// [`FieldEval::one_tap`] runs.
+    #[inline]
+    pub(crate) fn sample(&mut self, slot: usize, q: Vec3) -> f32 {
+        match self.picks.as_mut() {
+            None => self.samplers[slot].sample(q),
+            Some(r) => {
+                let u = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
+                self.samplers[slot].sample_one_tap(q, u)
+            }
+        }
     }
 }

@@ -272,7 +272,7 @@ impl Node for VdbNode {
     }
     fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
         let q = self.to_grid.map_or(p, |m| m.transform_point3(p));
-        ev.sampler(self.slot).sample(q) * self.value_scale + self.value_offset
+        ev.sample(self.slot, q) * self.value_scale + self.value_offset
     }
     fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
         let g = self.to_grid.map_or(*b, |m| b.transformed(&m));

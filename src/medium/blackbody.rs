@@ -4,11 +4,18 @@
 //! `sigma T^4 / pi` (Stefan-Boltzmann, the integral of Planck's law over all wavelengths), in
 //! units of 1e-6 W m^-2 sr^-1 (so 1500 K gives 0.09, 3000 K 1.46), times the colour of
 //! Planck's spectrum at that temperature, normalised to luminance 1. The colour integrates
-//! Planck's law against the CIE 1931 colour matching functions (the multi-lobe fit of Wyman,
-//! Sloan and Shirley 2013) and maps XYZ to linear Rec.709 (D65); channels below 0 (deep red
-//! at low temperatures lies outside the gamut) are clamped to 0. Colours come from a table
-//! every 10 K up to 20000 K, interpolated; beyond it, the colour barely changes and is held.
+//! Planck's law against the CIE 1931 colour matching functions (the CIE's table every 5 nm,
+//! [`crate::medium::cie1931`]) and maps XYZ to linear Rec.709 (D65). Deep red lies outside
+//! Rec.709's gamut: blue comes out negative below about 1900 K (-0.006 at 1500 K against
+//! 0.3 in red). [`radiance`] clamps such channels to 0; [`radiance_signed`] keeps them, as
+//! Cycles' Principled Volume emits them (the emission's Blender look). Cycles' blackbody (3.4
+//! and 5.3 alike) is a fit of the same integral: rendered as an emitting slab it agrees with
+//! this one within 0.1% per channel from 1200 K to 12000 K (2% in the green at 1000 K, where
+//! green is 1% of red).
+//! Colours come from a table every 10 K up to 20000 K, interpolated; beyond it, the colour
+//! barely changes and is held.
 
+use crate::medium::cie1931;
 use glam::Vec3;
 use std::sync::OnceLock;
 
@@ -28,28 +35,13 @@ pub fn total_radiance(t: f32) -> f32 {
     (STEFAN_BOLTZMANN / std::f64::consts::PI * (t as f64).powi(4) * 1e-6) as f32
 }
 
-/// One lobe of the fit: a Gaussian with different widths left and right of its mean.
-fn lobe(x: f64, mean: f64, left: f64, right: f64) -> f64 {
-    let s = if x < mean { left } else { right };
-    (-0.5 * ((x - mean) / s).powi(2)).exp()
-}
-
-/// The CIE 1931 2-degree colour matching functions at `nm` nanometres (Wyman et al.'s fit).
-pub fn cie_xyz_bar(nm: f64) -> [f64; 3] {
-    [
-        1.056 * lobe(nm, 599.8, 37.9, 31.0) + 0.362 * lobe(nm, 442.0, 16.0, 26.7)
-            - 0.065 * lobe(nm, 501.1, 20.4, 26.2),
-        0.821 * lobe(nm, 568.8, 46.9, 40.5) + 0.286 * lobe(nm, 530.9, 16.3, 31.1),
-        1.217 * lobe(nm, 437.0, 11.8, 36.0) + 0.681 * lobe(nm, 459.0, 26.0, 13.8),
-    ]
-}
-
-/// CIE XYZ of Planck's spectrum at `t` kelvin (unnormalised), 360–830 nm every 1 nm.
+/// CIE XYZ of Planck's spectrum at `t` kelvin (unnormalised): the sum over the CIE 1931
+/// table, 360–830 nm every 5 nm.
 pub fn xyz(t: f64) -> [f64; 3] {
     let mut s = [0.0; 3];
-    for nm in 360..=830 {
-        let b = planck(nm as f64 * 1e-9, t);
-        let w = cie_xyz_bar(nm as f64);
+    for (i, w) in cie1931::CMF.iter().enumerate() {
+        let nm = (cie1931::FIRST_NM + cie1931::STEP_NM * i as u32) as f64;
+        let b = planck(nm * 1e-9, t);
         for c in 0..3 {
             s[c] += b * w[c];
         }
@@ -57,8 +49,8 @@ pub fn xyz(t: f64) -> [f64; 3] {
     s
 }
 
-/// The colour of a blackbody at `t` kelvin, linear Rec.709, luminance 1 (before clamping
-/// the channels that fall below 0).
+/// The colour of a blackbody at `t` kelvin, linear Rec.709, luminance 1 (channels outside the
+/// gamut negative).
 pub fn color_exact(t: f64) -> Vec3 {
     let [x, y, z] = xyz(t);
     let (x, y, z) = (x / y, 1.0, z / y);
@@ -67,7 +59,6 @@ pub fn color_exact(t: f64) -> Vec3 {
         (-0.969_266 * x + 1.876_010_8 * y + 0.041_556 * z) as f32,
         (0.055_643_4 * x - 0.204_025_9 * y + 1.057_225_2 * z) as f32,
     )
-    .max(Vec3::ZERO)
 }
 
 const STEP: f32 = 10.0;
@@ -94,12 +85,19 @@ pub fn color(t: f32) -> Vec3 {
     table[i].lerp(table[i + 1], f)
 }
 
-/// Emitted radiance of a blackbody at `t` kelvin (0 for `t <= 0`).
+/// Emitted radiance of a blackbody at `t` kelvin (0 for `t <= 0`), with the channels outside
+/// Rec.709's gamut negative, as Cycles emits them.
 #[inline]
-pub fn radiance(t: f32) -> Vec3 {
+pub fn radiance_signed(t: f32) -> Vec3 {
     if t > 0.0 {
         color(t) * total_radiance(t)
     } else {
         Vec3::ZERO
     }
+}
+
+/// Emitted radiance of a blackbody at `t` kelvin, the channels below 0 clamped to 0.
+#[inline]
+pub fn radiance(t: f32) -> Vec3 {
+    radiance_signed(t).max(Vec3::ZERO)
 }

@@ -8,6 +8,7 @@
 //! blackbody_tint = [1.0, 1.0, 1.0]
 //! strength = "flame"              # a node or a number [0]
 //! color = [1.0, 0.5, 0.2]         # [1, 1, 1]
+//! look = "blender"                # how the inputs read grids ["interpolated"]
 //! ```
 //! `Le(x) = blackbody_intensity(x) * blackbody_tint * B(temperature(x)) + strength(x) * color`,
 //! where `B` is [`crate::medium::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
@@ -20,6 +21,19 @@
 //! it absorbs, and under a majorant that clamps `sigma_t` the clamped medium emits with its
 //! clamped `sigma_a`. Tracking collects it at every tentative collision,
 //! `throughput * sigma_a * Le / majorant` (see `tracking::free_flight`).
+//!
+//! `look`: with `"interpolated"` the inputs read their grids trilinearly and the emission is
+//! the blackbody of the interpolated temperature, its channels outside Rec.709's gamut
+//! clamped to 0 (Blender 3.x's Cycles interpolates the same way). `"blender"` renders what
+//! Cycles 5 renders: each grid lookup of an input reads one voxel of the 8 around the point,
+//! picked with its trilinear weight ([`crate::field::FieldEval::one_tap`]), as Cycles 5 reads
+//! volume grids, and the blackbody keeps its negative channels
+//! ([`blackbody::radiance_signed`]), as Principled Volume does. The emission is then, on
+//! average, the interpolation of the voxels' blackbody radiances: `T^4` is convex, so where
+//! the temperature varies from voxel to voxel the Blender look is brighter (on a checkerboard
+//! of 1000 K and 3000 K voxels 1.7x in red, 2.6x in green; on the shipped explosion 11%, 16%
+//! and 14% per channel). Density and albedo lookups stay trilinear in both: they enter the
+//! estimators linearly, where a one-tap lookup would only add noise.
 //!
 //! Mapping to the two conventions users know:
 //! - Cycles' Principled Volume: `Temperature` times the `Temperature Attribute` grid is our
@@ -68,6 +82,19 @@ pub struct EmissionSpec {
     pub strength: Input,
     #[serde(default = "white")]
     pub color: [f32; 3],
+    #[serde(default)]
+    pub look: Look,
+}
+
+/// How the emission's inputs read grids (see the module's notes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Look {
+    /// Trilinear lookups: the blackbody of the interpolated temperature.
+    #[default]
+    Interpolated,
+    /// One-tap lookups, as Cycles 5: the interpolation of the voxels' blackbody.
+    Blender,
 }
 
 impl EmissionSpec {
@@ -80,6 +107,7 @@ impl EmissionSpec {
             blackbody_tint: white(),
             strength: zero(),
             color: [4.0, 1.6, 0.4],
+            look: Look::Interpolated,
         }
     }
 }
@@ -147,6 +175,7 @@ pub struct Emission {
     tint: Vec3,
     strength: Source,
     color: Vec3,
+    look: Look,
 }
 
 impl Emission {
@@ -161,12 +190,22 @@ impl Emission {
             tint: Vec3::from(spec.blackbody_tint),
             strength: s.unwrap_or(Source::Value(0.0)),
             color: Vec3::from(spec.color),
+            look: spec.look,
         })
     }
 
     /// `Le` at `p`, and how many inputs read a negative or non-finite value (counted as 0).
     #[inline]
     pub fn radiance(&self, ev: &mut FieldEval, p: Vec3) -> (Vec3, u64) {
+        match self.look {
+            Look::Interpolated => self.radiance_read(ev, p),
+            Look::Blender => ev.one_tap(p, |ev| self.radiance_read(ev, p)),
+        }
+    }
+
+    /// `Le` at `p` as the evaluator reads it.
+    #[inline]
+    fn radiance_read(&self, ev: &mut FieldEval, p: Vec3) -> (Vec3, u64) {
         let mut bad = 0;
         let mut read = |s: Source| {
             let (v, b) = s.read(ev, p);
@@ -177,7 +216,13 @@ impl Emission {
         if let Some(t) = self.temperature {
             let i = read(self.intensity);
             if i > 0.0 {
-                le += i * self.tint * blackbody::radiance(read(t));
+                let t = read(t);
+                le += i
+                    * self.tint
+                    * match self.look {
+                        Look::Interpolated => blackbody::radiance(t),
+                        Look::Blender => blackbody::radiance_signed(t),
+                    };
             }
         }
         let s = read(self.strength);

@@ -18,6 +18,7 @@
 //! collision, clamped to [0, 1] (NaN reads as 0, counted with the bad values).
 
 pub mod blackbody;
+pub mod cie1931;
 pub mod emission;
 pub mod phase;
 

@@ -4,6 +4,7 @@
 use super::{CameraSpec, EmissionSpec, EnvironmentSpec, MajorantSpec, MediumSpec, RenderSpec};
 use super::{SceneFile, SunSpec};
 use crate::field::spec::GraphSpec;
+use crate::medium::emission::Look;
 use anyhow::{Result, bail};
 use std::path::Path;
 
@@ -41,8 +42,9 @@ const COLOR_GRIDS: [&str; 3] = ["color", "Cd", "colour"];
 /// the grid already reads above 100), else the flame grid times an orange, darker smoke
 /// and a darker sky; a vec3 colour grid (`color`, `Cd`), or Blender's `color_r/g/b` grids,
 /// becomes the albedo, channel by channel. `up` where given, else z for a file Blender wrote
-/// (its Mantaflow cache's grid metadata, or a creator naming Blender), else y. Also returns a
-/// sentence saying what it chose.
+/// (its Mantaflow cache's grid metadata, or a creator naming Blender), else y; a file Blender
+/// wrote emits in Blender's look (`emission.look`). Also returns a sentence saying what it
+/// chose.
 pub fn scene_for_vdb(
     path: &Path,
     grid: Option<&str>,
@@ -191,13 +193,19 @@ pub fn scene_for_vdb(
             1000.0
         };
         chose += &format!(
-            ", '{}' as the temperature of blackbody emission (kelvin = {scale} x value)",
-            t.name
+            ", '{}' as the temperature of blackbody emission (kelvin = {scale} x value{})",
+            t.name,
+            if blender { ", in Blender's look" } else { "" }
         );
         Some(EmissionSpec {
             temperature: Some(crate::medium::emission::Input::Node(add_node(
                 t, "", scale,
             )?)),
+            look: if blender {
+                Look::Blender
+            } else {
+                Look::Interpolated
+            },
             ..EmissionSpec::flame()
         })
     } else if let Some(f) = find(&FLAME_GRIDS) {

@@ -213,10 +213,40 @@ impl Sampler {
     /// points read the background.
     #[inline]
     pub fn sample(&mut self, p: Vec3) -> f32 {
+        let Some((i, j, k, t)) = self.cell(p) else {
+            return self.tree.background;
+        };
+        let v = self.corners(i, j, k);
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let c00 = lerp(v[0], v[1], t.z);
+        let c01 = lerp(v[2], v[3], t.z);
+        let c10 = lerp(v[4], v[5], t.z);
+        let c11 = lerp(v[6], v[7], t.z);
+        lerp(lerp(c00, c01, t.y), lerp(c10, c11, t.y), t.x)
+    }
+
+    /// One of the 8 voxels the trilinear lookup at `p` weighs, picked with its weight by `u`
+    /// (uniform in [0, 1)^3): per axis the upper voxel where `u < t`. Its expectation over
+    /// `u` is [`Sampler::sample`]; a function of it averages that function over the voxels
+    /// (stochastic filtering: Pharr et al. 2023, as Cycles 5 reads volume grids).
+    #[inline]
+    pub fn sample_one_tap(&mut self, p: Vec3, u: Vec3) -> f32 {
+        let Some((i, j, k, t)) = self.cell(p) else {
+            return self.tree.background;
+        };
+        let pick = u.cmplt(t);
+        let n = (usize::from(pick.x) << 2) | (usize::from(pick.y) << 1) | usize::from(pick.z);
+        self.corners(i, j, k)[n]
+    }
+
+    /// The cell of index space holding `p` (its lower corner) and the position within it, or
+    /// `None` for non-finite or out-of-range points.
+    #[inline]
+    fn cell(&self, p: Vec3) -> Option<(i32, i32, i32, Vec3)> {
         let q = self.tree.to_index(p);
         const LIMIT: f64 = 1.0e9;
         if !(q.x.abs() < LIMIT && q.y.abs() < LIMIT && q.z.abs() < LIMIT) {
-            return self.tree.background;
+            return None;
         }
         // floor by truncation: baseline x86-64 has no floor instruction, f64::floor is a call.
         let ifloor = |a: f64| {
@@ -224,18 +254,12 @@ impl Sampler {
             t - (a < t as f64) as i32
         };
         let (i, j, k) = (ifloor(q.x), ifloor(q.y), ifloor(q.z));
-        let (tx, ty, tz) = (
+        let t = Vec3::new(
             (q.x - i as f64) as f32,
             (q.y - j as f64) as f32,
             (q.z - k as f64) as f32,
         );
-        let v = self.corners(i, j, k);
-        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-        let c00 = lerp(v[0], v[1], tz);
-        let c01 = lerp(v[2], v[3], tz);
-        let c10 = lerp(v[4], v[5], tz);
-        let c11 = lerp(v[6], v[7], tz);
-        lerp(lerp(c00, c01, ty), lerp(c10, c11, ty), tx)
+        Some((i, j, k, t))
     }
 
     /// The leaf in slot `sel` ((dx << 2) | (dy << 1) | dz) of the current block.

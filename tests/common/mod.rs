@@ -128,3 +128,39 @@ pub fn exit_distance(p: glam::DVec3, w: glam::DVec3) -> f64 {
         })
         .fold(f64::INFINITY, f64::min)
 }
+
+/// Runs a script of `scripts/blender/` in Debian's blender (3.4, installed by
+/// `scripts/setup.sh --tests`) with `args` after `--`; fails the test if it cannot.
+pub fn run_blender(script: &str, args: &[String]) {
+    let has_blender = Command::new("blender")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        has_blender,
+        "no blender on PATH: run scripts/setup.sh --tests (it installs Debian's blender)"
+    );
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("scripts/blender")
+        .join(script);
+    let out = Command::new("blender")
+        .args([
+            "-b",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "--python",
+        ])
+        .arg(&script)
+        .arg("--")
+        .args(args)
+        .output()
+        .expect("run blender");
+    assert!(
+        out.status.success(),
+        "{} failed: {}{}",
+        script.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
