@@ -40,8 +40,9 @@ pub trait Extinction {
     fn emits(&self) -> bool {
         false
     }
-    /// The emission `sigma_a * Le` at distance `t`, where tracking saw extinction `sigma`.
-    fn emitted(&mut self, _t: f32, _sigma: f32) -> Vec3 {
+    /// The emission `sigma_a * Le` at distance `t` inside `seg`, where tracking saw
+    /// extinction `sigma`.
+    fn emitted(&mut self, _t: f32, _sigma: f32, _seg: &Segment) -> Vec3 {
         Vec3::ZERO
     }
 }
@@ -170,7 +171,7 @@ pub fn free_flight(
     let w = walk(segments, rng, ext, |ext, t, seg, rng| {
         let sigma = ext.sigma(t, seg);
         if emits {
-            emitted += ext.emitted(t, sigma) * (weight / seg.maj);
+            emitted += ext.emitted(t, sigma, seg) * (weight / seg.maj);
         }
         let s = chroma * sigma;
         let null = Vec3::splat(seg.maj) - s;

@@ -119,8 +119,9 @@ fn an_emitting_absorbing_slab_gives_le_times_one_minus_transmittance() {
 
 #[test]
 fn a_clamped_majorant_emits_with_the_clamped_absorption() {
-    // A fixed global majorant at a third of sigma_t, clamped: the image is the clamped
-    // medium's (sigma = majorant), whose emission is its own sigma_a's.
+    // A fixed global majorant at a third of sigma_t, clamped (a progressive majorant before
+    // it has learned): the image is the clamped medium's (sigma = majorant), whose emission
+    // is its own sigma_a's.
     let sigma = 1.5f32;
     let maj = 0.5f32;
     let text = emitting_cube(
@@ -137,7 +138,33 @@ fn a_clamped_majorant_emits_with_the_clamped_absorption() {
         (got.x - bounding).abs() > 0.1,
         "the clamped image should differ from the bounding one ({bounding})"
     );
+    // Scattering too, up to one event: tracking alone and with the emission sampled as a
+    // light both render the clamped medium (quadrature at sigma = majorant).
+    for sampling in SAMPLINGS {
+        let text = emitting_cube(
+            sigma,
+            0.6,
+            &format!(
+                "[emission]\nstrength = 1.5\nsampling = \"{sampling}\"\n[render]\nmax_depth = 1\n\
+                 [render.majorant]\nkind = \"global\"\nvalue = {maj}"
+            ),
+        );
+        let (got, var) = pixel(&text, 100_000);
+        let expected = emission_up_to_one_scattering(maj as f64, 0.6, 1.5, CUBE_ENTRY);
+        let z = (got.x as f64 - expected) / (var.x as f64).sqrt();
+        assert!(
+            z.abs() < 4.0,
+            "{sampling}: {} against {expected} (z = {z})",
+            got.x
+        );
+    }
 }
+
+/// The two ways paths find emission (`emission.sampling`).
+const SAMPLINGS: [&str; 2] = ["tracking", "light"];
+
+/// Where the camera ray of `emitting_cube` enters the cube.
+const CUBE_ENTRY: Vec3 = Vec3::new(0.1, -1.0, -0.2);
 
 /// Emission seen directly and after one scattering event in the cube, by quadrature: along
 /// the camera ray (entering at y = -1, from `x0`), `e^{-sigma t} sigma_a Le` plus
@@ -172,23 +199,151 @@ fn emission_up_to_one_scattering(sigma: f64, albedo: f64, le: f64, x0: Vec3) -> 
     direct + scattered
 }
 
+/// With `max_depth = 1` the path scatters once and its last flight still collects the
+/// emission in front of it: the image is emission seen directly plus after one scattering
+/// event, by tracking alone and with the emission sampled as a light.
 #[test]
 fn emission_with_scattering_matches_quadrature() {
     let (sigma, albedo, le) = (1.2f32, 0.6f32, 1.5f32);
-    let text = emitting_cube(
-        sigma,
-        albedo,
-        &format!("[emission]\nstrength = {le}\n[render]\nmax_depth = 2"),
+    let expected =
+        emission_up_to_one_scattering(sigma as f64, albedo as f64, le as f64, CUBE_ENTRY);
+    for sampling in SAMPLINGS {
+        let text = emitting_cube(
+            sigma,
+            albedo,
+            &format!(
+                "[emission]\nstrength = {le}\nsampling = \"{sampling}\"\n[render]\nmax_depth = 1"
+            ),
+        );
+        let (got, var) = pixel(&text, 100_000);
+        let z = (got.x as f64 - expected) / (var.x as f64).sqrt();
+        assert!(
+            z.abs() < 4.0,
+            "{sampling}: {} against {expected} (z = {z})",
+            got.x
+        );
+    }
+}
+
+/// A small emitting sphere (strength from a sphere node) inside a larger scattering one:
+/// the shell is lit only by the core. Rendered by tracking alone and with the emission
+/// sampled as a light, every pixel agrees within noise (the difference's z below 4.5 on
+/// each of 64 pixels and channels, and its mean square near 1).
+#[test]
+fn a_core_inside_a_scattering_shell_renders_the_same_sampled_as_a_light() {
+    let text = |sampling: &str| {
+        format!(
+            r#"
+[camera]
+eye = [0.0, -4.0, 0.0]
+target = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, 1.0]
+fov = 30.0
+resolution = [8, 8]
+[environment]
+radiance = [0.0, 0.0, 0.0]
+[medium]
+density_scale = 2.0
+albedo = [0.9, 0.9, 0.9]
+[emission]
+strength = "core"
+color = [20.0, 8.0, 2.0]
+sampling = "{sampling}"
+[render]
+max_depth = 8
+[density]
+output = "shell"
+[density.nodes.shell]
+kind = "sphere"
+radius = 1.0
+[density.nodes.core]
+kind = "sphere"
+radius = 0.25
+"#
+        )
+    };
+    let film = |sampling: &str| {
+        let mut r = Renderer::new(&scene_from(&text(sampling))).unwrap_or_else(|e| panic!("{e:#}"));
+        r.pass(4000);
+        r.film().pixels.clone()
+    };
+    let (a, b) = (film("tracking"), film("light"));
+    let mut z2 = Vec::new();
+    for (p, q) in a.iter().zip(&b) {
+        let d = p.mean().as_vec3() - q.mean().as_vec3();
+        let var = p.variance_of_mean().as_vec3() + q.variance_of_mean().as_vec3();
+        let z = d / var.max(Vec3::splat(1e-20)).powf(0.5);
+        assert!(
+            z.abs().max_element() < 4.5,
+            "{} against {} (z {z})",
+            p.mean(),
+            q.mean()
+        );
+        z2.extend(z.to_array().map(|v| v * v));
+    }
+    // 192 values of z^2, each of mean 1 and variance 2: their mean within 5 sigma of 1.
+    let mean = z2.iter().sum::<f32>() / z2.len() as f32;
+    let tol = 5.0 * (2.0 / z2.len() as f32).sqrt();
+    assert!((mean - 1.0).abs() < tol, "mean z^2 {mean}");
+}
+
+/// The light's density over volume integrates to 1, each cell holds the medium's emission
+/// bound over its box, and points fall into cells in proportion to their bounds (a
+/// chi-square test over the cells expecting at least 20 of 200000 points, the rest pooled).
+#[test]
+fn the_emission_light_samples_cells_by_their_bounds() {
+    let scene = Scene::load_with(
+        &common::scene("fire.toml"),
+        &["emission.sampling=\"light\"".to_string()],
+    )
+    .unwrap();
+    let r = Renderer::new(&scene).unwrap();
+    let light = r.volume_light.as_ref().expect("the fire emits");
+    let grid = light.grid();
+    let volume = {
+        let b = grid.cell_box(0);
+        (b.max - b.min).element_product()
+    };
+    let integral: f64 = (0..grid.len() as u32)
+        .map(|c| light.pdf(grid.cell_box(c).center()) as f64 * volume as f64)
+        .sum();
+    assert!(
+        (integral - 1.0).abs() < 1e-4,
+        "the density integrates to {integral}"
     );
-    let (got, var) = pixel(&text, 100_000);
-    let expected = emission_up_to_one_scattering(
-        sigma as f64,
-        albedo as f64,
-        le as f64,
-        Vec3::new(0.1, -1.0, -0.2),
+    for c in (0..grid.len() as u32).step_by(97) {
+        let bound = r.medium.emission_bound(&grid.cell_box(c)).unwrap();
+        assert_eq!(grid.values[c as usize], bound, "cell {c}");
+    }
+    let n = 200_000;
+    let mut counts = vec![0u32; grid.len()];
+    let mut rng = nulltrack::rng::Rng::new(7, 0);
+    for _ in 0..n {
+        let v = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let (p, pdf) = light.sample(rng.next_f32(), v);
+        assert_eq!(pdf, light.pdf(p), "at {p}");
+        counts[grid.index(grid.cell_of(p)) as usize] += 1;
+    }
+    let total: f64 = grid.values.iter().map(|v| *v as f64).sum();
+    let (mut chi2, mut dof, mut rest, mut rest_expected) = (0.0, 0usize, 0.0, 0.0);
+    for (c, v) in grid.values.iter().enumerate() {
+        let expected = n as f64 * *v as f64 / total;
+        if expected >= 20.0 {
+            chi2 += (counts[c] as f64 - expected).powi(2) / expected;
+            dof += 1;
+        } else {
+            rest += counts[c] as f64;
+            rest_expected += expected;
+        }
+    }
+    chi2 += (rest - rest_expected).powi(2) / rest_expected.max(1.0);
+    // dof bins minus the constraint of the total; chi^2 of k dof has mean k, variance 2k.
+    let k = dof as f64;
+    assert!(dof > 50, "only {dof} cells expect 20 points");
+    assert!(
+        (chi2 - k).abs() < 5.0 * (2.0 * k).sqrt(),
+        "chi^2 {chi2} over {k} degrees of freedom"
     );
-    let z = (got.x as f64 - expected) / (var.x as f64).sqrt();
-    assert!(z.abs() < 4.0, "{} against {expected} (z = {z})", got.x);
 }
 
 #[test]
@@ -212,6 +367,11 @@ fn bad_emission_input_is_a_clear_error() {
             "expected `interpolated` or `blender`",
         ),
         ("[emission]\ntemperature = 1500.0\nlook = 1", "look"),
+        (
+            "[emission]\nstrength = 1.0\nsampling = \"nee\"",
+            "expected `tracking` or `light`",
+        ),
+        ("[emission]\nstrength = 1.0\nsampling = true", "sampling"),
     ];
     for (extra, needle) in cases {
         let text = emitting_cube(1.0, 0.5, extra);

@@ -3,7 +3,9 @@
 //! extra outputs of the compiled field (`Field::compile_with`), numbered from 1 in the order
 //! the scene lists them.
 
-use super::FieldEval;
+use super::{Field, FieldEval};
+use crate::bbox::Aabb;
+use anyhow::Result;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -56,5 +58,15 @@ impl Source {
         } else {
             (0.0, true)
         }
+    }
+
+    /// The largest value it can read over a box (0 where it reads only negative values, which
+    /// count as 0).
+    pub fn upper_bound(self, field: &Field, b: &Aabb) -> Result<f32> {
+        let hi = match self {
+            Source::Value(v) => v,
+            Source::Output(k) => field.output_range(k, b)?.hi,
+        };
+        Ok(hi.max(0.0))
     }
 }

@@ -188,6 +188,12 @@ impl Field {
         self.range_of(self.output(), b)
     }
 
+    /// A conservative range of output `k` (0: the density; see `Field::compile_with`) over
+    /// a box.
+    pub fn output_range(&self, k: usize, b: &Aabb) -> Result<Interval> {
+        self.range_of(self.outputs[k], b)
+    }
+
     pub(crate) fn range_of(&self, i: usize, b: &Aabb) -> Result<Interval> {
         let node = &self.nodes[i];
         if !b.overlaps(&node.support) {

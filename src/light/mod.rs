@@ -1,8 +1,10 @@
 //! Lights: a sun (a directional light with an optional angular radius, sampled by next-event
 //! estimation) and an environment, constant or an HDR map (`envmap`), seen by paths that
-//! escape the medium; a map is also sampled by next-event estimation.
+//! escape the medium; a map is also sampled by next-event estimation, and so is the medium's
+//! own emission (`volume`).
 
 pub mod envmap;
+pub mod volume;
 
 use crate::check::{check, direction, non_negative};
 use crate::light::envmap::EnvMap;

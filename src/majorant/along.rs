@@ -82,7 +82,7 @@ impl Extinction for Along<'_, '_> {
     }
 
     #[inline]
-    fn emitted(&mut self, t: f32, sigma: f32) -> Vec3 {
+    fn emitted(&mut self, t: f32, sigma: f32, _: &Segment) -> Vec3 {
         self.sampler.emitted(self.o + t * self.d, sigma)
     }
 

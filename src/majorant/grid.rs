@@ -33,6 +33,31 @@ impl MajorantGrid {
         g
     }
 
+    /// A grid whose cell holds `f(box of the cell)`, evaluated in parallel; the first error
+    /// any cell meets.
+    pub fn try_from_fn(
+        bounds: Aabb,
+        res: UVec3,
+        f: impl Fn(Aabb) -> anyhow::Result<f32> + Sync + Send,
+    ) -> anyhow::Result<MajorantGrid> {
+        let failed = std::sync::Mutex::new(None);
+        let g = MajorantGrid::from_fn(
+            bounds,
+            res,
+            || (),
+            |_, _, b| {
+                f(b).unwrap_or_else(|e| {
+                    failed.lock().expect("not poisoned").get_or_insert(e);
+                    f32::NAN
+                })
+            },
+        );
+        match failed.into_inner().expect("not poisoned") {
+            Some(e) => Err(e),
+            None => Ok(g),
+        }
+    }
+
     pub fn constant(bounds: Aabb, res: UVec3, value: f32) -> MajorantGrid {
         let n = (res.x * res.y * res.z) as usize;
         MajorantGrid {

@@ -104,23 +104,7 @@ fn resolution(spec: &GridSpec, medium: &Medium) -> Result<UVec3> {
 
 /// Per-cell conservative bounds of sigma_t by interval arithmetic.
 fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
-    let failed = std::sync::Mutex::new(None);
-    let g = MajorantGrid::from_fn(
-        medium.bounds,
-        res,
-        || (),
-        |_, _, b| match medium.sigma_t_range(&b) {
-            Ok(r) => r.hi,
-            Err(e) => {
-                failed.lock().expect("not poisoned").get_or_insert(e);
-                f32::INFINITY
-            }
-        },
-    );
-    match failed.into_inner().expect("not poisoned") {
-        Some(e) => Err(e),
-        None => Ok(g),
-    }
+    MajorantGrid::try_from_fn(medium.bounds, res, |b| Ok(medium.sigma_t_range(&b)?.hi))
 }
 
 /// Per-cell maxima of the density baked at voxel size `h`, over the voxels whose trilinear
@@ -472,6 +456,19 @@ impl Majorant {
             }));
         }
         Segments::Dda(self.grid.walk(o, d, t0, t1))
+    }
+
+    /// The segment of the cell holding `p` (a point inside the medium's bounds), as tracking
+    /// would meet it there.
+    #[inline]
+    pub fn at(&self, p: Vec3) -> Segment {
+        let cell = self.grid.index(self.grid.cell_of(p));
+        Segment {
+            t0: 0.0,
+            t1: 0.0,
+            maj: self.grid.values[cell as usize],
+            cell,
+        }
     }
 
     /// Between passes: compares with the reference and raises exceeded cells.

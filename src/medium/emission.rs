@@ -9,6 +9,7 @@
 //! strength = "flame"              # a node or a number [0]
 //! color = [1.0, 0.5, 0.2]         # [1, 1, 1]
 //! look = "blender"                # how the inputs read grids ["interpolated"]
+//! sampling = "light"              # how paths find it ["tracking"]
 //! ```
 //! `Le(x) = blackbody_intensity(x) * blackbody_tint * B(temperature(x)) + strength(x) * color`,
 //! where `B` is [`crate::medium::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
@@ -50,10 +51,11 @@
 //!   1000 K the radiance is under 0.02 of 3000 K's, and a `max`/`sub` node in the graph can
 //!   cut a temperature).
 
+use crate::bbox::Aabb;
 use crate::check::{check, non_negative};
-use crate::field::FieldEval;
 pub use crate::field::input::Input;
 use crate::field::input::Source;
+use crate::field::{Field, FieldEval};
 use crate::medium::blackbody;
 use anyhow::{Result, bail};
 use glam::Vec3;
@@ -84,6 +86,23 @@ pub struct EmissionSpec {
     pub color: [f32; 3],
     #[serde(default)]
     pub look: Look,
+    #[serde(default)]
+    pub sampling: Sampling,
+}
+
+/// How paths find the emission (see `render::integrator`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampling {
+    /// Collected by tracking alone, at the tentative collisions of every flight: the default
+    /// (on the shipped fires sampling as a light costs 2.2x for a 2% lower error: their
+    /// error is in the flame seen directly, see the README).
+    #[default]
+    Tracking,
+    /// Also sampled as a light at every scattering event (next-event estimation from a grid
+    /// of per-cell bounds, `light::volume`), combined with what tracking collects by multiple
+    /// importance sampling: for smoke lit by a fire it surrounds.
+    Light,
 }
 
 /// How the emission's inputs read grids (see the module's notes).
@@ -108,6 +127,7 @@ impl EmissionSpec {
             strength: zero(),
             color: [4.0, 1.6, 0.4],
             look: Look::Interpolated,
+            sampling: Sampling::Tracking,
         }
     }
 }
@@ -176,6 +196,7 @@ pub struct Emission {
     strength: Source,
     color: Vec3,
     look: Look,
+    pub sampling: Sampling,
 }
 
 impl Emission {
@@ -191,7 +212,26 @@ impl Emission {
             strength: s.unwrap_or(Source::Value(0.0)),
             color: Vec3::from(spec.color),
             look: spec.look,
+            sampling: spec.sampling,
         })
+    }
+
+    /// An upper bound of `Le`'s largest channel over a box, from the inputs' ranges: the
+    /// blackbody of the hottest temperature (its red, the largest channel below 6500 K, and
+    /// every channel from 2000 K up grow with the temperature; only a negative blue, in
+    /// Blender's look, does not) and the largest strength. It steers where emission is sampled
+    /// as a light; the estimate stays unbiased where it is loose.
+    pub fn bound(&self, field: &Field, b: &Aabb) -> Result<f32> {
+        let mut le = 0.0;
+        if let Some(t) = self.temperature {
+            let i = self.intensity.upper_bound(field, b)?;
+            if i > 0.0 {
+                let hot = blackbody::radiance_signed(t.upper_bound(field, b)?).abs();
+                le += i * (self.tint * hot).max_element();
+            }
+        }
+        le += self.strength.upper_bound(field, b)? * self.color.max_element();
+        Ok(le)
     }
 
     /// `Le` at `p`, and how many inputs read a negative or non-finite value (counted as 0).

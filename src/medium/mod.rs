@@ -173,6 +173,26 @@ impl Medium {
         Ok(Interval::new(r.lo.max(0.0), r.hi.max(0.0)).map_monotonic(|v| v * self.sigma_scale))
     }
 
+    /// An upper bound of the emission `sigma_a * Le` (its largest channel) over a box: 0
+    /// where the medium does not emit.
+    pub fn emission_bound(&self, b: &Aabb) -> Result<f32> {
+        let Some(e) = &self.emission else {
+            return Ok(0.0);
+        };
+        let absorption = match self.albedo {
+            Albedo::Constant(a) => ((Vec3::ONE - a) * self.chroma).max_element(),
+            Albedo::Read(_) => self.chroma.max_element(),
+        };
+        if absorption <= 0.0 {
+            return Ok(0.0);
+        }
+        let sigma = self.sigma_t_range(b)?.hi;
+        if sigma <= 0.0 {
+            return Ok(0.0);
+        }
+        Ok(sigma * absorption * e.bound(&self.field, b)?)
+    }
+
     pub fn sampler(&self) -> MediumSampler<'_> {
         MediumSampler {
             eval: self.field.evaluator(),

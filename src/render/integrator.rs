@@ -1,16 +1,32 @@
 //! Volumetric path tracing: free flights by delta tracking, the sun by next-event estimation
 //! with ratio-tracked (or importance-sampled ratio-tracked) transmittance, the environment by
 //! escaping paths (and, for an HDR map, by next-event estimation too, the two combined by
-//! multiple importance sampling), emission collected along every free flight (`tracking::free_flight`),
-//! Russian roulette below a throughput threshold.
+//! multiple importance sampling), Russian roulette below a throughput threshold.
 //! It knows tracking, lights and the film's samples, not how the majorant was built.
+//!
+//! Emission is collected along every free flight (`tracking::free_flight`), the flight after
+//! the last scattering event included (it does not scatter, but sees the flame in front of
+//! it). Where it is also sampled as a light (`emission.sampling = "light"`, the default), each
+//! scattering event at `p` picks a point `q` by the light's grid (`light::volume`, density
+//! `p_L(q)` per unit volume) and adds `phase * T(p, q) * sigma_a Le(q) / (p_L r^2 + phase *
+//! maj(q))`, `r = |q - p|`, with ratio-tracked `T`; and the flight that leaves `p` weighs what
+//! it collects at a tentative collision `q` by `phase * maj(q) / (phase * maj(q) + p_L(q)
+//! r^2)`. These are the balance heuristic's weights between the light's density and
+//! `phase * maj / r^2`, the density over volume of the flight's tentative collisions before
+//! transmittance: the two weights sum to 1 at every point, so the sum is unbiased whatever
+//! the grid is, and neither strategy's estimate can exceed what it would be alone where the
+//! other samples well. Near `p` the flight dominates (no `1 / r^2` blow-up); in a bright core
+//! far from `p` the light does (a path in dim smoke no longer finds the core only by chance,
+//! the fireflies around a fireball). Both see the medium tracking sees: under the clamped
+//! estimator, the clamped `sigma_a`.
 
+use crate::light::volume::VolumeLight;
 use crate::light::{Environment, Sun};
 use crate::majorant::Majorant;
 use crate::majorant::along::LookupStats;
 use crate::medium::{Medium, MediumSampler};
 use crate::rng::Rng;
-use crate::tracking::{Estimator, Transmittance, free_flight};
+use crate::tracking::{Estimator, Extinction, Segment, Transmittance, free_flight};
 use glam::Vec3;
 
 /// Counters of one pass (or one thread's share of it).
@@ -66,6 +82,8 @@ pub struct Integrator<'a> {
     pub majorant: &'a Majorant,
     pub sun: Option<&'a Sun>,
     pub environment: Option<&'a Environment>,
+    /// The medium's emission as a light (where it is sampled so).
+    pub volume_light: Option<&'a VolumeLight>,
     /// Scattering events per path; 1 is single scattering (the path after its last event
     /// still sees the environment if it escapes).
     pub max_depth: u32,
@@ -101,10 +119,22 @@ impl<'a> Integrator<'a> {
         }
     }
 
-    fn transmittance(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, o: Vec3, d: Vec3) -> Vec3 {
+    /// The transmittance from `o` along `d` up to distance `t_max`.
+    fn transmittance(
+        &self,
+        ctx: &mut PathContext<'a>,
+        rng: &mut Rng,
+        o: Vec3,
+        d: Vec3,
+        t_max: f32,
+    ) -> Vec3 {
         let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
             return Vec3::ONE;
         };
+        let t1 = t1.min(t_max);
+        if t1 <= t0 {
+            return Vec3::ONE;
+        }
         let mut along = self
             .majorant
             .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
@@ -141,8 +171,37 @@ impl<'a> Integrator<'a> {
             return Vec3::ZERO;
         }
         let phase = self.medium.phase.eval(d, wi);
-        let tr = self.transmittance(ctx, rng, p, wi);
+        let tr = self.transmittance(ctx, rng, p, wi, f32::INFINITY);
         map.radiance(wi) * tr * (phase / pdf * power_heuristic(pdf, phase))
+    }
+
+    /// Next-event estimation of the medium's emission from `p` (a path travelling along `d`),
+    /// weighted against the flight that leaves `p` (see the module's notes).
+    fn sample_emission(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, p: Vec3, d: Vec3) -> Vec3 {
+        let Some(light) = self.volume_light else {
+            return Vec3::ZERO;
+        };
+        let u = rng.next_f32();
+        let v = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let (q, pdf) = light.sample(u, v);
+        let to = q - p;
+        let r2 = to.length_squared();
+        if !(r2 > 0.0 && pdf > 0.0) {
+            return Vec3::ZERO;
+        }
+        let wi = to / r2.sqrt();
+        let seg = self.majorant.at(q);
+        let mut at_q = self
+            .majorant
+            .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), q, wi);
+        let sigma = at_q.sigma(0.0, &seg);
+        let le = at_q.emitted(0.0, sigma, &seg);
+        if le == Vec3::ZERO {
+            return Vec3::ZERO;
+        }
+        let phase = self.medium.phase.eval(d, wi);
+        let tr = self.transmittance(ctx, rng, p, wi, r2.sqrt());
+        le * tr * (phase / (pdf * r2 + phase * seg.maj))
     }
 
     /// A direction by the phase function, with its density where a map is sampled (the other
@@ -168,7 +227,11 @@ impl<'a> Integrator<'a> {
         let mut throughput = Vec3::ONE;
         let mut l = Vec3::ZERO;
         let mut phase_pdf = None;
-        for depth in 1..=self.max_depth {
+        // The phase function's density of this flight's direction, where the emission was
+        // sampled as a light at its start (its collection is then weighted against that).
+        let mut against_light = None;
+        let mut depth = 0;
+        loop {
             let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
                 return l + self.escaped(throughput, d, phase_pdf);
             };
@@ -176,7 +239,20 @@ impl<'a> Integrator<'a> {
                 self.majorant
                     .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
             let segments = self.majorant.segments(o, d, t0, t1);
-            let flight = free_flight(segments, rng, &mut along, self.medium.chroma, throughput);
+            let chroma = self.medium.chroma;
+            let flight = match (self.volume_light, against_light) {
+                (Some(light), Some(phase_pdf)) => {
+                    let mut weighted = AgainstLight {
+                        inner: along,
+                        light,
+                        o,
+                        d,
+                        phase_pdf,
+                    };
+                    free_flight(segments, rng, &mut weighted, chroma, throughput)
+                }
+                _ => free_flight(segments, rng, &mut along, chroma, throughput),
+            };
             l += throughput * flight.emitted;
             throughput *= flight.weight;
             let collisions = flight.collisions as u64;
@@ -186,37 +262,90 @@ impl<'a> Integrator<'a> {
             };
             ctx.stats.real += 1;
             ctx.stats.null += collisions - 1;
+            if depth == self.max_depth {
+                // The flight after the last scattering event (emitting media only): it has
+                // collected the emission in front of it, and stops.
+                return l;
+            }
+            depth += 1;
             // A real collision scatters a share albedo of each channel.
             let p = o + t * d;
             throughput *= ctx.sampler.albedo(p);
             if let Some(sun) = self.sun {
                 let wi = sun.sample_direction(rng.next_f32(), rng.next_f32());
-                let tr = self.transmittance(ctx, rng, p, wi);
+                let tr = self.transmittance(ctx, rng, p, wi, f32::INFINITY);
                 l += throughput * sun.irradiance * tr * self.medium.phase.eval(d, wi);
             }
             l += throughput * self.sample_map(ctx, rng, p, d);
-            if depth == self.max_depth {
+            l += throughput * self.sample_emission(ctx, rng, p, d);
+            if depth == self.max_depth && self.medium.emission.is_none() {
                 // The last scattering event: the path may still escape to the environment
                 // (Mitsuba's max_depth counts that last segment too). Ratio tracking
-                // estimates its transmittance.
+                // estimates its transmittance. (An emitting medium flies once more instead,
+                // to collect the emission on the way.)
                 if self.environment.is_some() {
                     let (w, pdf) = self.sample_phase(rng, d);
-                    let tr = self.transmittance(ctx, rng, p, w);
+                    let tr = self.transmittance(ctx, rng, p, w, f32::INFINITY);
                     l += self.escaped(throughput * tr, w, pdf);
                 }
-                break;
+                return l;
             }
             // abs: unclamped weights can be negative.
             let m = throughput.abs().max_element();
             if m < RR_THRESHOLD {
                 if rng.next_f32() * RR_THRESHOLD >= m {
-                    break;
+                    return l;
                 }
                 throughput *= RR_THRESHOLD / m;
             }
+            let incoming = d;
             (d, phase_pdf) = self.sample_phase(rng, d);
+            against_light = self
+                .volume_light
+                .map(|_| self.medium.phase.eval(incoming, d));
             o = p;
         }
-        l
+    }
+}
+
+/// What tracking collects of the emission on a flight from `o` along `d` that left a
+/// scattering event where the emission was also sampled as a light: each tentative
+/// collision's emission weighted by the balance heuristic against the light (see the
+/// module's notes).
+struct AgainstLight<'l, E> {
+    inner: E,
+    light: &'l VolumeLight,
+    o: Vec3,
+    d: Vec3,
+    /// The phase function's density of `d`.
+    phase_pdf: f32,
+}
+
+impl<E: Extinction> Extinction for AgainstLight<'_, E> {
+    #[inline]
+    fn sigma(&mut self, t: f32, seg: &Segment) -> f32 {
+        self.inner.sigma(t, seg)
+    }
+
+    #[inline]
+    fn enter(&mut self, seg: &Segment, rng: &mut Rng) {
+        self.inner.enter(seg, rng)
+    }
+
+    #[inline]
+    fn emits(&self) -> bool {
+        self.inner.emits()
+    }
+
+    #[inline]
+    fn emitted(&mut self, t: f32, sigma: f32, seg: &Segment) -> Vec3 {
+        let e = self.inner.emitted(t, sigma, seg);
+        let tracked = self.phase_pdf * seg.maj;
+        let light = self.light.pdf(self.o + t * self.d) * t * t;
+        if tracked + light > 0.0 {
+            e * (tracked / (tracked + light))
+        } else {
+            e
+        }
     }
 }

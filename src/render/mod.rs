@@ -11,9 +11,11 @@ pub mod film;
 pub mod integrator;
 
 use crate::camera::Camera;
+use crate::light::volume::VolumeLight;
 use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
+use crate::medium::emission::Sampling;
 use crate::render::film::Film;
 use crate::render::integrator::{Integrator, PathStats};
 use crate::rng::Rng;
@@ -36,6 +38,8 @@ pub struct Renderer {
     pub majorant: Majorant,
     pub sun: Option<Sun>,
     pub environment: Option<Environment>,
+    /// The medium's emission as a light (`emission.sampling = "light"`).
+    pub volume_light: Option<VolumeLight>,
     pub max_depth: u32,
     pub estimator: crate::tracking::Estimator,
     pub transmittance: crate::tracking::Transmittance,
@@ -105,7 +109,14 @@ impl Renderer {
         let medium = scene.medium()?;
         let majorant = Majorant::new(&f.render.majorant, &medium).with_context(in_scene)?;
         let r = &f.render;
+        let volume_light = match &medium.emission {
+            Some(e) if e.sampling == Sampling::Light => {
+                VolumeLight::new(&medium).with_context(in_scene)?
+            }
+            _ => None,
+        };
         Ok(Renderer {
+            volume_light,
             medium,
             majorant,
             sun: f.sun.as_ref().map(Sun::new).transpose()?,
@@ -223,6 +234,7 @@ impl Renderer {
             majorant: &self.majorant,
             sun: self.sun.as_ref(),
             environment: self.environment.as_ref(),
+            volume_light: self.volume_light.as_ref(),
             max_depth: self.max_depth,
             estimator: self.estimator,
             transmittance: self.transmittance,

@@ -1,0 +1,92 @@
+//! The medium's emission as a light: a grid of per-cell bounds of `sigma_a * Le` over the
+//! medium's bounds (interval arithmetic on the density graph, `Medium::emission_bound`),
+//! sampled in proportion to each cell's bound times its volume, uniformly within the cell.
+//! Next-event estimation at a scattering event picks a point by it; the integrator weighs it
+//! against the emission tracking collects (`render::integrator`). The grid steers sampling
+//! only: where a bound is loose or missing (0, or not finite: counted as 0) the estimate
+//! stays unbiased, tracking then carries the weight there.
+
+use crate::majorant::grid::MajorantGrid;
+use crate::medium::Medium;
+use anyhow::{Context, Result};
+use glam::{UVec3, Vec3};
+
+/// Cells per axis at most (a cell is about 4 voxels of the finest grid, as the majorant's).
+const MAX_CELLS_PER_AXIS: f32 = 64.0;
+
+pub struct VolumeLight {
+    /// Each cell's bound of `sigma_a * Le` (0 where it emits nothing).
+    grid: MajorantGrid,
+    /// The cells that emit, and the running sum of their bounds (the last is the total).
+    cells: Vec<u32>,
+    cdf: Vec<f64>,
+    /// The density of a point per unit bound: 1 / (total bound x cell volume).
+    pdf_scale: f32,
+}
+
+impl VolumeLight {
+    /// The medium's emission as a light; `None` where nothing emits.
+    pub fn new(medium: &Medium) -> Result<Option<VolumeLight>> {
+        if medium.emission.is_none() || medium.bounds.is_empty() {
+            return Ok(None);
+        }
+        let extent = medium.bounds.max - medium.bounds.min;
+        let cell = match medium.field.finest_voxel() {
+            Some(v) => (4.0 * v).max(extent.max_element() / MAX_CELLS_PER_AXIS),
+            None => extent.max_element() / 32.0,
+        };
+        let res: UVec3 = (extent / cell).ceil().max(Vec3::ONE).as_uvec3();
+        let grid = MajorantGrid::try_from_fn(medium.bounds, res, |b| {
+            let v = medium.emission_bound(&b)?;
+            Ok(if v.is_finite() && v > 0.0 { v } else { 0.0 })
+        })
+        .context("bounding the emission for sampling it as a light")?;
+        let (mut cells, mut cdf, mut total) = (Vec::new(), Vec::new(), 0.0f64);
+        for (i, v) in grid.values.iter().enumerate() {
+            if *v > 0.0 {
+                total += *v as f64;
+                cells.push(i as u32);
+                cdf.push(total);
+            }
+        }
+        if cells.is_empty() {
+            return Ok(None);
+        }
+        let b = grid.cell_box(0);
+        let volume = (b.max - b.min).element_product();
+        Ok(Some(VolumeLight {
+            pdf_scale: (1.0 / (total * volume as f64)) as f32,
+            grid,
+            cells,
+            cdf,
+        }))
+    }
+
+    /// A point, with its density per unit volume, from `u` and `v` uniform in [0, 1).
+    pub fn sample(&self, u: f32, v: Vec3) -> (Vec3, f32) {
+        let total = self.cdf[self.cdf.len() - 1];
+        let target = u as f64 * total;
+        let k = self
+            .cdf
+            .partition_point(|c| *c <= target)
+            .min(self.cells.len() - 1);
+        let c = self.cells[k];
+        let b = self.grid.cell_box(c);
+        let p = b.min + v * (b.max - b.min);
+        (p, self.grid.values[c as usize] * self.pdf_scale)
+    }
+
+    /// The density [`VolumeLight::sample`] picks `p` with, per unit volume.
+    pub fn pdf(&self, p: Vec3) -> f32 {
+        if !self.grid.bounds.contains(p) {
+            return 0.0;
+        }
+        let c = self.grid.index(self.grid.cell_of(p));
+        self.grid.values[c as usize] * self.pdf_scale
+    }
+
+    /// The grid of per-cell bounds.
+    pub fn grid(&self) -> &MajorantGrid {
+        &self.grid
+    }
+}
