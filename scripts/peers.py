@@ -22,7 +22,8 @@ NT = os.path.join(ROOT, "target", "release", "nulltrack")
 ASSETS = {"smoke": ("plume_vdb", 15.0), "cloud": ("cloud_vdb", 10.0)}
 RES, SPP, DEPTH, REF_SPP = 256, 64, 16, 1024
 # The fire row (--fire): the shipped explosion's emission alone (sun and sky off) at half its
-# resolution, Cycles 5.3 against nulltrack in both emission looks, channel means compared.
+# resolution, Cycles 5.3 against nulltrack in both emission looks and both conventions
+# (sigma_a * Le, and Principled Volume's coefficient), channel means compared.
 FIRE = {"scene": "fire", "scale": 16.0, "res": (200, 260), "spp": 256, "depth": 32}
 
 
@@ -110,12 +111,15 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     pv.inputs["Anisotropy"].default_value = med["g"]
     pv.inputs["Absorption Color"].default_value = (0.0, 0.0, 0.0, 1.0)
     if "emission" in s:
-        # Blackbody emission weighted by absorption, so that it is nulltrack's sigma_a * Le:
-        # intensity = density grid x density scale x (1 - albedo); the temperature grid
-        # scaled as the scene's kelvin node scales it.
+        # Blackbody emission, the temperature grid scaled as the scene's kelvin node scales
+        # it; as a coefficient (blackbody intensity 1: nulltrack's convention =
+        # "coefficient"), or weighted by absorption so that it is nulltrack's sigma_a * Le:
+        # intensity = density grid x density scale x (1 - albedo).
         kelvin = s["density"]["nodes"][s["emission"]["temperature"]]
         pv.inputs["Temperature"].default_value = kelvin.get("value_scale", 1.0)
         set_attribute(pv, "Temperature Attribute", kelvin["grid"])
+        pv.inputs["Blackbody Intensity"].default_value = 1.0
+    if "emission" in s and s["emission"].get("convention") != "coefficient":
         attr = nodes.new("ShaderNodeAttribute")
         attr.attribute_name = "density"
         weight = nodes.new("ShaderNodeMath")
@@ -308,27 +312,30 @@ def fire(args):
     nulltrack with the default look and with Blender's, each channel's image mean."""
     w, h = FIRE["res"]
     s = scene_of("fire")
-    cycles = os.path.join(args.out, "fire_cycles.exr")
-    start = time.perf_counter()
-    subprocess.run([sys.executable, os.path.abspath(__file__), "cycles", "fire",
-                    str(FIRE["spp"]), "1", cycles, "false", args.out], check=True,
-                   capture_output=True)
-    print(f"Cycles 5.3: {time.perf_counter() - start:.1f} s", flush=True)
-    ref = channel_means(cycles)
-    for look in ("interpolated", "blender"):
-        img = os.path.join(args.out, f"fire_{look}.exr")
+    for convention in ("absorption", "coefficient"):
+        cycles = os.path.join(args.out, f"fire_cycles_{convention}.exr")
         start = time.perf_counter()
-        subprocess.run([NT, "render", s["path"], "--res", f"{w}x{h}", "--spp",
-                        str(FIRE["spp"]), "--no-png", "-o", img,
-                        "--set", f"render.max_depth={FIRE['depth']}",
-                        "--set", "sun.irradiance=[0, 0, 0]",
-                        "--set", "environment.radiance=[0, 0, 0]",
-                        "--set", f"emission.look=\"{look}\""], check=True, capture_output=True)
-        ours = channel_means(img)
-        ratio = ref / ours
-        print(f"fire emission, look {look:12}: Cycles / nulltrack per channel "
-              f"{ratio[0]:.4f} {ratio[1]:.4f} {ratio[2]:.4f} "
-              f"({time.perf_counter() - start:.1f} s)", flush=True)
+        subprocess.run([sys.executable, os.path.abspath(__file__), "cycles", "fire",
+                        str(FIRE["spp"]), "1", cycles, convention, args.out], check=True,
+                       capture_output=True)
+        print(f"Cycles 5.3, emission {convention}: {time.perf_counter() - start:.1f} s",
+              flush=True)
+        ref = channel_means(cycles)
+        for look in ("interpolated", "blender"):
+            img = os.path.join(args.out, f"fire_{convention}_{look}.exr")
+            start = time.perf_counter()
+            subprocess.run([NT, "render", s["path"], "--res", f"{w}x{h}", "--spp",
+                            str(FIRE["spp"]), "--no-png", "-o", img,
+                            "--set", f"render.max_depth={FIRE['depth']}",
+                            "--set", "sun.irradiance=[0, 0, 0]",
+                            "--set", "environment.radiance=[0, 0, 0]",
+                            "--set", f"emission.convention=\"{convention}\"",
+                            "--set", f"emission.look=\"{look}\""], check=True,
+                           capture_output=True)
+            ratio = ref / channel_means(img)
+            print(f"fire emission {convention:11}, look {look:12}: Cycles / nulltrack per "
+                  f"channel {ratio[0]:.4f} {ratio[1]:.4f} {ratio[2]:.4f} "
+                  f"({time.perf_counter() - start:.1f} s)", flush=True)
 
 
 def voxel_size(vdb):
@@ -343,6 +350,7 @@ if __name__ == "__main__":
         kind, asset, spp, seed, out, option, work = argv[:7]
         s = scene_of(asset)
         if asset == "fire":
+            s["emission"]["convention"] = option.strip('"')
             s["sun"]["irradiance"] = [0.0, 0.0, 0.0]
             s["environment"]["radiance"] = [0.0, 0.0, 0.0]
             render_cycles(s, int(spp), int(seed), out, False, res=FIRE["res"],

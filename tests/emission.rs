@@ -117,6 +117,40 @@ fn an_emitting_absorbing_slab_gives_le_times_one_minus_transmittance() {
     }
 }
 
+/// `convention = "coefficient"`: the medium emits `Le` per unit length, so through 2 units
+/// of a pure absorber `L = Le (1 - exp(-2 sigma)) / sigma` (not `Le (1 - exp(-2 sigma))`),
+/// whatever the albedo; under a clamping majorant the clamped medium's (sigma = majorant).
+#[test]
+fn a_coefficient_emits_per_unit_length_whatever_the_density() {
+    let sigma = 0.7f32;
+    let cases = [
+        (String::new(), sigma),
+        (
+            "[render.majorant]\nkind = \"global\"\nvalue = 0.3".to_string(),
+            0.3,
+        ),
+    ];
+    for (majorant, seen) in cases {
+        for sampling in SAMPLINGS {
+            let text = emitting_cube(
+                sigma,
+                0.0,
+                &format!(
+                    "[emission]\nstrength = 2.0\nconvention = \"coefficient\"\n\
+                     sampling = \"{sampling}\"\n{majorant}"
+                ),
+            );
+            let (got, var) = pixel(&text, 40_000);
+            let expected = Vec3::splat(2.0 * (1.0 - (-2.0 * seen).exp()) / seen);
+            let z = z_max(got, expected, var);
+            assert!(
+                z < 4.0,
+                "{sampling} {majorant}: {got} against {expected} (z = {z})"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_clamped_majorant_emits_with_the_clamped_absorption() {
     // A fixed global majorant at a third of sigma_t, clamped (a progressive majorant before
@@ -205,23 +239,31 @@ fn emission_up_to_one_scattering(sigma: f64, albedo: f64, le: f64, x0: Vec3) -> 
 #[test]
 fn emission_with_scattering_matches_quadrature() {
     let (sigma, albedo, le) = (1.2f32, 0.6f32, 1.5f32);
-    let expected =
-        emission_up_to_one_scattering(sigma as f64, albedo as f64, le as f64, CUBE_ENTRY);
-    for sampling in SAMPLINGS {
-        let text = emitting_cube(
-            sigma,
-            albedo,
-            &format!(
-                "[emission]\nstrength = {le}\nsampling = \"{sampling}\"\n[render]\nmax_depth = 1"
-            ),
-        );
-        let (got, var) = pixel(&text, 100_000);
-        let z = (got.x as f64 - expected) / (var.x as f64).sqrt();
-        assert!(
-            z.abs() < 4.0,
-            "{sampling}: {} against {expected} (z = {z})",
-            got.x
-        );
+    // As a coefficient, `Le` per unit length is the absorption convention's `sigma_a Le`.
+    let sigma_a = (1.0 - albedo as f64) * sigma as f64;
+    for (convention, le_absorbed) in [
+        ("absorption", le as f64),
+        ("coefficient", le as f64 / sigma_a),
+    ] {
+        let expected =
+            emission_up_to_one_scattering(sigma as f64, albedo as f64, le_absorbed, CUBE_ENTRY);
+        for sampling in SAMPLINGS {
+            let text = emitting_cube(
+                sigma,
+                albedo,
+                &format!(
+                    "[emission]\nstrength = {le}\nsampling = \"{sampling}\"\n\
+                     convention = \"{convention}\"\n[render]\nmax_depth = 1"
+                ),
+            );
+            let (got, var) = pixel(&text, 100_000);
+            let z = (got.x as f64 - expected) / (var.x as f64).sqrt();
+            assert!(
+                z.abs() < 4.0,
+                "{convention}, {sampling}: {} against {expected} (z = {z})",
+                got.x
+            );
+        }
     }
 }
 
@@ -372,6 +414,10 @@ fn bad_emission_input_is_a_clear_error() {
             "expected `tracking` or `light`",
         ),
         ("[emission]\nstrength = 1.0\nsampling = true", "sampling"),
+        (
+            "[emission]\nstrength = 1.0\nconvention = \"cycles\"",
+            "expected `absorption` or `coefficient`",
+        ),
     ];
     for (extra, needle) in cases {
         let text = emitting_cube(1.0, 0.5, extra);

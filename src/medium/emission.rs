@@ -10,6 +10,7 @@
 //! color = [1.0, 0.5, 0.2]         # [1, 1, 1]
 //! look = "blender"                # how the inputs read grids ["interpolated"]
 //! sampling = "light"              # how paths find it ["tracking"]
+//! convention = "coefficient"      # Le per unit length, as Cycles ["absorption": sigma_a * Le]
 //! ```
 //! `Le(x) = blackbody_intensity(x) * blackbody_tint * B(temperature(x)) + strength(x) * color`,
 //! where `B` is [`crate::medium::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
@@ -21,7 +22,11 @@
 //! sigma_t`: the radiative transfer equation's form (pbrt-v4's), so a point emits only where
 //! it absorbs, and under a majorant that clamps `sigma_t` the clamped medium emits with its
 //! clamped `sigma_a`. Tracking collects it at every tentative collision,
-//! `throughput * sigma_a * Le / majorant` (see `tracking::free_flight`).
+//! `throughput * sigma_a * Le / majorant` (see `tracking::free_flight`). With `convention =
+//! "coefficient"` it emits `Le(x)` per unit length wherever its density is positive, whatever
+//! the density and the albedo: Principled Volume's emission, a coefficient (Cycles emits it
+//! over the whole volume object, density or not; here only where tracking has something to
+//! track), which a clamping majorant leaves alone.
 //!
 //! `look`: with `"interpolated"` the inputs read their grids trilinearly and the emission is
 //! the blackbody of the interpolated temperature, its channels outside Rec.709's gamut
@@ -40,9 +45,10 @@
 //! - Cycles' Principled Volume: `Temperature` times the `Temperature Attribute` grid is our
 //!   temperature node's `value_scale` over that grid; `Blackbody Intensity`, `Blackbody Tint`,
 //!   `Emission Strength` and `Emission Color` are the keys of the same names. Cycles' emission
-//!   is a coefficient that does not depend on the density; ours is `sigma_a * Le`: a Cycles
-//!   emission `E` is `Le = E / sigma_a` here, so thin smoke glows less than in Cycles unless
-//!   its albedo is low (fire's soot absorbs: the fire scenes use albedo 0.5–0.6).
+//!   is a coefficient that does not depend on the density: `convention = "coefficient"`.
+//!   Under the default a Cycles emission `E` is `Le = E / sigma_a`, so thin smoke glows less
+//!   than in Cycles unless its albedo is low (fire's soot absorbs: the fire scenes use albedo
+//!   0.5–0.6).
 //! - pbrt-v4's media: `temperature` grid with `temperaturescale` and `temperatureoffset`
 //!   (`T = (v - offset) * scale`) is the node's `value_scale = scale`, `value_offset =
 //!   -offset * scale`; `Lescale` is `blackbody_intensity`, but pbrt normalises each
@@ -88,6 +94,20 @@ pub struct EmissionSpec {
     pub look: Look,
     #[serde(default)]
     pub sampling: Sampling,
+    #[serde(default)]
+    pub convention: Convention,
+}
+
+/// What `Le` is (see the module's notes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Convention {
+    /// The medium emits `sigma_a * Le` (the transfer equation's form, pbrt-v4's).
+    #[default]
+    Absorption,
+    /// The medium emits `Le` per unit length where its density is positive (Principled
+    /// Volume's emission coefficient).
+    Coefficient,
 }
 
 /// How paths find the emission (see `render::integrator`).
@@ -128,6 +148,7 @@ impl EmissionSpec {
             color: [4.0, 1.6, 0.4],
             look: Look::Interpolated,
             sampling: Sampling::Tracking,
+            convention: Convention::Absorption,
         }
     }
 }
@@ -197,6 +218,7 @@ pub struct Emission {
     color: Vec3,
     look: Look,
     pub sampling: Sampling,
+    pub convention: Convention,
 }
 
 impl Emission {
@@ -213,6 +235,7 @@ impl Emission {
             color: Vec3::from(spec.color),
             look: spec.look,
             sampling: spec.sampling,
+            convention: spec.convention,
         })
     }
 

@@ -27,7 +27,7 @@ use crate::check::check;
 use crate::field::bake::voxel_center;
 use crate::field::input::{Input, Source};
 use crate::field::{Field, FieldEval};
-use crate::medium::emission::Emission;
+use crate::medium::emission::{Convention, Emission};
 use crate::medium::phase::HenyeyGreenstein;
 use anyhow::Result;
 use glam::{IVec3, Vec3};
@@ -173,24 +173,27 @@ impl Medium {
         Ok(Interval::new(r.lo.max(0.0), r.hi.max(0.0)).map_monotonic(|v| v * self.sigma_scale))
     }
 
-    /// An upper bound of the emission `sigma_a * Le` (its largest channel) over a box: 0
-    /// where the medium does not emit.
+    /// An upper bound of the emission `sigma_a * Le` (or `Le`, as a coefficient; its largest
+    /// channel) over a box: 0 where the medium does not emit.
     pub fn emission_bound(&self, b: &Aabb) -> Result<f32> {
         let Some(e) = &self.emission else {
             return Ok(0.0);
         };
-        let absorption = match self.albedo {
-            Albedo::Constant(a) => ((Vec3::ONE - a) * self.chroma).max_element(),
-            Albedo::Read(_) => self.chroma.max_element(),
-        };
-        if absorption <= 0.0 {
-            return Ok(0.0);
-        }
         let sigma = self.sigma_t_range(b)?.hi;
         if sigma <= 0.0 {
             return Ok(0.0);
         }
-        Ok(sigma * absorption * e.bound(&self.field, b)?)
+        let per_le = match e.convention {
+            Convention::Coefficient => 1.0,
+            Convention::Absorption => match self.albedo {
+                Albedo::Constant(a) => sigma * ((Vec3::ONE - a) * self.chroma).max_element(),
+                Albedo::Read(_) => sigma * self.chroma.max_element(),
+            },
+        };
+        if per_le <= 0.0 {
+            return Ok(0.0);
+        }
+        Ok(per_le * e.bound(&self.field, b)?)
     }
 
     pub fn sampler(&self) -> MediumSampler<'_> {
@@ -251,8 +254,8 @@ impl MediumSampler<'_> {
         }
     }
 
-    /// The emission `sigma_a * Le` at `p` where tracking sees extinction `sigma_t` (the
-    /// largest channel's, clamped or not).
+    /// The emission `sigma_a * Le` (or `Le`, as a coefficient) at `p` where tracking sees
+    /// extinction `sigma_t` (the largest channel's, clamped or not): 0 where `sigma_t` is.
     #[inline]
     pub fn emitted(&mut self, p: Vec3, sigma_t: f32) -> Vec3 {
         let Some(e) = self.emission else {
@@ -261,10 +264,12 @@ impl MediumSampler<'_> {
         if sigma_t == 0.0 {
             return Vec3::ZERO;
         }
-        let absorption = (Vec3::ONE - self.albedo(p)) * self.chroma;
         let (le, bad) = e.radiance(&mut self.eval, p);
         self.bad_values += bad;
-        absorption * sigma_t * le
+        match e.convention {
+            Convention::Coefficient => le,
+            Convention::Absorption => (Vec3::ONE - self.albedo(p)) * self.chroma * sigma_t * le,
+        }
     }
 
     /// sigma_t at the lattice points `i * h` for i in `lo..=hi`, z fastest: the voxel centres

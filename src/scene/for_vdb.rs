@@ -193,7 +193,8 @@ pub fn scene_for_vdb(
             1000.0
         };
         chose += &format!(
-            ", '{}' as the temperature of blackbody emission (kelvin = {scale} x value{})",
+            ", '{}' as the temperature of blackbody emission (kelvin = {scale} x value{}, \
+             emitted as sigma_a * Le)",
             t.name,
             if blender { ", in Blender's look" } else { "" }
         );
@@ -209,7 +210,10 @@ pub fn scene_for_vdb(
             ..EmissionSpec::flame()
         })
     } else if let Some(f) = find(&FLAME_GRIDS) {
-        chose += &format!(", '{}' as the strength of an orange emission", f.name);
+        chose += &format!(
+            ", '{}' as the strength of an orange emission (emitted as sigma_a * Le)",
+            f.name
+        );
         Some(EmissionSpec {
             strength: crate::medium::emission::Input::Node(add_node(f, "", 1.0)?),
             ..EmissionSpec::flame()
