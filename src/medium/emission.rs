@@ -115,8 +115,8 @@ pub enum Convention {
 #[serde(rename_all = "lowercase")]
 pub enum Sampling {
     /// Collected by tracking alone, at the tentative collisions of every flight: the default
-    /// (on the shipped fires sampling as a light costs 2.2x for a 2% lower error: their
-    /// error is in the flame seen directly, see the README).
+    /// (on the shipped fire sampling as a light costs 1.8x for a 9% lower error: the points
+    /// it picks in the flame are mostly hidden by the flame's own density, see the README).
     #[default]
     Tracking,
     /// Also sampled as a light at every scattering event (next-event estimation from a grid
