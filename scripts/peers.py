@@ -21,14 +21,15 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NT = os.path.join(ROOT, "target", "release", "nulltrack")
 ASSETS = {"smoke": ("plume_vdb", 15.0), "cloud": ("cloud_vdb", 10.0)}
 RES, SPP, DEPTH, REF_SPP = 256, 64, 16, 1024
-# The fire row (--fire): the shipped explosion's emission alone (sun and sky off) at half its
-# resolution, Cycles 5.3 against nulltrack in both emission looks and both conventions
-# (sigma_a * Le, and Principled Volume's coefficient), channel means compared.
+# The fire rows (--fire): the shipped explosion at half its resolution. Its emission alone (sun
+# and sky off), Cycles 5.3 against nulltrack in both emission looks and both conventions
+# (sigma_a * Le, and Principled Volume's coefficient), channel means compared; then with its
+# sun and sky, efficiency against a nulltrack reference (fire_efficiency).
 FIRE = {"scene": "fire", "scale": 16.0, "res": (200, 260), "spp": 256, "depth": 32}
 
 
 def scene_of(asset):
-    name, scale = (FIRE["scene"], FIRE["scale"]) if asset == "fire" else ASSETS[asset]
+    name, scale = (FIRE["scene"], FIRE["scale"]) if asset.startswith("fire") else ASSETS[asset]
     path = os.path.join(ROOT, "scenes", name + ".toml")
     with open(path, "rb") as f:
         s = tomllib.load(f)
@@ -245,12 +246,14 @@ def main():
     ap.add_argument("--out", default="peers")
     ap.add_argument("--png", help="write the 64-spp images side by side here (DIR/ASSET.png)")
     ap.add_argument("--fire", action="store_true",
-                    help="only the fire row: emission, Cycles 5.3 against both looks")
+                    help="only the fire rows: emission against Cycles 5.3 in both looks and "
+                         "conventions, then efficiency with the sun and sky")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
     if args.fire:
-        return fire(args)
+        fire(args)
+        return fire_efficiency(args)
     rows = []
     for asset in ASSETS:
         s = scene_of(asset)
@@ -338,6 +341,52 @@ def fire(args):
                   f"({time.perf_counter() - start:.1f} s)", flush=True)
 
 
+def fire_efficiency(args):
+    """The explosion with its sun and sky, as Cycles 5.3 renders it (absorption-weighted
+    emission, which Blender's look matches): nulltrack in Blender's look, tracking alone and
+    with the emission sampled as a light, against Cycles, each timed as a whole process
+    --runs times at 64 spp; relMSE against a 1024-spp nulltrack render (Blender's look,
+    another seed)."""
+    w, h = FIRE["res"]
+    s = scene_of("fire")
+
+    def nulltrack(spp, seed, out, sampling):
+        return [NT, "render", s["path"], "--res", f"{w}x{h}", "--spp", str(spp), "--seed",
+                str(seed), "--no-png", "-o", out, "--set", f"render.max_depth={FIRE['depth']}",
+                "--set", 'emission.look="blender"', "--set", f'emission.sampling="{sampling}"']
+
+    ref = os.path.join(args.out, "fire_ref.exr")
+    if not os.path.exists(ref):
+        print(f"fire: nulltrack reference, {REF_SPP} spp ...", flush=True)
+        subprocess.run(nulltrack(REF_SPP, 1000, ref, "tracking"), check=True,
+                       capture_output=True)
+    rows, shown = [], []
+    for name, cmd in [
+        ("nulltrack, Blender's look", lambda seed, out: nulltrack(SPP, seed, out, "tracking")),
+        ("nulltrack, Blender's look, emission as a light",
+         lambda seed, out: nulltrack(SPP, seed, out, "light")),
+        ("Cycles 5.3 unbiased (null scattering)",
+         lambda seed, out: [sys.executable, os.path.abspath(__file__), "cycles", "fire_lit",
+                            str(SPP), str(seed), out, "absorption", args.out]),
+    ]:
+        walls, errs = [], []
+        for run in range(args.runs):
+            img = os.path.join(args.out, f"fire_{''.join(c for c in name if c.isalnum())}_{run}.exr")
+            start = time.perf_counter()
+            subprocess.run(cmd(run + 1, img), check=True, capture_output=True)
+            walls.append(time.perf_counter() - start)
+            errs.append(relmse(img, ref))
+        wall, err = statistics.median(walls), statistics.median(errs)
+        rows.append((name, wall, err, 1.0 / (err * wall)))
+        shown.append(img)
+        print(f"fire {name:48} wall {wall:6.2f} s  relMSE {err:.3e}  "
+              f"efficiency {1.0 / (err * wall):6.1f}", flush=True)
+    print(f"fire: nulltrack (tracking) / Cycles 5.3 = {rows[0][3] / rows[2][3]:.2f}x")
+    if args.png:
+        os.makedirs(args.png, exist_ok=True)
+        png(shown + [ref], os.path.join(args.png, "peers_fire.png"))
+
+
 def voxel_size(vdb):
     info = json.loads(subprocess.run([NT, "info", vdb, "--json"], check=True,
                                      capture_output=True, text=True).stdout)
@@ -349,10 +398,11 @@ if __name__ == "__main__":
     if argv and argv[0] in ("mitsuba", "cycles", "cycles34"):
         kind, asset, spp, seed, out, option, work = argv[:7]
         s = scene_of(asset)
-        if asset == "fire":
+        if asset in ("fire", "fire_lit"):
             s["emission"]["convention"] = option.strip('"')
-            s["sun"]["irradiance"] = [0.0, 0.0, 0.0]
-            s["environment"]["radiance"] = [0.0, 0.0, 0.0]
+            if asset == "fire":
+                s["sun"]["irradiance"] = [0.0, 0.0, 0.0]
+                s["environment"]["radiance"] = [0.0, 0.0, 0.0]
             render_cycles(s, int(spp), int(seed), out, False, res=FIRE["res"],
                           depth=FIRE["depth"])
         elif kind == "mitsuba":
