@@ -40,8 +40,8 @@ pub trait Extinction {
     fn emits(&self) -> bool {
         false
     }
-    /// The emission `sigma_a * Le` at distance `t` inside `seg`, where tracking saw
-    /// extinction `sigma`.
+    /// The emission `sigma_a * Le` (or `Le`, as a coefficient) at distance `t` inside `seg`,
+    /// where tracking saw extinction `sigma`.
     fn emitted(&mut self, _t: f32, _sigma: f32, _seg: &Segment) -> Vec3 {
         Vec3::ZERO
     }
@@ -255,7 +255,8 @@ pub fn importance_ratio_tracking(
 }
 
 /// The transmittance estimator of shadow rays and of a path's last flight
-/// (`render.transmittance`).
+/// (`render.transmittance`; an emitting medium's last flight is tracked instead, to collect
+/// the emission on the way).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Transmittance {

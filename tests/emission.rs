@@ -273,7 +273,9 @@ fn emission_with_scattering_matches_quadrature() {
 /// each of 64 pixels and channels, and its mean square near 1).
 #[test]
 fn a_core_inside_a_scattering_shell_renders_the_same_sampled_as_a_light() {
-    let text = |sampling: &str| {
+    // Different seeds: renders sharing one would share every camera flight, and their
+    // difference would be smaller than the two variances say.
+    let text = |sampling: &str, seed: u32| {
         format!(
             r#"
 [camera]
@@ -293,6 +295,7 @@ color = [20.0, 8.0, 2.0]
 sampling = "{sampling}"
 [render]
 max_depth = 8
+seed = {seed}
 [density]
 output = "shell"
 [density.nodes.shell]
@@ -304,33 +307,42 @@ radius = 0.25
 "#
         )
     };
-    let film = |sampling: &str| {
-        let mut r = Renderer::new(&scene_from(&text(sampling))).unwrap_or_else(|e| panic!("{e:#}"));
+    let film = |sampling: &str, seed: u32| {
+        let mut r =
+            Renderer::new(&scene_from(&text(sampling, seed))).unwrap_or_else(|e| panic!("{e:#}"));
         r.pass(4000);
         r.film().pixels.clone()
     };
-    let (a, b) = (film("tracking"), film("light"));
+    let (a, b) = (film("tracking", 1), film("light", 2));
     let mut z2 = Vec::new();
     for (p, q) in a.iter().zip(&b) {
-        let d = p.mean().as_vec3() - q.mean().as_vec3();
-        let var = p.variance_of_mean().as_vec3() + q.variance_of_mean().as_vec3();
-        let z = d / var.max(Vec3::splat(1e-20)).powf(0.5);
-        assert!(
-            z.abs().max_element() < 4.5,
-            "{} against {} (z {z})",
-            p.mean(),
-            q.mean()
-        );
-        z2.extend(z.to_array().map(|v| v * v));
+        let d = (p.mean().as_vec3() - q.mean().as_vec3()).to_array();
+        let var = (p.variance_of_mean().as_vec3() + q.variance_of_mean().as_vec3()).to_array();
+        for (d, var) in d.into_iter().zip(var) {
+            // Pixels that miss the sphere see nothing in either render: no information.
+            if var == 0.0 {
+                assert_eq!(d, 0.0, "{} against {}", p.mean(), q.mean());
+                continue;
+            }
+            let z = d / var.sqrt();
+            assert!(z.abs() < 4.5, "{} against {} (z {z})", p.mean(), q.mean());
+            z2.push(z * z);
+        }
     }
-    // 192 values of z^2, each of mean 1 and variance 2: their mean within 5 sigma of 1.
+    assert!(
+        z2.len() > 100,
+        "only {} pixel channels see the sphere",
+        z2.len()
+    );
+    // Values of z^2, each of mean 1 and variance 2: their mean within 5 sigma of 1.
     let mean = z2.iter().sum::<f32>() / z2.len() as f32;
     let tol = 5.0 * (2.0 / z2.len() as f32).sqrt();
     assert!((mean - 1.0).abs() < tol, "mean z^2 {mean}");
 }
 
-/// The light's density over volume integrates to 1, each cell holds the medium's emission
-/// bound over its box, and points fall into cells in proportion to their bounds (a
+/// The light's density in each cell is the medium's emission bound over the cell's box,
+/// divided by the sum of the bounds times the cell's volume (so it integrates to 1), each
+/// cell holds that bound, and points fall into cells in proportion to their bounds (a
 /// chi-square test over the cells expecting at least 20 of 200000 points, the rest pooled).
 #[test]
 fn the_emission_light_samples_cells_by_their_bounds() {
@@ -342,28 +354,30 @@ fn the_emission_light_samples_cells_by_their_bounds() {
     let r = Renderer::new(&scene).unwrap();
     let light = r.volume_light.as_ref().expect("the fire emits");
     let grid = light.grid();
+    // Each cell's density is its bound (the medium's, over the cell's box) over the sum of
+    // the bounds times the cell's volume.
+    let bounds: Vec<f64> = (0..grid.len() as u32)
+        .map(|c| r.medium.emission_bound(&grid.cell_box(c)).unwrap().max(0.0) as f64)
+        .collect();
     let volume = {
         let b = grid.cell_box(0);
-        (b.max - b.min).element_product()
+        (b.max - b.min).element_product() as f64
     };
-    let integral: f64 = (0..grid.len() as u32)
-        .map(|c| light.pdf(grid.cell_box(c).center()) as f64 * volume as f64)
-        .sum();
-    assert!(
-        (integral - 1.0).abs() < 1e-4,
-        "the density integrates to {integral}"
-    );
-    for c in (0..grid.len() as u32).step_by(97) {
-        let bound = r.medium.emission_bound(&grid.cell_box(c)).unwrap();
-        assert_eq!(grid.values[c as usize], bound, "cell {c}");
+    let total: f64 = bounds.iter().sum();
+    for (c, bound) in bounds.iter().enumerate() {
+        let expected = bound / (total * volume);
+        let got = light.pdf(grid.cell_box(c as u32).center()) as f64;
+        assert!(
+            (got - expected).abs() <= 1e-6 * expected,
+            "cell {c}: density {got}, expected {expected}"
+        );
     }
     let n = 200_000;
     let mut counts = vec![0u32; grid.len()];
     let mut rng = nulltrack::rng::Rng::new(7, 0);
     for _ in 0..n {
         let v = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let (p, pdf) = light.sample(rng.next_f32(), v);
-        assert_eq!(pdf, light.pdf(p), "at {p}");
+        let (p, _) = light.sample(rng.next_f32(), v);
         counts[grid.index(grid.cell_of(p)) as usize] += 1;
     }
     let total: f64 = grid.values.iter().map(|v| *v as f64).sum();
@@ -644,7 +658,7 @@ fn blenders_look_averages_the_voxels_blackbody_where_the_default_interpolates() 
         ("interpolated", blackbody::radiance(2000.0)),
         (
             "blender",
-            0.5 * (blackbody::radiance(1000.0) + blackbody::radiance(3000.0)),
+            0.5 * (blackbody::radiance_signed(1000.0) + blackbody::radiance_signed(3000.0)),
         ),
     ] {
         let extra = format!(

@@ -20,8 +20,9 @@ pub struct VolumeLight {
     /// The cells that emit, and the running sum of their bounds (the last is the total).
     cells: Vec<u32>,
     cdf: Vec<f64>,
-    /// The density of a point per unit bound: 1 / (total bound x cell volume).
-    pdf_scale: f32,
+    /// Each cell's density of a point per unit volume: its bound / (total bound x cell
+    /// volume), computed in double precision.
+    density: Vec<f32>,
 }
 
 impl VolumeLight {
@@ -53,9 +54,14 @@ impl VolumeLight {
             return Ok(None);
         }
         let b = grid.cell_box(0);
-        let volume = (b.max - b.min).element_product();
+        let volume = (b.max - b.min).element_product() as f64;
+        let density = grid
+            .values
+            .iter()
+            .map(|v| (*v as f64 / (total * volume)) as f32)
+            .collect();
         Ok(Some(VolumeLight {
-            pdf_scale: (1.0 / (total * volume as f64)) as f32,
+            density,
             grid,
             cells,
             cdf,
@@ -70,10 +76,10 @@ impl VolumeLight {
             .cdf
             .partition_point(|c| *c <= target)
             .min(self.cells.len() - 1);
-        let c = self.cells[k];
-        let b = self.grid.cell_box(c);
+        let b = self.grid.cell_box(self.cells[k]);
         let p = b.min + v * (b.max - b.min);
-        (p, self.grid.values[c as usize] * self.pdf_scale)
+        // The density of the cell `p` lies in (a point rounded onto a face belongs to one).
+        (p, self.pdf(p))
     }
 
     /// The density [`VolumeLight::sample`] picks `p` with, per unit volume.
@@ -82,7 +88,7 @@ impl VolumeLight {
             return 0.0;
         }
         let c = self.grid.index(self.grid.cell_of(p));
-        self.grid.values[c as usize] * self.pdf_scale
+        self.density[c as usize]
     }
 
     /// The grid of per-cell bounds.

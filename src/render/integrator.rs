@@ -6,7 +6,7 @@
 //!
 //! Emission is collected along every free flight (`tracking::free_flight`), the flight after
 //! the last scattering event included (it does not scatter, but sees the flame in front of
-//! it). Where it is also sampled as a light (`emission.sampling = "light"`, the default), each
+//! it). Where it is also sampled as a light (`emission.sampling = "light"`, not the default), each
 //! scattering event at `p` picks a point `q` by the light's grid (`light::volume`, density
 //! `p_L(q)` per unit volume) and adds `phase * T(p, q) * sigma_a Le(q) / (p_L r^2 + phase *
 //! maj(q))`, `r = |q - p|`, with ratio-tracked `T`; and the flight that leaves `p` weighs what
@@ -176,7 +176,8 @@ impl<'a> Integrator<'a> {
     }
 
     /// Next-event estimation of the medium's emission from `p` (a path travelling along `d`),
-    /// weighted against the flight that leaves `p` (see the module's notes).
+    /// weighted against the flight that leaves `p` (see the module's notes). Its lookup at the
+    /// point it picks counts, and teaches a learning majorant, like any other.
     fn sample_emission(&self, ctx: &mut PathContext<'a>, rng: &mut Rng, p: Vec3, d: Vec3) -> Vec3 {
         let Some(light) = self.volume_light else {
             return Vec3::ZERO;
