@@ -48,6 +48,32 @@ fn noise_is_deterministic_per_seed_and_differs_between_seeds() {
 }
 
 #[test]
+fn the_octave_kernel_equals_the_reference_bit_for_bit() {
+    // Every octave count (chunks of 8 lanes, short last chunks, the 1- and 2-octave
+    // fallback), every shape, lacunarities that are not powers of two, and points on both
+    // sides of the lattice's zero, far from the origin included.
+    let mut rng = Rng::new(11, 0);
+    let pts: Vec<Vec3> = (0..2000)
+        .map(|i| {
+            let r = if i % 4 == 0 { 4000.0 } else { 30.0 };
+            rng.in_box(Vec3::splat(-r), Vec3::splat(r))
+        })
+        .collect();
+    for octaves in 1..=24 {
+        for kind in KINDS {
+            let n = FractalNoise::new(kind, 0.37, octaves, 2.13, 0.55, 1.2, 0.1, octaves as u64);
+            for p in &pts {
+                let (a, b) = (n.eval(*p), n.eval_reference(*p));
+                assert!(
+                    a.to_bits() == b.to_bits() || a == b,
+                    "{kind:?}, {octaves} octaves at {p}: {a} against the reference's {b}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn noise_stays_within_its_bound_and_its_slope_bound() {
     let mut rng = Rng::new(11, 0);
     for kind in KINDS {

@@ -14,6 +14,7 @@ pub mod bake;
 pub mod compile;
 pub mod input;
 pub mod noise;
+pub mod perlin;
 pub mod shapes;
 pub mod spec;
 pub mod vdb;

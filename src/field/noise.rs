@@ -1,5 +1,5 @@
-//! Gradient noise (Perlin's improved noise, 2002) with a seeded permutation, summed over
-//! octaves as fbm, ridged or turbulence, with proven bounds on value and slope.
+//! Fractal noise: gradient noise ([`super::perlin`]) summed over octaves as fbm, ridged or
+//! turbulence, with proven bounds on value and slope.
 //!
 //! ```toml
 //! [density.nodes.detail]
@@ -22,120 +22,15 @@
 //!   `1 - x`: the first sum is at most `f'(x) (1 + 2 (1/2 + 1/2)) <= 3 * 15/8`, the second
 //!   at most 1. The clamp keeps the bound.
 
+use super::perlin::{LANES, Octaves, Perlin};
 use super::{Field, FieldEval, Node, check, finite};
 use crate::bbox::{Aabb, Interval};
-use crate::rng::Rng;
 use anyhow::Result;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 /// Slope bound of the base noise along one axis (see the module doc).
 const SLOPE: f32 = 6.625;
-
-/// Improved Perlin noise with a permutation shuffled from a seed.
-#[derive(Clone, Debug)]
-pub struct Perlin {
-    perm: [u8; 512],
-}
-
-fn fade(t: f32) -> f32 {
-    t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
-}
-
-/// Perlin's 12 cube-edge gradients, padded to 16 (as in his reference `grad`), as a table so
-/// that the hash selects a gradient without branches.
-const GRADIENTS: [[f32; 3]; 16] = [
-    [1.0, 1.0, 0.0],
-    [-1.0, 1.0, 0.0],
-    [1.0, -1.0, 0.0],
-    [-1.0, -1.0, 0.0],
-    [1.0, 0.0, 1.0],
-    [-1.0, 0.0, 1.0],
-    [1.0, 0.0, -1.0],
-    [-1.0, 0.0, -1.0],
-    [0.0, 1.0, 1.0],
-    [0.0, -1.0, 1.0],
-    [0.0, 1.0, -1.0],
-    [0.0, -1.0, -1.0],
-    [1.0, 1.0, 0.0],
-    [0.0, -1.0, 1.0],
-    [-1.0, 1.0, 0.0],
-    [0.0, -1.0, -1.0],
-];
-
-fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
-    let g = GRADIENTS[(hash & 15) as usize];
-    g[0] * x + g[1] * y + g[2] * z
-}
-
-/// floor as an integer, by truncation: baseline x86-64 has no floor instruction, and
-/// `f32::floor` is a library call. Saturates far outside the noise's useful range.
-fn floor(x: f32) -> i64 {
-    let t = x as i64;
-    t - (x < t as f32) as i64
-}
-
-fn lerp(t: f32, a: f32, b: f32) -> f32 {
-    a + t * (b - a)
-}
-
-impl Perlin {
-    pub fn new(seed: u64) -> Self {
-        let mut p: [u8; 256] = std::array::from_fn(|i| i as u8);
-        let mut rng = Rng::new(seed, 0x6e6f697365);
-        for i in (1..256).rev() {
-            let j = (rng.next_u32() as usize) % (i + 1);
-            p.swap(i, j);
-        }
-        Perlin {
-            perm: std::array::from_fn(|i| p[i & 255]),
-        }
-    }
-
-    /// Noise in [-1, 1], zero at integer lattice points.
-    pub fn noise(&self, p: Vec3) -> f32 {
-        let (fx, fy, fz) = (floor(p.x), floor(p.y), floor(p.z));
-        let (x, y, z) = (p.x - fx as f32, p.y - fy as f32, p.z - fz as f32);
-        // Lattice coordinates wrap with period 256, like the permutation.
-        let (xi, yi, zi) = (
-            (fx & 255) as usize,
-            (fy & 255) as usize,
-            (fz & 255) as usize,
-        );
-        let (u, v, w) = (fade(x), fade(y), fade(z));
-        let pm = &self.perm;
-        let a = pm[xi] as usize + yi;
-        let (aa, ab) = (pm[a] as usize + zi, pm[a + 1] as usize + zi);
-        let b = pm[xi + 1] as usize + yi;
-        let (ba, bb) = (pm[b] as usize + zi, pm[b + 1] as usize + zi);
-        let n = lerp(
-            w,
-            lerp(
-                v,
-                lerp(u, grad(pm[aa], x, y, z), grad(pm[ba], x - 1.0, y, z)),
-                lerp(
-                    u,
-                    grad(pm[ab], x, y - 1.0, z),
-                    grad(pm[bb], x - 1.0, y - 1.0, z),
-                ),
-            ),
-            lerp(
-                v,
-                lerp(
-                    u,
-                    grad(pm[aa + 1], x, y, z - 1.0),
-                    grad(pm[ba + 1], x - 1.0, y, z - 1.0),
-                ),
-                lerp(
-                    u,
-                    grad(pm[ab + 1], x, y - 1.0, z - 1.0),
-                    grad(pm[bb + 1], x - 1.0, y - 1.0, z - 1.0),
-                ),
-            ),
-        );
-        n.clamp(-1.0, 1.0)
-    }
-}
 
 /// How octaves are combined.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -159,6 +54,10 @@ pub struct FractalNoise {
     pub amplitude: f32,
     pub offset: f32,
     perlin: Perlin,
+    /// Each octave's amplitude, `amplitude gain^o` (by repeated products, as the sum runs).
+    amp: Vec<f32>,
+    /// The octaves' lattice positions, [`LANES`] at a time.
+    lanes: Vec<Octaves>,
 }
 
 /// Shifts each octave's lattice so octaves do not share the zero at the origin.
@@ -176,6 +75,26 @@ impl FractalNoise {
         offset: f32,
         seed: u64,
     ) -> Self {
+        let (mut amp, mut freq, mut a, mut f) = (Vec::new(), Vec::new(), amplitude, frequency);
+        for _ in 0..octaves {
+            amp.push(a);
+            freq.push(f);
+            a *= gain;
+            f *= lacunarity;
+        }
+        let lanes = (0..octaves as usize)
+            .step_by(LANES)
+            .map(|first| {
+                let len = LANES.min(octaves as usize - first);
+                let lane = |k: usize| (first + k.min(len - 1)) as f32;
+                let shift = |c: usize| std::array::from_fn(|k| (OCTAVE_SHIFT * lane(k))[c]);
+                Octaves {
+                    len,
+                    freq: std::array::from_fn(|k| freq[first + k.min(len - 1)]),
+                    shift: [shift(0), shift(1), shift(2)],
+                }
+            })
+            .collect();
         FractalNoise {
             fractal,
             frequency,
@@ -185,22 +104,45 @@ impl FractalNoise {
             amplitude,
             offset,
             perlin: Perlin::new(seed),
+            amp,
+            lanes,
+        }
+    }
+
+    /// Calls `f(o, n)` with each octave's base noise `n` in turn.
+    #[inline]
+    fn each_octave(&self, p: Vec3, mut f: impl FnMut(usize, f32)) {
+        for (chunk, oct) in self.lanes.iter().enumerate() {
+            let n = self.perlin.octaves(p, oct);
+            for (k, v) in n.iter().enumerate().take(oct.len) {
+                f(chunk * LANES + k, *v);
+            }
+        }
+    }
+
+    /// The reference: each octave by [`Perlin::noise`] (tests and `bench graph`).
+    pub fn eval_reference(&self, p: Vec3) -> f32 {
+        let mut sum = 0.0;
+        for (chunk, oct) in self.lanes.iter().enumerate() {
+            let n = self.perlin.octaves_reference(p, oct);
+            for (k, v) in n.iter().enumerate().take(oct.len) {
+                sum += self.amp[chunk * LANES + k] * self.shape(*v);
+            }
+        }
+        self.offset + sum
+    }
+
+    fn shape(&self, n: f32) -> f32 {
+        match self.fractal {
+            Fractal::Fbm => n,
+            Fractal::Ridged => (1.0 - n.abs()) * (1.0 - n.abs()),
+            Fractal::Turbulence => n.abs(),
         }
     }
 
     pub fn eval(&self, p: Vec3) -> f32 {
-        let (mut sum, mut amp, mut freq) = (0.0, self.amplitude, self.frequency);
-        for o in 0..self.octaves {
-            let n = self.perlin.noise(p * freq + OCTAVE_SHIFT * o as f32);
-            sum += amp
-                * match self.fractal {
-                    Fractal::Fbm => n,
-                    Fractal::Ridged => (1.0 - n.abs()) * (1.0 - n.abs()),
-                    Fractal::Turbulence => n.abs(),
-                };
-            amp *= self.gain;
-            freq *= self.lacunarity;
-        }
+        let mut sum = 0.0;
+        self.each_octave(p, |o, n| sum += self.amp[o] * self.shape(n));
         self.offset + sum
     }
 
@@ -252,10 +194,9 @@ impl FractalNoise {
     /// above it nearly a point: much tighter than widening the sum by the total slope.
     pub fn range_over_box(&self, c: Vec3, h: Vec3) -> Interval {
         let (mut lo, mut hi) = (self.offset, self.offset);
-        let (mut amp, mut freq) = (self.amplitude, self.frequency);
-        for o in 0..self.octaves {
-            let n = self.perlin.noise(c * freq + OCTAVE_SHIFT * o as f32);
-            let r = SLOPE * freq * (h.x + h.y + h.z);
+        let width = h.x + h.y + h.z;
+        self.each_octave(c, |o, n| {
+            let r = SLOPE * self.lanes[o / LANES].freq[o % LANES] * width;
             let n = Interval::new((n - r).max(-1.0), (n + r).min(1.0));
             // |n| over the interval.
             let a = if n.lo <= 0.0 && n.hi >= 0.0 {
@@ -268,12 +209,10 @@ impl FractalNoise {
                 Fractal::Ridged => Interval::new((1.0 - a.hi).powi(2), (1.0 - a.lo).powi(2)),
                 Fractal::Turbulence => a,
             };
-            let scaled = shaped.map_monotonic(|v| amp * v);
+            let scaled = shaped.map_monotonic(|v| self.amp[o] * v);
             lo += scaled.lo;
             hi += scaled.hi;
-            amp *= self.gain;
-            freq *= self.lacunarity;
-        }
+        });
         Interval::new(lo, hi).intersect(self.bound())
     }
 }

@@ -1,10 +1,12 @@
-//! `bench graph`: ns per density-graph evaluation, and bake time and memory at two voxel
-//! sizes.
+//! `bench graph`: ns per octave of fractal noise (the octave kernel against the one-octave
+//! reference), ns per density-graph evaluation, and bake time and memory at two voxel sizes.
 
-use super::lookups::lookup_points;
+use super::lookups::{lookup_points, ns_per_lookup};
 use crate::field::Field;
+use crate::field::noise::{Fractal, FractalNoise};
 use crate::scene::Scene;
 use anyhow::Result;
+use glam::Vec3;
 use std::path::Path;
 use std::time::Instant;
 
@@ -12,6 +14,7 @@ use std::time::Instant;
 /// and half of it.
 pub fn run(path: &Path, n: usize) -> Result<()> {
     let field = Scene::load(path)?.field()?;
+    octaves(n);
     eval(&field, n)?;
     let h = field.bake_voxel();
     bake(&field, &[h, h / 2.0])
@@ -38,6 +41,22 @@ fn eval(field: &Field, n: usize) -> Result<()> {
         field.node_count()
     );
     Ok(())
+}
+
+/// ns per octave of fbm at 3, 5, 8 and 12 octaves, the kernel against the reference, at
+/// points along rays through a box 64 noise cells wide, on one thread.
+fn octaves(n: usize) {
+    let pts = lookup_points(Vec3::splat(-32.0), Vec3::splat(32.0), 0.05, n, true, 9);
+    for octaves in [3, 5, 8, 12] {
+        let noise = FractalNoise::new(Fractal::Fbm, 1.0, octaves, 2.0, 0.5, 1.0, 0.0, 1);
+        let per_octave = |f: &dyn Fn(Vec3) -> f32| ns_per_lookup(&pts, 5, f) / octaves as f64;
+        let kernel = per_octave(&|p| noise.eval(p));
+        let reference = per_octave(&|p| noise.eval_reference(p));
+        println!(
+            "fbm, {octaves} octaves: {kernel:.1} ns per octave, reference {reference:.1} ({:.2}x)",
+            reference / kernel
+        );
+    }
 }
 
 /// Bake time and memory at each voxel size.
