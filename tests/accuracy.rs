@@ -1,6 +1,7 @@
 //! The progressive render at the samples users render: within noise of the exact-majorant
 //! render at 64 spp, in passes of 4 and in one pass of 64, on a pure VDB scene (the
-//! translated Blender cloud) and on the multi-grid + noise scene.
+//! translated Blender cloud), on the multi-grid + noise scene and on the procedural
+//! cloudscape.
 
 mod common;
 
@@ -71,6 +72,13 @@ fn assert_within_noise(name: &str) {
         );
         assert_agrees(&p, &noise, &format!("{name}, passes of {pass_spp}"));
     }
+}
+
+#[test]
+fn the_procedural_cloudscape_renders_within_noise_of_the_exact_majorant_at_64_spp() {
+    // Kilometres of noise down to 1 m, no file: the progressive majorant learns what the
+    // pilot's random lookups missed in 62 m cells.
+    assert_within_noise("cloudscape.toml");
 }
 
 #[test]

@@ -259,6 +259,45 @@ fn values_are_zero_outside_the_support() {
 }
 
 #[test]
+fn the_finest_noise_wavelength_is_found_through_transforms_and_warps() {
+    // fbm at frequency 4 with 3 octaves of lacunarity 2: finest wavelength 1/16, seen through
+    // a transform that scales it by 3 (x) and 0.5 (y, z): 1/32 in the scene; a warp of 2
+    // octaves at frequency 2 adds 1/4; a sphere alone has none.
+    let field = |output: &str| {
+        graph(&format!(
+            r#"output = "{output}"
+[nodes.ball]
+kind = "sphere"
+radius = 1.0
+[nodes.detail]
+kind = "fbm"
+frequency = 4.0
+octaves = 3
+[nodes.squashed]
+kind = "transform"
+input = "detail"
+scale = [3.0, 0.5, 0.5]
+[nodes.masked]
+kind = "mul"
+inputs = ["ball", "squashed"]
+[nodes.warped]
+kind = "warp"
+input = "ball"
+frequency = 2.0
+octaves = 2
+[nodes.both]
+kind = "add"
+inputs = ["warped", "masked"]
+"#
+        ))
+    };
+    assert_eq!(field("ball").finest_wavelength(), None);
+    assert_eq!(field("warped").finest_wavelength(), Some(0.25));
+    assert_eq!(field("masked").finest_wavelength(), Some(1.0 / 32.0));
+    assert_eq!(field("both").finest_wavelength(), Some(1.0 / 32.0));
+}
+
+#[test]
 fn composite_graphs_evaluate_to_the_hand_computed_result() {
     let field = graph(&format!(
         r#"output = "out"

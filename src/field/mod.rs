@@ -171,6 +171,27 @@ impl Field {
             .min_by(|a, b| a.spacing.min_element().total_cmp(&b.spacing.min_element()))
     }
 
+    /// The shortest wavelength of the noise the density reads (a noise's or a warp's finest
+    /// octave, in scene units: a transform above it scales it), if it reads any noise: the
+    /// detail a bake must resolve, at two voxels per wavelength.
+    pub fn finest_wavelength(&self) -> Option<f32> {
+        self.finest_below(self.output())
+    }
+
+    fn finest_below(&self, i: usize) -> Option<f32> {
+        let (own, stretch) = match &self.nodes[i].op {
+            Op::Noise(n) => (Some(n.0.finest_wavelength()), 1.0),
+            Op::Warp(w) => (Some(w.finest_wavelength()), 1.0),
+            Op::Transform(t) => (None, t.smallest_scale()),
+            _ => (None, 1.0),
+        };
+        let inputs = self
+            .inputs_of(i)
+            .into_iter()
+            .filter_map(|j| self.finest_below(j));
+        inputs.map(|w| w * stretch).chain(own).reduce(f32::min)
+    }
+
     /// Whether the density is one VDB grid, read as is (its tree maxima are exact majorants).
     pub fn is_pure_vdb(&self) -> bool {
         matches!(self.nodes[self.output()].op, Op::Vdb(_))

@@ -54,8 +54,10 @@ pub struct FractalNoise {
     pub amplitude: f32,
     pub offset: f32,
     perlin: Perlin,
-    /// Each octave's amplitude, `amplitude gain^o` (by repeated products, as the sum runs).
+    /// Each octave's amplitude, `amplitude gain^o`, and frequency, `frequency lacunarity^o`
+    /// (by repeated products, as the sum runs).
     amp: Vec<f32>,
+    freq: Vec<f32>,
     /// The octaves' lattice positions, [`LANES`] at a time.
     lanes: Vec<Octaves>,
 }
@@ -105,6 +107,7 @@ impl FractalNoise {
             offset,
             perlin: Perlin::new(seed),
             amp,
+            freq,
             lanes,
         }
     }
@@ -144,6 +147,11 @@ impl FractalNoise {
         let mut sum = 0.0;
         self.each_octave(p, |o, n| sum += self.amp[o] * self.shape(n));
         self.offset + sum
+    }
+
+    /// The wavelength of the finest octave, `1 / (frequency lacunarity^(octaves - 1))`.
+    pub fn finest_wavelength(&self) -> f32 {
+        1.0 / self.freq[self.freq.len() - 1]
     }
 
     /// `sum |amplitude gain^o|`: the largest magnitude the octave sum can reach.
@@ -196,7 +204,7 @@ impl FractalNoise {
         let (mut lo, mut hi) = (self.offset, self.offset);
         let width = h.x + h.y + h.z;
         self.each_octave(c, |o, n| {
-            let r = SLOPE * self.lanes[o / LANES].freq[o % LANES] * width;
+            let r = SLOPE * self.freq[o] * width;
             let n = Interval::new((n - r).max(-1.0), (n + r).min(1.0));
             // |n| over the interval.
             let a = if n.lo <= 0.0 && n.hi >= 0.0 {
@@ -300,7 +308,7 @@ impl NoiseSpec {
 
 /// A noise node (boxed: the permutation table would make every node large).
 #[derive(Clone, Debug)]
-pub struct NoiseNode(Box<FractalNoise>);
+pub struct NoiseNode(pub(super) Box<FractalNoise>);
 
 impl NoiseNode {
     pub fn new(noise: FractalNoise) -> NoiseNode {

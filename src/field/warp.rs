@@ -110,6 +110,17 @@ pub struct Transform {
     to_input: Affine3A,
 }
 
+impl Transform {
+    /// The smallest factor a length is scaled by from the input's space into this node's.
+    pub(super) fn smallest_scale(&self) -> f32 {
+        let m = self.to_input.inverse().matrix3;
+        m.x_axis
+            .length()
+            .min(m.y_axis.length())
+            .min(m.z_axis.length())
+    }
+}
+
 impl Node for Transform {
     fn inputs(&self) -> Vec<usize> {
         vec![self.input]
@@ -188,6 +199,11 @@ pub struct Warp {
 }
 
 impl Warp {
+    /// Its displacement's finest wavelength.
+    pub(super) fn finest_wavelength(&self) -> f32 {
+        self.noise[0].finest_wavelength()
+    }
+
     /// The largest displacement along each axis.
     fn reach(&self) -> Vec3 {
         Vec3::from_array(std::array::from_fn(|a| {

@@ -83,8 +83,10 @@ pub fn run(
     );
     drop(r);
     let dir = crate::files::TempDir::new("bench")?;
-    let h = base.field()?.bake_voxel();
+    let field = base.field()?;
+    let h = field.bake_voxel();
     let mut baked = Vec::new();
+    let mut finest = None;
     for k in 0..levels {
         let hk = h / (1u32 << k) as f32;
         reset_peak_rss();
@@ -104,6 +106,25 @@ pub fn run(
             bake + total
         );
         baked.push((bake + first, rel));
+        finest = Some((hk, report));
+    }
+    if let (Some(lambda), Some((hk, report))) = (field.finest_wavelength(), finest) {
+        // Active voxels grow as the inverse cube of the voxel size where the medium is
+        // resolved already; the bytes per voxel are the last bake's.
+        let h_equal = lambda / 2.0;
+        let n = report.active_voxels as f64 * (hk as f64 / h_equal as f64).powi(3);
+        let bytes = report.voxel_bytes as f64 / report.active_voxels.max(1) as f64;
+        let how = if h_equal >= hk {
+            "at or above the last row".to_string()
+        } else {
+            format!("scaled from the bake at {hk}: not attempted")
+        };
+        println!(
+            "a bake resolving the finest noise octave (wavelength {lambda}, 2 voxels per \
+             wavelength: voxel size {h_equal}) holds about {n:.2e} voxels, {:.0} MiB of voxel \
+             data ({how})",
+            n * bytes / (1u64 << 20) as f64,
+        );
     }
     crate::measure::chart::write(
         &out.join("ladder"),
