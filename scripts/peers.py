@@ -26,6 +26,14 @@ RES, SPP, DEPTH, REF_SPP = 256, 64, 16, 1024
 # (sigma_a * Le, and Principled Volume's coefficient), channel means compared; then with its
 # sun and sky, efficiency against a nulltrack reference (fire_efficiency).
 FIRE = {"scene": "fire", "scale": 16.0, "res": (200, 260), "spp": 256, "depth": 32}
+# The procedural row (--procedural): a 2 m cube of fine, high-contrast fbm (5 octaves from
+# frequency 6, thresholded so that about half the cube is empty), no file. Cycles 5.3 renders
+# Blender's Noise Texture through its unbiased null scattering (a majorant octree it fills by
+# evaluating the shader at random points) and through ray marching at a 50x smaller step than
+# its default (its own reference); nulltrack renders a matched fbm progressively and under the
+# interval bound (`bench accuracy`). Each bias is the image mean over its own reference's.
+PROC = {"res": (160, 160), "spp": 256, "frequency": 6.0, "octaves": 5, "density": 20.0,
+        "step_rate": 0.02, "depth": 16}
 
 
 def scene_of(asset):
@@ -192,6 +200,145 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     bpy.ops.render.render(write_still=True)
 
 
+def render_cycles_noise(spp, seed, out, marched):
+    """PROC's cube in Cycles 5.3: density = scale x map_range(noise fac, 0.5 .. 0.6), the
+    Noise Texture in object space (5 octaves: detail 4, roughness 0.5, lacunarity 2,
+    normalized, so its fac is 0.5 + noise / 2 over the octaves' amplitude sum)."""
+    import bpy
+    from mathutils import Vector
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    bpy.ops.mesh.primitive_cube_add(size=2.0)
+    cube = bpy.context.active_object
+    mat = bpy.data.materials.new("noise")
+    mat.use_nodes = True
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    nodes.clear()
+    coords = nodes.new("ShaderNodeTexCoord")
+    noise = nodes.new("ShaderNodeTexNoise")
+    noise.noise_dimensions = "3D"
+    noise.inputs["Scale"].default_value = PROC["frequency"]
+    noise.inputs["Detail"].default_value = PROC["octaves"] - 1
+    noise.inputs["Roughness"].default_value = 0.5
+    noise.inputs["Lacunarity"].default_value = 2.0
+    links.new(coords.outputs["Object"], noise.inputs["Vector"])
+    remap = nodes.new("ShaderNodeMapRange")
+    remap.inputs["From Min"].default_value = 0.5
+    remap.inputs["From Max"].default_value = 0.6
+    remap.clamp = True
+    links.new(noise.outputs["Fac"], remap.inputs["Value"])
+    pv = nodes.new("ShaderNodeVolumePrincipled")
+    pv.inputs["Color"].default_value = (0.9, 0.9, 0.9, 1.0)
+    pv.inputs["Absorption Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    scale = nodes.new("ShaderNodeMath")
+    scale.operation = "MULTIPLY"
+    scale.inputs[1].default_value = PROC["density"]
+    links.new(remap.outputs["Result"], scale.inputs[0])
+    links.new(scale.outputs["Value"], pv.inputs["Density"])
+    output = nodes.new("ShaderNodeOutputMaterial")
+    links.new(pv.outputs["Volume"], output.inputs["Volume"])
+    cube.data.materials.append(mat)
+    s = procedural_scene()
+    world = bpy.data.worlds.new("environment")
+    world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Color"].default_value = (
+        *s["environment"]["radiance"], 1.0)
+    scene.world = world
+    sun = s["sun"]
+    e = max(sun["irradiance"])
+    lamp = bpy.data.lights.new("sun", "SUN")
+    lamp.energy, lamp.color, lamp.angle = e, [c / e for c in sun["irradiance"]], 0.0
+    lamp_obj = bpy.data.objects.new("sun", lamp)
+    lamp_obj.rotation_euler = Vector(sun["direction"]).to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(lamp_obj)
+    cam = s["camera"]
+    camera = bpy.data.cameras.new("camera")
+    camera.lens_unit, camera.sensor_fit = "FOV", "VERTICAL"
+    camera.angle = math.radians(cam["fov"])
+    cam_obj = bpy.data.objects.new("camera", camera)
+    cam_obj.location = cam["eye"]
+    look = Vector(cam["target"]) - Vector(cam["eye"])
+    cam_obj.rotation_euler = look.to_track_quat("-Z", "Y").to_euler()
+    scene.collection.objects.link(cam_obj)
+    scene.camera = cam_obj
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device, c.samples, c.seed = "CPU", spp, seed
+    c.use_adaptive_sampling = c.use_denoising = False
+    c.light_sampling_threshold = c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.max_bounces, c.volume_bounces = PROC["depth"], PROC["depth"] - 1
+    c.volume_biased = marched
+    if marched:
+        c.volume_step_rate = PROC["step_rate"]
+        c.volume_max_steps = 100000
+    c.pixel_filter_type, c.filter_width = "BOX", 1.0
+    scene.render.threads_mode, scene.render.threads = "FIXED", 2
+    scene.render.resolution_x, scene.render.resolution_y = PROC["res"]
+    scene.render.resolution_percentage = 100
+    scene.view_settings.view_transform, scene.view_settings.look = "Standard", "None"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    scene.render.image_settings.color_mode = "RGB"
+    scene.render.filepath = out
+    bpy.ops.render.render(write_still=True)
+
+
+def procedural_scene():
+    """PROC's cube as a nulltrack scene: fbm thresholded where Blender's normalized fac lies
+    in 0.5 .. 0.6, i.e. where fbm / (its amplitude sum, 1.9375) lies in 0 .. 0.2."""
+    a = sum(0.5 ** o for o in range(PROC["octaves"]))
+    return {
+        "camera": {"eye": [0.0, -4.5, 1.2], "target": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0],
+                   "fov": 30.0, "resolution": list(PROC["res"])},
+        "sun": {"direction": [-0.6, 0.35, -0.75], "irradiance": [3.2, 3.0, 2.7]},
+        "environment": {"radiance": [0.22, 0.28, 0.38]},
+        "medium": {"density_scale": PROC["density"], "albedo": [0.9, 0.9, 0.9], "g": 0.0},
+        "render": {"spp": PROC["spp"], "pass_spp": 4, "max_depth": PROC["depth"],
+                   "majorant": {"kind": "grid", "source": "progressive"}},
+        "density": {"output": "cube_noise", "nodes": {
+            "cube": {"kind": "box", "size": [2.0, 2.0, 2.0]},
+            "noise": {"kind": "fbm", "frequency": PROC["frequency"],
+                      "octaves": PROC["octaves"]},
+            "contrast": {"kind": "remap", "input": "noise", "from": [0.0, 0.2 * a]},
+            "cube_noise": {"kind": "mul", "inputs": ["cube", "contrast"]}}},
+    }
+
+
+def toml_of(value, table=""):
+    """A scene dictionary as TOML (tables of tables, arrays of numbers and strings)."""
+    plain = {k: v for k, v in value.items() if not isinstance(v, dict)}
+    lines = [f"[{table}]"] if table and plain else []
+    lines += [f"{k} = {json.dumps(v)}" for k, v in plain.items()]
+    for k, v in value.items():
+        if isinstance(v, dict):
+            lines += ["", *toml_of(v, f"{table}.{k}" if table else k)]
+    return lines
+
+
+def procedural(args):
+    """Cycles 5.3's bias on fine procedural noise beside nulltrack's, each against its own
+    reference: image means per channel."""
+    cycles = {}
+    for name, marched, seed in (("null scattering", False, 1), ("ray marching", True, 2)):
+        out = os.path.join(args.out, f"noise_cycles_{'marched' if marched else 'null'}.exr")
+        start = time.perf_counter()
+        subprocess.run([sys.executable, os.path.abspath(__file__), "cycles_noise", "-",
+                        str(PROC["spp"]), str(seed), out, json.dumps(marched), args.out],
+                       check=True, capture_output=True)
+        cycles[name] = channel_means(out)
+        print(f"Cycles 5.3 {name}: {time.perf_counter() - start:.1f} s", flush=True)
+    ratio = cycles["null scattering"] / cycles["ray marching"]
+    print(f"Cycles 5.3 null scattering / its ray marching at step rate {PROC['step_rate']}: "
+          f"{ratio[0]:.4f} {ratio[1]:.4f} {ratio[2]:.4f}", flush=True)
+    path = os.path.join(args.out, "noise_cube.toml")
+    with open(path, "w") as f:
+        f.write("\n".join(toml_of(procedural_scene())) + "\n")
+    log = subprocess.run([NT, "bench", "accuracy", path, "--spp", str(PROC["spp"]),
+                          "--pass-spp", "4"], check=True, capture_output=True, text=True)
+    print("nulltrack, progressive against the interval bound (bench accuracy):\n" + log.stdout,
+          flush=True)
+
+
 def nulltrack_cmd(s, spp, seed, out, majorant):
     cmd = [NT, "render", s["path"], "--res", f"{RES}x{RES}", "--spp", str(spp), "--seed",
            str(seed), "--no-png", "-o", out, "--set", f"render.max_depth={DEPTH}",
@@ -245,12 +392,17 @@ def main():
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--out", default="peers")
     ap.add_argument("--png", help="write the 64-spp images side by side here (DIR/ASSET.png)")
+    ap.add_argument("--procedural", action="store_true",
+                    help="only the procedural row: Cycles 5.3's bias on fine noise against "
+                         "its ray marching, beside nulltrack's against its interval bound")
     ap.add_argument("--fire", action="store_true",
                     help="only the fire rows: emission against Cycles 5.3 in both looks and "
                          "conventions, then efficiency with the sun and sky")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    if args.procedural:
+        return procedural(args)
     if args.fire:
         fire(args)
         return fire_efficiency(args)
@@ -395,7 +547,9 @@ def voxel_size(vdb):
 
 if __name__ == "__main__":
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
-    if argv and argv[0] in ("mitsuba", "cycles", "cycles34"):
+    if argv and argv[0] == "cycles_noise":
+        render_cycles_noise(int(argv[2]), int(argv[3]), argv[4], json.loads(argv[5]))
+    elif argv and argv[0] in ("mitsuba", "cycles", "cycles34"):
         kind, asset, spp, seed, out, option, work = argv[:7]
         s = scene_of(asset)
         if asset in ("fire", "fire_lit"):
