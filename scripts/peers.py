@@ -29,11 +29,14 @@ FIRE = {"scene": "fire", "scale": 16.0, "res": (200, 260), "spp": 256, "depth": 
 # The procedural row (--procedural): a 2 m cube of fine, high-contrast fbm (5 octaves from
 # frequency 6, thresholded so that about half the cube is empty), no file. Cycles 5.3 renders
 # Blender's Noise Texture through its unbiased null scattering (a majorant octree it fills by
-# evaluating the shader at random points) and through ray marching at a 50x smaller step than
-# its default (its own reference); nulltrack renders a matched fbm progressively and under the
-# interval bound (`bench accuracy`). Each bias is the image mean over its own reference's.
-PROC = {"res": (160, 160), "spp": 256, "frequency": 6.0, "octaves": 5, "density": 20.0,
-        "step_rate": 0.02, "depth": 16}
+# evaluating the shader at random points) and through ray marching at 10x and 20x smaller
+# steps than its default (its own reference: the two agree when the steps are small enough);
+# nulltrack renders a matched fbm progressively and under the interval bound (`bench
+# accuracy`). Each bias is the image mean over its own reference's. Cycles at 80x80 and 64 spp
+# (image means need no more; ray marching at a twentieth of its step costs 20x), nulltrack at
+# 160x160 and 256 spp.
+PROC = {"res": (160, 160), "spp": 256, "cycles_res": (80, 80), "cycles_spp": 64,
+        "frequency": 6.0, "octaves": 5, "density": 20.0, "step_rates": (0.1, 0.05), "depth": 16}
 
 
 def scene_of(asset):
@@ -200,7 +203,7 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     bpy.ops.render.render(write_still=True)
 
 
-def render_cycles_noise(spp, seed, out, marched):
+def render_cycles_noise(spp, seed, out, step_rate):
     """PROC's cube in Cycles 5.3: density = scale x map_range(noise fac, 0.5 .. 0.6), the
     Noise Texture in object space (5 octaves: detail 4, roughness 0.5, lacunarity 2,
     normalized, so its fac is 0.5 + noise / 2 over the octaves' amplitude sum)."""
@@ -267,13 +270,13 @@ def render_cycles_noise(spp, seed, out, marched):
     c.use_adaptive_sampling = c.use_denoising = False
     c.light_sampling_threshold = c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
     c.max_bounces, c.volume_bounces = PROC["depth"], PROC["depth"] - 1
-    c.volume_biased = marched
-    if marched:
-        c.volume_step_rate = PROC["step_rate"]
+    c.volume_biased = step_rate > 0.0
+    if step_rate > 0.0:
+        c.volume_step_rate = step_rate
         c.volume_max_steps = 100000
     c.pixel_filter_type, c.filter_width = "BOX", 1.0
     scene.render.threads_mode, scene.render.threads = "FIXED", 2
-    scene.render.resolution_x, scene.render.resolution_y = PROC["res"]
+    scene.render.resolution_x, scene.render.resolution_y = PROC["cycles_res"]
     scene.render.resolution_percentage = 100
     scene.view_settings.view_transform, scene.view_settings.look = "Standard", "None"
     scene.render.image_settings.file_format = "OPEN_EXR"
@@ -319,17 +322,23 @@ def procedural(args):
     """Cycles 5.3's bias on fine procedural noise beside nulltrack's, each against its own
     reference: image means per channel."""
     cycles = {}
-    for name, marched, seed in (("null scattering", False, 1), ("ray marching", True, 2)):
-        out = os.path.join(args.out, f"noise_cycles_{'marched' if marched else 'null'}.exr")
+    runs = [("null scattering", 0.0)] + [(f"ray marching at step rate {r}", r)
+                                         for r in PROC["step_rates"]]
+    for seed, (name, rate) in enumerate(runs, start=1):
+        out = os.path.join(args.out, f"noise_cycles_{rate}.exr")
         start = time.perf_counter()
         subprocess.run([sys.executable, os.path.abspath(__file__), "cycles_noise", "-",
-                        str(PROC["spp"]), str(seed), out, json.dumps(marched), args.out],
+                        str(PROC["cycles_spp"]), str(seed), out, str(rate),
+                        str(PROC["frequency"])],
                        check=True, capture_output=True)
         cycles[name] = channel_means(out)
-        print(f"Cycles 5.3 {name}: {time.perf_counter() - start:.1f} s", flush=True)
-    ratio = cycles["null scattering"] / cycles["ray marching"]
-    print(f"Cycles 5.3 null scattering / its ray marching at step rate {PROC['step_rate']}: "
-          f"{ratio[0]:.4f} {ratio[1]:.4f} {ratio[2]:.4f}", flush=True)
+        print(f"Cycles 5.3 {name}: {time.perf_counter() - start:.1f} s, image mean "
+              f"{cycles[name][0]:.4f} {cycles[name][1]:.4f} {cycles[name][2]:.4f}", flush=True)
+    finest = runs[-1][0]
+    for name, _ in runs[:-1]:
+        ratio = cycles[name] / cycles[finest]
+        print(f"Cycles 5.3 {name} / {finest}: {ratio[0]:.4f} {ratio[1]:.4f} {ratio[2]:.4f}",
+              flush=True)
     path = os.path.join(args.out, "noise_cube.toml")
     with open(path, "w") as f:
         f.write("\n".join(toml_of(procedural_scene())) + "\n")
@@ -395,6 +404,8 @@ def main():
     ap.add_argument("--procedural", action="store_true",
                     help="only the procedural row: Cycles 5.3's bias on fine noise against "
                          "its ray marching, beside nulltrack's against its interval bound")
+    ap.add_argument("--frequency", type=float, default=PROC["frequency"],
+                    help="the procedural row's noise frequency (its finest octave is 16x it)")
     ap.add_argument("--fire", action="store_true",
                     help="only the fire rows: emission against Cycles 5.3 in both looks and "
                          "conventions, then efficiency with the sun and sky")
@@ -402,6 +413,7 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
     if args.procedural:
+        PROC["frequency"] = args.frequency
         return procedural(args)
     if args.fire:
         fire(args)
@@ -548,7 +560,8 @@ def voxel_size(vdb):
 if __name__ == "__main__":
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:]
     if argv and argv[0] == "cycles_noise":
-        render_cycles_noise(int(argv[2]), int(argv[3]), argv[4], json.loads(argv[5]))
+        PROC["frequency"] = float(argv[6])
+        render_cycles_noise(int(argv[2]), int(argv[3]), argv[4], float(argv[5]))
     elif argv and argv[0] in ("mitsuba", "cycles", "cycles34"):
         kind, asset, spp, seed, out, option, work = argv[:7]
         s = scene_of(asset)
