@@ -115,7 +115,7 @@ pub fn run(
         let n = report.active_voxels as f64 * (hk as f64 / h_equal as f64).powi(3);
         let bytes = report.voxel_bytes as f64 / report.active_voxels.max(1) as f64;
         let how = if h_equal >= hk {
-            "at or above the last row".to_string()
+            "the ladder reached it".to_string()
         } else {
             format!("scaled from the bake at {hk}: not attempted")
         };
