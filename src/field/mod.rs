@@ -6,8 +6,9 @@
 //! which it is zero (its support), and a conservative range of its values over any box
 //! (interval arithmetic down to the VDB trees' own min/max). Each family of kinds keeps its
 //! scene keys, checks and those three answers side by side in its own file: [`vdb`],
-//! [`arith`] (constants, folds, maps), [`noise`], [`shapes`], [`warp`] (warp, transform);
-//! [`spec`] is the registry of kinds and [`compile`] builds the node list.
+//! [`arith`] (constants, folds, maps), [`noise`] (over [`perlin`], the gradient noise),
+//! [`shapes`], [`warp`] (warp, transform); [`spec`] is the registry of kinds and [`compile`]
+//! builds the node list.
 
 pub mod arith;
 pub mod bake;
