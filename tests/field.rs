@@ -298,6 +298,66 @@ inputs = ["warped", "masked"]
 }
 
 #[test]
+fn a_map_that_skips_the_later_terms_of_a_sum_gives_the_same_values() {
+    // A smoothstep over coverage minus erosion skips the erosion wherever the coverage is
+    // below its lower edge (the cloudscape's pattern); an identity affine in between turns
+    // that off. Both graphs must agree bit for bit, inside the box where the skip applies
+    // and outside it.
+    let graph_with = |between: &str| {
+        graph(&format!(
+            r#"output = "cloud"
+[nodes.layer]
+kind = "box"
+size = [4.0, 4.0, 2.0]
+edge = 0.5
+[nodes.coverage]
+kind = "fbm"
+frequency = 0.7
+octaves = 4
+[nodes.shaped]
+kind = "add"
+inputs = ["coverage", "layer"]
+[nodes.erosion]
+kind = "turbulence"
+frequency = 6.0
+octaves = 6
+amplitude = 0.3
+[nodes.eroded]
+kind = "sub"
+inputs = ["shaped", "erosion"]
+[nodes.identity]
+kind = "affine"
+input = "eroded"
+[nodes.body]
+kind = "smoothstep"
+input = "{between}"
+from = [1.0, 1.2]
+[nodes.cloud]
+kind = "mul"
+inputs = ["layer", "body"]
+"#
+        ))
+    };
+    let (skipping, full) = (graph_with("eroded"), graph_with("identity"));
+    let (mut a, mut b) = (skipping.evaluator(), full.evaluator());
+    let mut rng = Rng::new(12, 0);
+    let mut inside = 0;
+    for _ in 0..100_000 {
+        let p = rng.in_box(Vec3::new(-3.0, -3.0, -1.5), Vec3::new(3.0, 3.0, 1.5));
+        let (x, y) = (a.eval(p), b.eval(p));
+        assert!(
+            x == y,
+            "at {p}: {x} skipping against {y} evaluating every term"
+        );
+        inside += (x > 0.0) as u32;
+    }
+    assert!(
+        inside > 1000,
+        "only {inside} points inside the cloud: the test shows nothing"
+    );
+}
+
+#[test]
 fn composite_graphs_evaluate_to_the_hand_computed_result() {
     let field = graph(&format!(
         r#"output = "out"

@@ -16,7 +16,7 @@
 //!
 //! Ranges: folds combine their inputs' intervals; maps are monotonic, so they map the ends.
 
-use super::{Field, FieldEval, Node, check, finite};
+use super::{Field, FieldEval, Node, Op, check, finite};
 use crate::bbox::{Aabb, Interval};
 use anyhow::Result;
 use glam::Vec3;
@@ -137,6 +137,60 @@ impl FoldOp {
 pub struct Fold {
     pub op: FoldOp,
     pub inputs: Vec<usize>,
+    /// For a sum or a difference: a box and the range there of what the inputs after the
+    /// first add (or subtract), set once the graph is built (`Field::compile_with`), so that
+    /// a map the first input alone already pins to a constant skips the others ([`Map`]).
+    pub(super) rest: Option<(Aabb, Interval)>,
+}
+
+/// A fold's value, or the interval it is known to lie in (see [`Fold::eval_or_settle`]).
+enum Partial {
+    Value(f32),
+    Within(Interval),
+}
+
+impl Fold {
+    /// The range over `b` of the inputs after the first, for a sum or a difference.
+    pub(super) fn rest_range(&self, f: &Field, b: &Aabb) -> Option<Interval> {
+        if !matches!(self.op, FoldOp::Add | FoldOp::Sub) {
+            return None;
+        }
+        let mut ranges = self.inputs[1..].iter().map(|i| f.range_of(*i, b).ok());
+        let first = ranges.next()??;
+        ranges.try_fold(first, |acc, r| Some(acc + r?))
+    }
+
+    /// The value at `p`; or, where the first input's value and the others' range put it in
+    /// an interval that `settled` accepts, that interval, without evaluating the others.
+    /// The interval is widened by a relative 1e-5 (far more than the rounding of the sum in
+    /// another order), so the value lies in it.
+    fn eval_or_settle(
+        &self,
+        ev: &mut FieldEval,
+        p: Vec3,
+        settled: impl Fn(Interval) -> bool,
+    ) -> Partial {
+        let mut acc = ev.node(self.inputs[0], p);
+        if let Some((b, rest)) = self.rest
+            && b.contains(p)
+        {
+            let within = self.op.apply(Interval::point(acc), rest);
+            let slack = 1e-5 * (within.lo.abs().max(within.hi.abs()) + f32::MIN_POSITIVE);
+            let within = Interval::new(within.lo - slack, within.hi + slack);
+            if settled(within) {
+                return Partial::Within(within);
+            }
+        }
+        for i in &self.inputs[1..] {
+            // A product that is zero stays zero: skip the other inputs (the noise of a
+            // masked medium is evaluated only where the mask is not zero).
+            if self.op == FoldOp::Mul && acc == 0.0 {
+                return Partial::Value(0.0);
+            }
+            acc = self.op.apply(acc, ev.node(*i, p));
+        }
+        Partial::Value(acc)
+    }
 }
 
 impl Node for Fold {
@@ -154,16 +208,10 @@ impl Node for Fold {
         }
     }
     fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
-        let mut acc = ev.node(self.inputs[0], p);
-        for i in &self.inputs[1..] {
-            // A product that is zero stays zero: skip the other inputs (the noise of a
-            // masked medium is evaluated only where the mask is not zero).
-            if self.op == FoldOp::Mul && acc == 0.0 {
-                return 0.0;
-            }
-            acc = self.op.apply(acc, ev.node(*i, p));
+        match self.eval_or_settle(ev, p, |_| false) {
+            Partial::Value(v) => v,
+            Partial::Within(_) => unreachable!("nothing settles"),
         }
-        acc
     }
     fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {
         let mut acc = f.range_of(self.inputs[0], b)?;
@@ -348,7 +396,21 @@ impl Node for Map {
     fn support(&self, f: &Field) -> Aabb {
         keeps_zero(f.support_of(self.input), self.zero_maps_to())
     }
+    /// Over a sum or a difference, the first term alone may decide the value: where the
+    /// others' range cannot move the sum out of a flat part of the map (a clamp's or remap's
+    /// ends), they are not evaluated (erosion subtracted from coverage that is already below
+    /// a smoothstep's lower edge). The map is monotonic, so it is constant on an interval
+    /// exactly when its ends map to one value; the result is the same, bit for bit.
     fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
+        if let Op::Fold(f) = &ev.field.nodes[self.input].op
+            && f.rest.is_some()
+        {
+            let flat = |r: Interval| self.op.apply(r.lo) == self.op.apply(r.hi);
+            return match f.eval_or_settle(ev, p, flat) {
+                Partial::Value(v) => self.op.apply(v),
+                Partial::Within(r) => self.op.apply(r.lo),
+            };
+        }
         self.op.apply(ev.node(self.input, p))
     }
     fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {

@@ -5,6 +5,7 @@
 use super::spec::GraphSpec;
 use super::vdb::Loader;
 use super::{Field, NodeEntry, Op};
+use crate::bbox::Interval;
 use anyhow::{Result, bail};
 use std::collections::HashMap;
 use std::path::Path;
@@ -152,6 +153,22 @@ impl Field {
         }
         field.outputs = outputs.iter().map(|(_, name)| index[name]).collect();
         (field.grids, field.finest_voxel) = loader.finish();
+        // Sums and differences learn their later inputs' range over the medium's box, where
+        // a map above them may skip those inputs (`arith::Map`).
+        let b = field.support();
+        if b.is_finite() {
+            let rests: Vec<Option<Interval>> = (field.nodes.iter())
+                .map(|n| match &n.op {
+                    Op::Fold(f) => f.rest_range(&field, &b),
+                    _ => None,
+                })
+                .collect();
+            for (n, rest) in field.nodes.iter_mut().zip(rests) {
+                if let Op::Fold(f) = &mut n.op {
+                    f.rest = rest.map(|r| (b, r));
+                }
+            }
+        }
         Ok(field)
     }
 

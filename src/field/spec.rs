@@ -143,6 +143,7 @@ impl NodeSpec {
             Add(_) | Sub(_) | Mul(_) | Min(_) | Max(_) => Op::Fold(Fold {
                 op: self.fold().expect("a fold").0,
                 inputs: inputs.to_vec(),
+                rest: None,
             }),
             Clamp(s) => map(s.map()),
             Affine(s) => map(s.map()),
