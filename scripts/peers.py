@@ -103,10 +103,9 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     """`half_voxel`: Blender 3.4 puts voxel ijk's value at index ijk + 0.5 (Cycles 5 at ijk,
     as OpenVDB does), so its volume is moved back by that much."""
     import bpy
-    from mathutils import Vector
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
-    cam, med, sun = s["camera"], s["medium"], s["sun"]
+    med = s["medium"]
 
     volume = bpy.data.volumes.new("medium")
     volume.filepath = s["vdb"]
@@ -143,6 +142,16 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     mat.node_tree.links.new(pv.outputs["Volume"], output.inputs["Volume"])
     volume.materials.append(mat)
 
+    light_and_frame(scene, s)
+    cycles_render(scene, spp, seed, out, res, depth, biased)
+
+
+def light_and_frame(scene, s):
+    """The scene's constant environment, its sun (a sun lamp's strength is its irradiance;
+    it shines along its local -Z) and its camera."""
+    import bpy
+    from mathutils import Vector
+    cam, sun = s["camera"], s["sun"]
     world = bpy.data.worlds.new("environment")
     world.use_nodes = True
     bg = world.node_tree.nodes["Background"]
@@ -150,7 +159,6 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     bg.inputs["Strength"].default_value = 1.0
     scene.world = world
 
-    # A sun lamp's strength is its irradiance; it shines along its local -Z.
     e = max(sun["irradiance"])
     if e > 0.0:
         lamp = bpy.data.lights.new("sun", "SUN")
@@ -172,6 +180,12 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     scene.collection.objects.link(cam_obj)
     scene.camera = cam_obj
 
+
+def cycles_render(scene, spp, seed, out, res, depth, biased, step_rate=1.0, max_steps=None):
+    """Renders `scene` with Cycles as the README's settings say: CPU, 2 threads, no adaptive
+    sampling, denoising, light threshold or clamping, box filter, Standard view, 32-bit EXR.
+    `biased` ray-marches at `step_rate` (Blender 3.4 always does), else null scattering."""
+    import bpy
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"
@@ -185,9 +199,11 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     c.max_bounces = depth
     c.volume_bounces = depth - 1
     c.transparent_max_bounces = 64
-    if hasattr(c, "volume_biased"):  # Blender 3.4 always ray-marches
+    if hasattr(c, "volume_biased"):
         c.volume_biased = biased
-    c.volume_step_rate = 1.0
+    c.volume_step_rate = step_rate
+    if max_steps is not None:
+        c.volume_max_steps = max_steps
     c.pixel_filter_type = "BOX"
     c.filter_width = 1.0
     scene.render.threads_mode = "FIXED"
@@ -208,7 +224,6 @@ def render_cycles_noise(spp, seed, out, step_rate):
     Noise Texture in object space (5 octaves: detail 4, roughness 0.5, lacunarity 2,
     normalized, so its fac is 0.5 + noise / 2 over the octaves' amplitude sum)."""
     import bpy
-    from mathutils import Vector
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     bpy.ops.mesh.primitive_cube_add(size=2.0)
@@ -241,49 +256,10 @@ def render_cycles_noise(spp, seed, out, step_rate):
     output = nodes.new("ShaderNodeOutputMaterial")
     links.new(pv.outputs["Volume"], output.inputs["Volume"])
     cube.data.materials.append(mat)
-    s = procedural_scene()
-    world = bpy.data.worlds.new("environment")
-    world.use_nodes = True
-    world.node_tree.nodes["Background"].inputs["Color"].default_value = (
-        *s["environment"]["radiance"], 1.0)
-    scene.world = world
-    sun = s["sun"]
-    e = max(sun["irradiance"])
-    lamp = bpy.data.lights.new("sun", "SUN")
-    lamp.energy, lamp.color, lamp.angle = e, [c / e for c in sun["irradiance"]], 0.0
-    lamp_obj = bpy.data.objects.new("sun", lamp)
-    lamp_obj.rotation_euler = Vector(sun["direction"]).to_track_quat("-Z", "Y").to_euler()
-    scene.collection.objects.link(lamp_obj)
-    cam = s["camera"]
-    camera = bpy.data.cameras.new("camera")
-    camera.lens_unit, camera.sensor_fit = "FOV", "VERTICAL"
-    camera.angle = math.radians(cam["fov"])
-    cam_obj = bpy.data.objects.new("camera", camera)
-    cam_obj.location = cam["eye"]
-    look = Vector(cam["target"]) - Vector(cam["eye"])
-    cam_obj.rotation_euler = look.to_track_quat("-Z", "Y").to_euler()
-    scene.collection.objects.link(cam_obj)
-    scene.camera = cam_obj
-    scene.render.engine = "CYCLES"
-    c = scene.cycles
-    c.device, c.samples, c.seed = "CPU", spp, seed
-    c.use_adaptive_sampling = c.use_denoising = False
-    c.light_sampling_threshold = c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
-    c.max_bounces, c.volume_bounces = PROC["depth"], PROC["depth"] - 1
-    c.volume_biased = step_rate > 0.0
-    if step_rate > 0.0:
-        c.volume_step_rate = step_rate
-        c.volume_max_steps = 100000
-    c.pixel_filter_type, c.filter_width = "BOX", 1.0
-    scene.render.threads_mode, scene.render.threads = "FIXED", 2
-    scene.render.resolution_x, scene.render.resolution_y = PROC["cycles_res"]
-    scene.render.resolution_percentage = 100
-    scene.view_settings.view_transform, scene.view_settings.look = "Standard", "None"
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.image_settings.color_depth = "32"
-    scene.render.image_settings.color_mode = "RGB"
-    scene.render.filepath = out
-    bpy.ops.render.render(write_still=True)
+    light_and_frame(scene, procedural_scene())
+    marched = step_rate > 0.0
+    cycles_render(scene, spp, seed, out, PROC["cycles_res"], PROC["depth"], marched,
+                  step_rate if marched else 1.0, 100000 if marched else None)
 
 
 def procedural_scene():

@@ -44,15 +44,16 @@ pub enum Fractal {
 }
 
 /// Fractal noise: `offset + sum over octaves o of amplitude gain^o g(n(p frequency lacunarity^o))`.
+/// Read-only once built: `amp`, `freq` and `lanes` are derived from the keys.
 #[derive(Clone, Debug)]
 pub struct FractalNoise {
-    pub fractal: Fractal,
-    pub frequency: f32,
-    pub octaves: u32,
-    pub lacunarity: f32,
-    pub gain: f32,
-    pub amplitude: f32,
-    pub offset: f32,
+    fractal: Fractal,
+    frequency: f32,
+    octaves: u32,
+    lacunarity: f32,
+    gain: f32,
+    amplitude: f32,
+    offset: f32,
     perlin: Perlin,
     /// Each octave's amplitude, `amplitude gain^o`, and frequency, `frequency lacunarity^o`
     /// (by repeated products, as the sum runs).
