@@ -1,5 +1,20 @@
 //! A pinhole camera looking from `eye` at `target`, with a vertical field of view and a box
-//! pixel filter (uniform jitter inside each pixel).
+//! pixel filter (uniform jitter inside each pixel); and the shutter, when a frame's samples
+//! are taken.
+//!
+//! ```toml
+//! [camera]
+//! shutter = [-0.25, 0.25]     # open and close, in frames from the frame [Blender's: 0.5, centred]
+//! fps = 24.0                  # frames per second [24]
+//! [camera.close]              # optional: the camera moves over the shutter
+//! eye = [4.2, -6.0, 3.0]      # eye and target at shutter close (`eye`, `target`: at open)
+//! target = [1.2, 1.2, 1.6]
+//! ```
+//! A sample's time is drawn only where something moves (`[motion]`, `camera.close`): without
+//! either, `shutter` and `fps` change nothing. Times are stratified per pixel: sample `i` of
+//! a pixel (counted over all passes) takes the radical inverse of `i` in base 2, rotated by an
+//! offset drawn once per pixel, so every prefix of a pixel's samples (every pass) spreads
+//! over the whole shutter, and the other random numbers of a path are those of a still render.
 
 use crate::check::{MAX_COORDINATE, check};
 use anyhow::Result;
@@ -8,16 +23,83 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug)]
 pub struct Camera {
-    pub eye: Vec3,
-    forward: Vec3,
-    right: Vec3,
-    up: Vec3,
+    /// Where it is (at shutter open, if it moves).
+    open: Pose,
+    /// Where it is at shutter close, if it moves.
+    close: Option<Pose>,
+    /// `camera.up`.
+    up_hint: Vec3,
     /// tan(fov / 2) scaled per axis.
     half_w: f32,
     half_h: f32,
     pub width: u32,
     pub height: u32,
 }
+
+/// An eye, its target and its orthonormal view frame.
+#[derive(Clone, Copy, Debug)]
+struct Pose {
+    eye: Vec3,
+    target: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+}
+
+impl Pose {
+    fn new(eye: Vec3, target: Vec3, up: Vec3) -> Pose {
+        let forward = (target - eye).normalize();
+        let right = forward.cross(up).normalize();
+        Pose {
+            eye,
+            target,
+            forward,
+            right,
+            up: right.cross(forward),
+        }
+    }
+}
+
+/// The shutter: open and close in frames from the frame, and the frame rate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shutter {
+    pub open: f32,
+    pub close: f32,
+    pub fps: f32,
+}
+
+impl Shutter {
+    /// The largest `|t|` of the shutter (frames).
+    pub fn longest(&self) -> f32 {
+        self.open.abs().max(self.close.abs())
+    }
+
+    /// The fraction of the shutter (in [0, 1)) of sample `index` of a pixel whose offset is
+    /// `offset` (in [0, 1)): the radical inverse of `index` rotated by `offset`.
+    pub fn fraction(index: u32, offset: f32) -> f32 {
+        let u = (index.reverse_bits() as f64 / 4294967296.0) as f32 + offset;
+        if u >= 1.0 { u - 1.0 } else { u }
+    }
+
+    /// The time (frames from the frame) at fraction `s` of the shutter.
+    pub fn time(&self, s: f32) -> f32 {
+        self.open + (self.close - self.open) * s
+    }
+}
+
+/// The eye and target at shutter close.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CloseSpec {
+    pub eye: [f32; 3],
+    pub target: [f32; 3],
+}
+
+/// Blender's default shutter: half a frame, centred on the frame.
+pub const BLENDER_SHUTTER: [f32; 2] = [-0.25, 0.25];
+const DEFAULT_FPS: f32 = 24.0;
+/// Shutters longer than this many frames from the frame are refused.
+const MAX_SHUTTER: f32 = 1000.0;
 
 fn default_up() -> [f32; 3] {
     [0.0, 1.0, 0.0]
@@ -41,6 +123,24 @@ pub struct CameraSpec {
     pub fov: f32,
     #[serde(default = "default_resolution")]
     pub resolution: [u32; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shutter: Option<[f32; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub close: Option<CloseSpec>,
+}
+
+impl CameraSpec {
+    /// The shutter: `shutter` and `fps`, or Blender's defaults.
+    pub fn shutter(&self) -> Shutter {
+        let [open, close] = self.shutter.unwrap_or(BLENDER_SHUTTER);
+        Shutter {
+            open,
+            close,
+            fps: self.fps.unwrap_or(DEFAULT_FPS),
+        }
+    }
 }
 
 /// Images of more pixels than this are refused before the film is allocated, and
@@ -49,40 +149,38 @@ use crate::files::image::{MAX_PIXELS, MAX_SIDE};
 
 impl Camera {
     pub fn new(spec: &CameraSpec) -> Result<Camera> {
-        let (eye, target, up) = (
-            Vec3::from(spec.eye),
-            Vec3::from(spec.target),
-            Vec3::from(spec.up),
-        );
-        for (key, v) in [
-            ("camera.eye", eye),
-            ("camera.target", target),
-            ("camera.up", up),
-        ] {
-            check(v.is_finite(), key, "finite", v)?;
+        let up = Vec3::from(spec.up);
+        check(up.is_finite(), "camera.up", "finite", up)?;
+        let open = Camera::pose(spec.eye, spec.target, up, "camera")?;
+        let close = spec
+            .close
+            .as_ref()
+            .map(|c| Camera::pose(c.eye, c.target, up, "camera.close"))
+            .transpose()?;
+        if let Some(c) = &close {
+            // The pose between the two must be one too.
+            for s in [0.25, 0.5, 0.75] {
+                let (eye, target) = (open.eye.lerp(c.eye, s), open.target.lerp(c.target, s));
+                Camera::pose(eye.into(), target.into(), up, "camera.close")
+                    .map_err(|e| e.context("the camera's pose halfway through the shutter"))?;
+            }
         }
-        for (key, v) in [("camera.eye", eye), ("camera.target", target)] {
+        if let Some(s) = spec.shutter {
             check(
-                v.abs().max_element() <= MAX_COORDINATE,
-                key,
-                "within 1e7 of the origin (float positions are too coarse beyond)",
-                v,
+                s.iter().all(|t| t.is_finite() && t.abs() <= MAX_SHUTTER) && s[0] <= s[1],
+                "camera.shutter",
+                "[open, close] in frames from the frame, open <= close, within 1000 frames",
+                s,
             )?;
         }
-        let view = target - eye;
-        check(
-            view.length() > 1e-6,
-            "camera.target",
-            "different from camera.eye",
-            spec.target,
-        )?;
-        let forward = view.normalize();
-        check(
-            up.length() > 1e-6 && up.normalize().cross(forward).length() > 1e-4,
-            "camera.up",
-            "not parallel to the view direction",
-            spec.up,
-        )?;
+        if let Some(fps) = spec.fps {
+            check(
+                fps.is_finite() && fps > 0.0 && fps <= 1e6,
+                "camera.fps",
+                "a frame rate above 0 (at most 1e6)",
+                fps,
+            )?;
+        }
         check(
             spec.fov > 0.0 && spec.fov < 180.0,
             "camera.fov",
@@ -109,14 +207,11 @@ impl Camera {
             "at most 67M pixels in all (8192x8192; the film needs 56 bytes a pixel)",
             spec.resolution,
         )?;
-        let right = forward.cross(up).normalize();
-        let up = right.cross(forward);
         let half_h = (spec.fov.to_radians() * 0.5).tan();
         Ok(Camera {
-            eye,
-            forward,
-            right,
-            up,
+            open,
+            close,
+            up_hint: up,
             half_w: half_h * w as f32 / h as f32,
             half_h,
             width: w,
@@ -124,10 +219,57 @@ impl Camera {
         })
     }
 
-    /// The unit direction through the film position (x + u, y + v), y growing downwards.
-    pub fn ray_dir(&self, x: u32, y: u32, u: f32, v: f32) -> Vec3 {
+    /// The pose of `eye`, `target` (keys under `table`), checked.
+    fn pose(eye: [f32; 3], target: [f32; 3], up: Vec3, table: &str) -> Result<Pose> {
+        let (eye, target) = (Vec3::from(eye), Vec3::from(target));
+        for (key, v) in [("eye", eye), ("target", target)] {
+            let key = format!("{table}.{key}");
+            check(v.is_finite(), &key, "finite", v)?;
+            check(
+                v.abs().max_element() <= MAX_COORDINATE,
+                &key,
+                "within 1e7 of the origin (float positions are too coarse beyond)",
+                v,
+            )?;
+        }
+        let view = target - eye;
+        check(
+            view.length() > 1e-6,
+            &format!("{table}.target"),
+            &format!("different from {table}.eye"),
+            target,
+        )?;
+        check(
+            up.length() > 1e-6 && up.normalize().cross(view.normalize()).length() > 1e-4,
+            "camera.up",
+            "not parallel to the view direction",
+            up,
+        )?;
+        Ok(Pose::new(eye, target, up))
+    }
+
+    /// Whether the camera moves over the shutter.
+    pub fn moves(&self) -> bool {
+        self.close.is_some()
+    }
+
+    /// The ray through the film position (x + u, y + v), y growing downwards, at fraction `s`
+    /// of the shutter: its origin and unit direction.
+    pub fn ray(&self, x: u32, y: u32, u: f32, v: f32, s: f32) -> (Vec3, Vec3) {
+        let pose = match &self.close {
+            None => self.open,
+            Some(c) => {
+                let o = &self.open;
+                Pose::new(
+                    o.eye.lerp(c.eye, s),
+                    o.target.lerp(c.target, s),
+                    self.up_hint,
+                )
+            }
+        };
         let sx = (2.0 * (x as f32 + u) / self.width as f32 - 1.0) * self.half_w;
         let sy = (1.0 - 2.0 * (y as f32 + v) / self.height as f32) * self.half_h;
-        (self.forward + sx * self.right + sy * self.up).normalize()
+        let d = (pose.forward + sx * pose.right + sy * pose.up).normalize();
+        (pose.eye, d)
     }
 }

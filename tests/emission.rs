@@ -464,7 +464,8 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
     use nulltrack::medium::emission::{Input, Look};
     use nulltrack::scene::{Up, scene_for_vdb};
     use nulltrack::vdb::Storage;
-    let (fire, chose) = scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Some(Up::Z)).unwrap();
+    let (fire, chose) =
+        scene_for_vdb(&asset("fire_res96_f40.vdb"), None, Some(Up::Z), false).unwrap();
     let e = fire.emission.as_ref().expect("the fire emits");
     let Some(Input::Node(t)) = &e.temperature else {
         panic!("temperature from a grid: {e:?}")
@@ -494,10 +495,10 @@ fn a_pyro_file_renders_as_fire_and_a_plain_one_as_smoke() {
             .unwrap();
     }
     w.write(&plain).unwrap();
-    let (pyro, chose) = scene_for_vdb(&plain, None, None).unwrap();
+    let (pyro, chose) = scene_for_vdb(&plain, None, None, false).unwrap();
     let e = pyro.emission.expect("a temperature grid emits");
     assert_eq!(e.look, Look::Interpolated, "{chose}");
-    let (smoke, chose) = scene_for_vdb(&asset(CLOUD), None, Some(Up::Z)).unwrap();
+    let (smoke, chose) = scene_for_vdb(&asset(CLOUD), None, Some(Up::Z), false).unwrap();
     assert!(smoke.emission.is_none(), "{chose}");
     // The fire's scene renders: the emission lights pixels that no light reaches (no sun, no
     // sky), where the smoke alone would be black.
@@ -551,7 +552,8 @@ fn albedo_grids(
 #[test]
 fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
     use nulltrack::scene::{Up, scene_for_vdb};
-    let (file, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Some(Up::Z)).unwrap();
+    let (file, chose) =
+        scene_for_vdb(&test_data("coloured_smoke.vdb"), None, Some(Up::Z), false).unwrap();
     assert!(chose.contains("'color' as the albedo"), "{chose}");
     let channels = albedo_grids(&file);
     use nulltrack::field::vdb::Channel;
@@ -586,7 +588,7 @@ fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
 #[test]
 fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
     use nulltrack::scene::scene_for_vdb;
-    let (file, chose) = scene_for_vdb(&test_data("blender_colour.vdb"), None, None).unwrap();
+    let (file, chose) = scene_for_vdb(&test_data("blender_colour.vdb"), None, None, false).unwrap();
     assert!(
         chose.contains("'color_r', 'color_g', 'color_b' as the albedo"),
         "{chose}"
@@ -596,7 +598,8 @@ fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
     let grids: Vec<String> = albedo_grids(&file).into_iter().map(|(g, _)| g).collect();
     assert_eq!(grids, ["color_r", "color_g", "color_b"]);
     // A file Blender did not write (no such metadata) keeps y up.
-    let (plain, chose) = scene_for_vdb(&test_data("coloured_smoke.vdb"), None, None).unwrap();
+    let (plain, chose) =
+        scene_for_vdb(&test_data("coloured_smoke.vdb"), None, None, false).unwrap();
     assert!(chose.contains("y up"), "{chose}");
     assert_eq!(plain.camera.up, [0.0, 1.0, 0.0]);
 }

@@ -129,14 +129,59 @@ fn mutated_vdb_files_are_clear_errors_or_render_finite_images() {
     eprintln!("{cases} mutated files, {rendered} rendered, the rest refused");
 }
 
-#[test]
-fn bad_scene_values_are_clear_errors_naming_the_key() {
+/// Renders the shipped scene `name` with `cases` random `--set key=value` of `keys` and bad
+/// values: each a clean failure naming the key, or finite pixels; more than half refused.
+fn fuzz_scene_keys(name: &str, keys: &[&str], cases: usize, stream: u64) {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(scene("plume_vdb.toml"))
+    let text = std::fs::read_to_string(scene(name))
         .unwrap()
         .replace("assets/", &format!("{}/", asset("").display()));
     let scene_path = dir.path().join("fuzz.toml");
     std::fs::write(&scene_path, text).unwrap();
+    let values = [
+        "nan",
+        "-1",
+        "0",
+        "1e30",
+        "-1e30",
+        "[1, 2, 3, 4]",
+        "[nan, 0, 0]",
+        "[0, 0, 0]",
+        "\"bogus\"",
+        "true",
+        "[1e30, 1e30, 1e30]",
+        "[-1, -1, -1]",
+        "4294967295",
+    ];
+    let mut rng = Rng::new(2026, stream);
+    let mut failed = 0;
+    for case in 0..cases {
+        let key = keys[below(&mut rng, keys.len())];
+        let value = values[below(&mut rng, values.len())];
+        let set = format!("{key}={value}");
+        let exr = dir.path().join("out.exr");
+        let out = render_tiny(scene_path.to_str().unwrap(), &exr, &["--set", &set]);
+        let what = format!("{name}, case {case}: --set {set}");
+        let last = key.rsplit('.').next().unwrap();
+        if check(&out, &what, &[key, last, "fuzz.toml"]) {
+            let img = RgbImage::read_exr(&exr).unwrap();
+            assert!(
+                img.rgb.iter().all(|c| c.is_finite()),
+                "{what}: non-finite pixels"
+            );
+        } else {
+            failed += 1;
+        }
+    }
+    assert_no_temp_files(dir.path());
+    assert!(
+        failed > cases / 2,
+        "{name}: most of these values are bad: {failed} of {cases} refused"
+    );
+}
+
+#[test]
+fn bad_scene_values_are_clear_errors_naming_the_key() {
     let keys = [
         "camera.eye",
         "camera.target",
@@ -168,46 +213,54 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
         "density.nodes.smoke.value_scale",
         "density.output",
     ];
-    let values = [
-        "nan",
-        "-1",
-        "0",
-        "1e30",
-        "-1e30",
-        "[1, 2, 3, 4]",
-        "[nan, 0, 0]",
-        "[0, 0, 0]",
-        "\"bogus\"",
-        "true",
-        "[1e30, 1e30, 1e30]",
-        "[-1, -1, -1]",
-        "4294967295",
+    fuzz_scene_keys("plume_vdb.toml", &keys, 120, 16);
+}
+
+/// The motion blur's keys and the shutter's, on the shipped moving fire.
+#[test]
+fn bad_motion_values_are_clear_errors_naming_the_key() {
+    let keys = [
+        "motion.velocity",
+        "motion.velocity_scale",
+        "motion.velocity_unit",
+        "motion.steps",
+        "camera.shutter",
+        "camera.fps",
+        "camera.close.eye",
+        "camera.close.target",
+        "density.nodes.vel_x.component",
+        "density.nodes.vel_x.grid",
+        "density.nodes.vel_y.value_scale",
     ];
-    let mut rng = Rng::new(2026, 16);
-    let mut failed = 0;
-    for case in 0..120 {
-        let key = keys[below(&mut rng, keys.len())];
-        let value = values[below(&mut rng, values.len())];
-        let set = format!("{key}={value}");
+    fuzz_scene_keys("fire_motion.toml", &keys, 60, 17);
+}
+
+/// Mutated pyro caches rendered with `--motion-blur` (the velocity grid read as a staggered
+/// vec3 and resampled): clear errors naming the file, or finite images.
+#[test]
+fn mutated_velocity_grids_are_clear_errors_or_render_finite_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(asset("fire_res96_f40.vdb")).unwrap();
+    let mut rng = Rng::new(2026, 18);
+    let mut rendered = 0;
+    for k in 0..40 {
+        let path = dir.path().join(format!("v{k}.vdb"));
+        std::fs::write(&path, mutate(&bytes, k % 5, &mut rng)).unwrap();
+        let p = path.to_str().unwrap();
         let exr = dir.path().join("out.exr");
-        let out = render_tiny(scene_path.to_str().unwrap(), &exr, &["--set", &set]);
-        let what = format!("case {case}: --set {set}");
-        let last = key.rsplit('.').next().unwrap();
-        if check(&out, &what, &[key, last, "fuzz.toml"]) {
+        let what = format!("fire mutation {k} (kind {}), --motion-blur", k % 5);
+        if check(&render_tiny(p, &exr, &["--motion-blur"]), &what, &[p]) {
             let img = RgbImage::read_exr(&exr).unwrap();
             assert!(
                 img.rgb.iter().all(|c| c.is_finite()),
                 "{what}: non-finite pixels"
             );
-        } else {
-            failed += 1;
+            std::fs::remove_file(&exr).unwrap();
+            rendered += 1;
         }
     }
     assert_no_temp_files(dir.path());
-    assert!(
-        failed > 60,
-        "most of these values are bad: {failed} of 120 refused"
-    );
+    eprintln!("40 mutated fires, {rendered} rendered with motion blur, the rest refused");
 }
 
 /// What a run of the farm's surfaces ended with, counted for the report.

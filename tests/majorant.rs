@@ -491,8 +491,14 @@ fn the_bake_majorant_bounds_a_vdb_under_any_transform() {
             "camera.resolution=[32, 32]".into(),
         ]);
         let what = format!("{} {grid} {sets:?}", file.display());
-        let (s, _) =
-            Scene::for_vdb(&file, Some(grid), Some(nulltrack::scene::Up::Z), &sets).unwrap();
+        let (s, _) = Scene::for_vdb(
+            &file,
+            Some(grid),
+            Some(nulltrack::scene::Up::Z),
+            false,
+            &sets,
+        )
+        .unwrap();
         let mut r = Renderer::new(&s).unwrap();
         assert_bounds(&r, &r.majorant.grid.values.clone(), &what);
         for _ in 0..2 {

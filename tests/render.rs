@@ -326,15 +326,45 @@ fn camera_rays_span_the_field_of_view() {
     )
     .unwrap();
     let cam = Camera::new(&spec).unwrap();
+    let dir = |x, y| cam.ray(x, y, 0.0, 0.0, 0.0).1;
     let forward = Vec3::NEG_Z;
-    let centre = cam.ray_dir(100, 50, 0.0, 0.0);
+    let centre = dir(100, 50);
     assert!(centre.abs_diff_eq(forward, 1e-6));
     // Top edge: half the vertical field of view; right edge: by the aspect ratio.
-    let top = cam.ray_dir(100, 0, 0.0, 0.0);
+    let top = dir(100, 0);
     assert!((top.angle_between(forward).to_degrees() - 30.0).abs() < 1e-3 && top.y > 0.0);
-    let right = cam.ray_dir(200, 50, 0.0, 0.0);
+    let right = dir(200, 50);
     let expected = (2.0 * 30f32.to_radians().tan()).atan().to_degrees();
     assert!((right.angle_between(forward).to_degrees() - expected).abs() < 1e-3 && right.x > 0.0);
+}
+
+/// A camera with `camera.close` is at its open pose at the shutter's start, at its close
+/// pose at the end, and between them (eye and target interpolated) halfway.
+#[test]
+fn a_moving_camera_goes_from_its_open_pose_to_its_close_pose() {
+    let spec: nulltrack::scene::CameraSpec = toml::from_str(
+        "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nresolution = [9, 9]\n\
+         close = { eye = [2, 0, 0], target = [2, 0, -3] }",
+    )
+    .unwrap();
+    let cam = Camera::new(&spec).unwrap();
+    assert!(cam.moves());
+    for (s, eye) in [(0.0, 0.0), (0.5, 1.0), (1.0, 2.0)] {
+        let (o, d) = cam.ray(4, 4, 0.5, 0.5, s);
+        assert!(o.abs_diff_eq(Vec3::new(eye, 0.0, 0.0), 1e-6), "{s}: {o}");
+        assert!(d.abs_diff_eq(Vec3::NEG_Z, 1e-6), "{s}: {d}");
+    }
+    // Turning: the target swings from -z to +x, halfway the view is along their mean.
+    let spec: nulltrack::scene::CameraSpec = toml::from_str(
+        "eye = [0, 0, 0]\ntarget = [0, 0, -1]\nup = [0, 1, 0]\nresolution = [9, 9]\n\
+         close = { eye = [0, 0, 0], target = [1, 0, 0] }",
+    )
+    .unwrap();
+    let d = Camera::new(&spec).unwrap().ray(4, 4, 0.5, 0.5, 0.5).1;
+    assert!(
+        d.abs_diff_eq(Vec3::new(1.0, 0.0, -1.0).normalize(), 1e-6),
+        "{d}"
+    );
 }
 
 fn small_plume(spp: u32) -> String {
@@ -775,7 +805,7 @@ fn a_bare_vdb_stored_dense_is_framed_where_it_has_density() {
     assert_eq!(blob_voxels, 216);
     write_block(&path, 0.1, n, &values);
     let (scene, _) =
-        nulltrack::scene::scene_for_vdb(&path, None, Some(nulltrack::scene::Up::Y)).unwrap();
+        nulltrack::scene::scene_for_vdb(&path, None, Some(nulltrack::scene::Up::Y), false).unwrap();
     let target = Vec3::from(scene.camera.target);
     let centre = Vec3::new(5.25, 0.75, 2.25);
     assert!(

@@ -51,6 +51,11 @@ pub struct RenderArgs {
     /// else y].
     #[arg(long)]
     up: Option<Up>,
+    /// For a .vdb input: blur its motion over Blender's default shutter (half a frame,
+    /// centred, 24 fps) with its velocity grid (velocity, vel or v). A scene file blurs with
+    /// its [motion] table.
+    #[arg(long)]
+    motion_blur: bool,
     /// Write per-pass statistics (lookups, collisions, majorant learning) as CSV.
     #[arg(long)]
     stats: Option<PathBuf>,
@@ -153,10 +158,20 @@ fn parse_range(s: &str) -> Result<(u32, u32), String> {
 /// flags as typed edits, checked again.
 fn scene(args: &RenderArgs) -> Result<Scene> {
     let mut scene = if args.input.extension().is_some_and(|e| e == "vdb") {
-        let (scene, chose) =
-            Scene::for_vdb(&args.input, args.grid.as_deref(), args.up, &args.overrides)?;
+        let (scene, chose) = Scene::for_vdb(
+            &args.input,
+            args.grid.as_deref(),
+            args.up,
+            args.motion_blur,
+            &args.overrides,
+        )?;
         eprintln!("{}: {chose}", args.input.display());
         scene
+    } else if args.motion_blur {
+        anyhow::bail!(
+            "--motion-blur is for a .vdb input; {} is a scene file: blur it with a [motion]              table (see the README's \"Motion blur\")",
+            args.input.display()
+        );
     } else {
         Scene::load_with(&args.input, &args.overrides)?
     };
@@ -227,6 +242,9 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 renderer.camera.height,
                 renderer.majorant.label,
             );
+            if let Some(s) = &renderer.shutter {
+                eprintln!("{}", renderer.motion_summary(s));
+            }
         }
         Event::Pass { report, passes } => {
             let line = report.summary(passes);

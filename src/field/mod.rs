@@ -211,6 +211,11 @@ impl Field {
         self.range_of(self.output(), b)
     }
 
+    /// The box outside of which output `k` is zero.
+    pub fn output_support(&self, k: usize) -> Aabb {
+        self.support_of(self.outputs[k])
+    }
+
     /// A conservative range of output `k` (0: the density; see `Field::compile_with`) over
     /// a box.
     pub fn output_range(&self, k: usize, b: &Aabb) -> Result<Interval> {

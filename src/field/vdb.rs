@@ -12,6 +12,11 @@
 //! (degrees about x, then y, then z) [0,0,0], `scale` (number or [x,y,z]) [1] — placing the
 //! grid in the scene; `value_scale` [1], `value_offset` [0] — applied to the values read.
 //!
+//! A channel of a staggered grid (its class `staggered`: Blender's `velocity`, each component
+//! stored on the face below its voxel, OpenVDB's MAC layout) is read at its faces' positions,
+//! half a voxel below the voxel centre along its own axis; other vec3 grids (Houdini's `vel`)
+//! are cell-centred.
+//!
 //! Range: the tree's own minimum and maximum over the voxels whose trilinear stencil reaches
 //! the box (the bridge visits only the tree nodes that overlap it).
 
@@ -83,7 +88,7 @@ impl VdbSpec {
 
     /// Opens the file (once per path, through `loader`) and the grid.
     pub(super) fn node(&self, name: &str, loader: &mut Loader) -> Result<VdbNode> {
-        let to_scene = placement(self.translate, self.rotate, self.scale);
+        let mut to_scene = placement(self.translate, self.rotate, self.scale);
         let vdb = loader
             .file(&self.file)
             .with_context(|| format!("density node '{name}', key 'file'"))?;
@@ -93,6 +98,15 @@ impl VdbSpec {
         }
         .with_context(|| format!("density node '{name}', key 'grid'"))?;
         let info = vdb.grid_info(&self.grid)?;
+        if let Some(c) = self.component
+            && info.grid_class == "staggered"
+        {
+            // A staggered (MAC) grid holds component c of voxel i at the face below it, at
+            // index i - 1/2 along axis c: the tree's position of a point is half an index step
+            // above it along c.
+            let step = info.index_to_world().col(c.index() as usize).truncate();
+            to_scene *= Affine3A::from_translation(-0.5 * step.as_vec3());
+        }
         let v = Vec3::new(
             info.voxel_size.x as f32,
             info.voxel_size.y as f32,

@@ -108,13 +108,15 @@ fn bound_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
 }
 
 /// Per-cell maxima of the density baked at voxel size `h`, over the voxels whose trilinear
-/// stencil reaches the cell (the cell widened by one voxel).
+/// stencil reaches the cell (the cell widened by one voxel; under motion blur, first by the
+/// motion's reach: the still bake's maxima there bound the blurred bake in the cell).
 fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> MajorantGrid {
     MajorantGrid::from_fn(
         medium.bounds,
         res,
         || medium.sampler(),
         |sampler, _, b| {
+            let b = medium.blurred(&b);
             let lo = (b.min / h).floor().as_ivec3() - 1;
             let values = sampler.lattice(lo, (b.max / h).ceil().as_ivec3() + 1, h);
             values.into_iter().fold(0.0f32, f32::max)
@@ -137,10 +139,12 @@ fn maxima_lattice(medium: &Medium) -> Lattice {
 
 /// Per cell, the maximum of sigma_t at the maxima lattice's points (see `maxima_lattice`): the
 /// exact majorant of a pure VDB medium on an axis-aligned grid, a near one for graphs. A
-/// rotated pure VDB takes its tree's range instead.
+/// rotated pure VDB takes its tree's range instead. Under motion blur the still medium's
+/// maximum over the cell grown by the motion's reach: a bound of the blurred one, no longer
+/// its exact value.
 fn lattice_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     let lattice = maxima_lattice(medium);
-    let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
+    let cell = blurred_cell(medium, res);
     let rotated = medium.field.is_pure_vdb() && medium.field.voxel_lattice().is_none();
     // Cells far coarser than the lattice (a global majorant), or a grid whose declared
     // voxels outnumber what statistics are worth (a huge active tile), would gather too many
@@ -156,12 +160,20 @@ fn lattice_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
         || medium.sampler(),
         |sampler, _, b| {
             lattice
-                .points(&b)
+                .points(&medium.blurred(&b))
                 .into_iter()
                 .map(|p| sampler.sigma_t(p))
                 .fold(0.0f32, f32::max)
         },
     ))
+}
+
+/// The size of a cell of a grid of `res` cells over the medium, grown by the motion's reach
+/// on every side (what the still medium is read over for it).
+fn blurred_cell(medium: &Medium, res: UVec3) -> Vec3 {
+    let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
+    let b = medium.blurred(&Aabb::new(Vec3::ZERO, cell));
+    b.max - b.min
 }
 
 /// A majorant whose tracking would take more steps than this across a cell is refused.
@@ -205,7 +217,7 @@ fn bake(spec: &BakeSpec, medium: &Medium, res: UVec3) -> Result<(MajorantGrid, S
         h,
     )?;
     // Each cell evaluates its widened lattice at once.
-    let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
+    let cell = blurred_cell(medium, res);
     let per_cell = (cell / h + 3.0).ceil().as_dvec3().element_product();
     check(
         per_cell <= MAX_POINTS_PER_CELL as f64,
@@ -281,17 +293,22 @@ fn start(
                     if cap[cell as usize] == 0.0 {
                         return 0.0;
                     }
+                    let mut rng = Rng::new(0x70696c6f74, cell as u64);
                     let points = match pilot {
                         Pilot::Lattice(l) => l.points(&b),
-                        Pilot::Random(n) => {
-                            let mut rng = Rng::new(0x70696c6f74, cell as u64);
-                            (0..*n).map(|_| rng.in_box(b.min, b.max)).collect()
-                        }
+                        Pilot::Random(n) => (0..*n).map(|_| rng.in_box(b.min, b.max)).collect(),
                         Pilot::Tree | Pilot::Cold => Vec::new(),
                     };
+                    // Under motion blur each lookup at a time of its own: the pilot sees the
+                    // blurred medium, as the passes do.
                     points
                         .into_iter()
-                        .map(|p| sampler.sigma_t(p))
+                        .map(|p| {
+                            if let Some(m) = &medium.motion {
+                                sampler.set_time(m.shutter.time(rng.next_f32()));
+                            }
+                            sampler.sigma_t(p)
+                        })
                         .fold(0.0f32, f32::max)
                 },
             )
@@ -418,7 +435,8 @@ impl Majorant {
             };
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
-            (Reference::Auto, true) if can_fall_short => {
+            // Under motion blur no exact reference is known (`lattice_grid`).
+            (Reference::Auto, true) if can_fall_short && medium.motion.is_none() => {
                 Some(lattice_grid(medium, m.grid.res)?.values)
             }
             (Reference::Lattice, _) => Some(lattice_grid(medium, m.grid.res)?.values),

@@ -1,7 +1,8 @@
 //! The medium: `sigma_t,c(x) = density_scale * extinction_c * density(x)` per channel c over
 //! the density graph's support, an RGB albedo (`sigma_s = albedo * sigma_t`, `sigma_a =
 //! sigma_t - sigma_s`), a Henyey-Greenstein phase function, and optionally emission
-//! (`sigma_a * Le`, see [`crate::emission`]).
+//! (`sigma_a * Le`, see [`crate::emission`]), and optionally motion blur ([`motion`]: every
+//! lookup at the sample's time reads the graph where the velocity carries from).
 //!
 //! ```toml
 //! [medium]
@@ -20,6 +21,7 @@
 pub mod blackbody;
 pub mod cie1931;
 pub mod emission;
+pub mod motion;
 pub mod phase;
 
 use crate::bbox::{Aabb, Interval};
@@ -28,6 +30,7 @@ use crate::field::bake::voxel_center;
 use crate::field::input::{Input, Source};
 use crate::field::{Field, FieldEval};
 use crate::medium::emission::{Convention, Emission};
+use crate::medium::motion::Motion;
 use crate::medium::phase::HenyeyGreenstein;
 use anyhow::Result;
 use glam::{IVec3, Vec3};
@@ -108,9 +111,10 @@ pub struct Medium {
     sigma_scale: f32,
     albedo: Albedo,
     pub phase: HenyeyGreenstein,
-    /// Where sigma_t can be non-zero: the graph's support.
+    /// Where sigma_t can be non-zero: the graph's support (grown by the motion's reach).
     pub bounds: Aabb,
     pub emission: Option<Emission>,
+    pub motion: Option<Motion>,
 }
 
 /// The albedo: constant, or read from the graph at each collision.
@@ -124,14 +128,21 @@ impl Medium {
     /// `field` was compiled with the medium's outputs and then the emission's
     /// (`MediumSpec::outputs`, `EmissionSpec::outputs`): the medium's nodes take the outputs
     /// from 1 on, the emission's those after them.
-    pub fn new(spec: &MediumSpec, field: Field, emission: Option<Emission>) -> Result<Medium> {
+    /// `motion` was bound after them (`MotionSpec::outputs`).
+    pub fn new(
+        spec: &MediumSpec,
+        field: Field,
+        emission: Option<Emission>,
+        motion: Option<Motion>,
+    ) -> Result<Medium> {
         spec.validate()?;
         let max = spec.extinction.iter().fold(0.0f32, |a, b| a.max(*b));
         let s = spec.density_scale * max;
+        let reach = motion.as_ref().map_or(Vec3::ZERO, |m| m.reach);
         let bounds = if s == 0.0 {
             Aabb::EMPTY
         } else {
-            field.support()
+            field.support().expand(reach)
         };
         let far = bounds.min.abs().max(bounds.max.abs()).max_element();
         if !bounds.is_empty() && far > crate::check::MAX_COORDINATE {
@@ -153,6 +164,7 @@ impl Medium {
             bounds,
             field,
             emission,
+            motion,
         })
     }
 
@@ -166,20 +178,35 @@ impl Medium {
         }
     }
 
-    /// A conservative range of sigma_t (the largest channel's) over a box, never below 0
-    /// (negative densities read as 0).
+    /// A conservative range of sigma_t (the largest channel's) over a box at any time of
+    /// the shutter, never below 0 (negative densities read as 0).
     pub fn sigma_t_range(&self, b: &Aabb) -> Result<Interval> {
+        self.still_range(&self.blurred(b))
+    }
+
+    /// The box the still graph is read over when the blurred medium is read over `b`: `b`
+    /// grown by how far its points move over the shutter (`Motion::reach_over`).
+    pub fn blurred(&self, b: &Aabb) -> Aabb {
+        match &self.motion {
+            Some(m) if !b.is_empty() => b.expand(m.reach_over(b)),
+            _ => *b,
+        }
+    }
+
+    /// The range of the still medium's sigma_t over a box.
+    fn still_range(&self, b: &Aabb) -> Result<Interval> {
         let r = self.field.range(b)?;
         Ok(Interval::new(r.lo.max(0.0), r.hi.max(0.0)).map_monotonic(|v| v * self.sigma_scale))
     }
 
     /// An upper bound of the emission `sigma_a * Le` (or `Le`, as a coefficient; its largest
-    /// channel) over a box: 0 where the medium does not emit.
+    /// channel) over a box at any time of the shutter: 0 where the medium does not emit.
     pub fn emission_bound(&self, b: &Aabb) -> Result<f32> {
         let Some(e) = &self.emission else {
             return Ok(0.0);
         };
-        let sigma = self.sigma_t_range(b)?.hi;
+        let b = &self.blurred(b);
+        let sigma = self.still_range(b)?.hi;
         if sigma <= 0.0 {
             return Ok(0.0);
         }
@@ -203,6 +230,9 @@ impl Medium {
             albedo: self.albedo,
             chroma: self.chroma,
             emission: self.emission.as_ref(),
+            motion: self.motion.as_ref(),
+            shift: 0.0,
+            moved: (Vec3::NAN, Vec3::NAN),
             bad_values: 0,
         }
     }
@@ -215,13 +245,40 @@ pub struct MediumSampler<'a> {
     albedo: Albedo,
     chroma: Vec3,
     emission: Option<&'a Emission>,
+    motion: Option<&'a Motion>,
+    /// The motion's displacement factor at the sample's time (0: still).
+    shift: f32,
+    /// The last point advected, and where it came from (the lookups at one point share it).
+    moved: (Vec3, Vec3),
     /// Lookups whose density was negative, NaN or infinite (treated as zero).
     pub bad_values: u64,
 }
 
 impl MediumSampler<'_> {
+    /// Lookups from now on are at time `t` (frames from the frame; 0 until set).
+    #[inline]
+    pub fn set_time(&mut self, t: f32) {
+        self.shift = self.motion.map_or(0.0, |m| m.shift(t));
+        self.moved = (Vec3::NAN, Vec3::NAN);
+    }
+
+    /// Where the graph is read for a lookup at `p` at the current time.
+    #[inline]
+    fn source(&mut self, p: Vec3) -> Vec3 {
+        match self.motion {
+            Some(m) if self.shift != 0.0 => {
+                if p != self.moved.0 {
+                    self.moved = (p, m.advect(p, self.shift));
+                }
+                self.moved.1
+            }
+            _ => p,
+        }
+    }
+
     #[inline]
     pub fn sigma_t(&mut self, p: Vec3) -> f32 {
+        let p = self.source(p);
         let v = self.eval.eval(p);
         if v >= 0.0 && v.is_finite() {
             self.scale * v
@@ -243,6 +300,7 @@ impl MediumSampler<'_> {
         match self.albedo {
             Albedo::Constant(a) => a,
             Albedo::Read(sources) => {
+                let p = self.source(p);
                 let mut a = [0.0; 3];
                 for (c, s) in sources.iter().enumerate() {
                     let (v, bad) = s.read(&mut self.eval, p);
@@ -264,7 +322,8 @@ impl MediumSampler<'_> {
         if sigma_t == 0.0 {
             return Vec3::ZERO;
         }
-        let (le, bad) = e.radiance(&mut self.eval, p);
+        let q = self.source(p);
+        let (le, bad) = e.radiance(&mut self.eval, q);
         self.bad_values += bad;
         match e.convention {
             Convention::Coefficient => le,

@@ -67,6 +67,11 @@ pub struct PathContext<'a> {
 }
 
 impl PathContext<'_> {
+    /// The paths from now on are at time `t` of the shutter (frames from the frame).
+    pub fn set_time(&mut self, t: f32) {
+        self.sampler.set_time(t);
+    }
+
     /// Counters so far, with the lookups' and the sampler's.
     pub fn take_stats(&mut self) -> PathStats {
         let mut s = std::mem::take(&mut self.stats);

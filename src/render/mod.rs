@@ -10,7 +10,7 @@
 pub mod film;
 pub mod integrator;
 
-use crate::camera::Camera;
+use crate::camera::{Camera, Shutter};
 use crate::light::volume::VolumeLight;
 use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
@@ -29,6 +29,9 @@ use std::time::Instant;
 /// a partial holds); larger ones come only from an exploding estimator and count as 0.
 pub const MAX_SAMPLE: f32 = 1e18;
 
+/// The stream of the shutter's per-pixel offsets (apart from every path's).
+const TIME: u64 = 0x7469_6d65;
+
 /// Everything a pass needs, built from a scene, and the film the passes fill: the pass
 /// driver. Which passes a render runs, what it resumes from and where it writes are the
 /// job's (`crate::job`).
@@ -44,6 +47,12 @@ pub struct Renderer {
     pub estimator: crate::tracking::Estimator,
     pub transmittance: crate::tracking::Transmittance,
     pub seed: u64,
+    /// The shutter, where something moves (the medium or the camera): samples then take
+    /// times in it (see `camera`).
+    pub shutter: Option<Shutter>,
+    /// Samples per pixel per pass as the scene sets them: a sample's number within its pixel
+    /// is `pass * pass_spp + i`.
+    pass_spp: u32,
     film: Film,
     /// The number of the next pass (0-based): the passes before it are done, or belong to
     /// another partial render.
@@ -115,6 +124,7 @@ impl Renderer {
             }
             _ => None,
         };
+        let shutter = (medium.motion.is_some() || camera.moves()).then(|| f.camera.shutter());
         Ok(Renderer {
             volume_light,
             medium,
@@ -129,11 +139,32 @@ impl Renderer {
             estimator: r.estimator,
             transmittance: r.transmittance,
             seed: r.seed,
+            shutter,
+            pass_spp: r.pass_spp(),
             film: Film::new(camera.width, camera.height),
             passes_done: 0,
             frozen: false,
             camera,
         })
+    }
+
+    /// What moves over the shutter `s`, in a sentence: the medium (how far at most, per
+    /// axis, and how many points its velocity was resampled at) and the camera.
+    pub fn motion_summary(&self, s: &Shutter) -> String {
+        let mut line = format!(
+            "motion blur: shutter {} .. {} frames at {} fps",
+            s.open, s.close, s.fps
+        );
+        if let Some(m) = &self.medium.motion {
+            line += &format!(
+                "; the medium moves up to ({:.3}, {:.3}, {:.3}) scene units per axis (velocity at {} points)",
+                m.reach.x, m.reach.y, m.reach.z, m.points
+            );
+        }
+        if self.camera.moves() {
+            line += "; the camera moves";
+        }
+        line
     }
 
     /// The average of the passes so far.
@@ -247,6 +278,7 @@ impl Renderer {
         let cam = &self.camera;
         let width = cam.width as usize;
         let seed = self.seed.wrapping_mul(0x9e3779b97f4a7c15) ^ pass as u64;
+        let first_sample = pass.wrapping_mul(self.pass_spp);
         film.pixels
             .par_chunks_mut(width)
             .enumerate()
@@ -254,10 +286,22 @@ impl Renderer {
                 || integrator.context(),
                 |ctx, (y, row)| {
                     for (x, pixel) in row.iter_mut().enumerate() {
-                        let mut rng = Rng::new(seed, (y * width + x) as u64);
-                        for _ in 0..spp {
-                            let d = cam.ray_dir(x as u32, y as u32, rng.next_f32(), rng.next_f32());
-                            let l = integrator.radiance(ctx, &mut rng, cam.eye, d);
+                        let index = (y * width + x) as u64;
+                        let mut rng = Rng::new(seed, index);
+                        // The shutter's offset for this pixel, the same in every pass.
+                        let offset = self
+                            .shutter
+                            .map(|_| Rng::new(self.seed ^ TIME, index).next_f32());
+                        for i in 0..spp {
+                            let s = offset.map_or(0.0, |o| {
+                                Shutter::fraction(first_sample.wrapping_add(i), o)
+                            });
+                            if let Some(shutter) = &self.shutter {
+                                ctx.set_time(shutter.time(s));
+                            }
+                            let (x, y) = (x as u32, y as u32);
+                            let (o, d) = cam.ray(x, y, rng.next_f32(), rng.next_f32(), s);
+                            let l = integrator.radiance(ctx, &mut rng, o, d);
                             // An exploding estimator (unclamped weights) must not poison the
                             // image: a non-finite sample, or one whose square would leave f32
                             // (the variance written), counts as 0, and is reported.

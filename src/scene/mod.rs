@@ -25,6 +25,9 @@
 //! temperature = "heat"        # a density node, in kelvin, or a number
 //! strength = "flame"          # a density node or a number, times `color`
 //!
+//! [motion]                   # optional: motion blur (see medium::motion; camera.shutter)
+//! velocity = ["vel_x", "vel_y", "vel_z"]   # density nodes (a vec3 grid's channels) or numbers
+//!
 //! [render]
 //! spp = 64                    # samples per pixel in all
 //! pass_spp = 4                # samples per pixel per pass
@@ -56,6 +59,7 @@ pub use crate::light::{EnvironmentSpec, SunSpec};
 pub use crate::majorant::spec::MajorantSpec;
 pub use crate::medium::MediumSpec;
 pub use crate::medium::emission::EmissionSpec;
+pub use crate::medium::motion::MotionSpec;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -118,6 +122,8 @@ pub struct SceneFile {
     pub medium: MediumSpec,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub emission: Option<EmissionSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionSpec>,
     #[serde(default)]
     pub render: RenderSpec,
     pub density: GraphSpec,
@@ -175,15 +181,19 @@ impl SceneFile {
         if let Some(e) = &self.emission {
             e.validate()?;
         }
+        if let Some(m) = &self.motion {
+            m.validate()?;
+        }
         self.render.validate()?;
         self.density.validate(&self.graph_outputs())
     }
 
     /// The density graph's outputs beyond the density: the medium's inputs (albedo nodes),
-    /// then the emission's.
+    /// then the emission's, then the motion's.
     fn graph_outputs(&self) -> Vec<(&'static str, &str)> {
         let mut outputs = self.medium.outputs();
         outputs.extend(self.emission.iter().flat_map(EmissionSpec::outputs));
+        outputs.extend(self.motion.iter().flat_map(MotionSpec::outputs));
         outputs
     }
 }
@@ -302,8 +312,9 @@ impl Scene {
         Ok(field)
     }
 
-    /// The medium: the compiled graph, the medium's keys and the emission.
+    /// The medium: the compiled graph, the medium's keys, the emission and the motion.
     pub fn medium(&self) -> Result<crate::medium::Medium> {
+        let in_scene = || format!("scene {}", self.path.display());
         let mut next = 1 + self.file.medium.outputs().len();
         let emission = self
             .file
@@ -311,8 +322,19 @@ impl Scene {
             .as_ref()
             .map(|e| crate::medium::emission::Emission::new(e, &mut next))
             .transpose()?;
-        crate::medium::Medium::new(&self.file.medium, self.field()?, emission)
-            .with_context(|| format!("scene {}", self.path.display()))
+        let field = self.field()?;
+        let motion = self
+            .file
+            .motion
+            .as_ref()
+            .map(|m| {
+                let shutter = self.file.camera.shutter();
+                crate::medium::motion::Motion::new(m, &field, &mut next, &shutter, &field.support())
+            })
+            .transpose()
+            .with_context(in_scene)?;
+        crate::medium::Medium::new(&self.file.medium, field, emission, motion)
+            .with_context(in_scene)
     }
 
     /// The baked twin: the density graph baked at its default voxel size into `dir`, and this
@@ -356,9 +378,10 @@ impl Scene {
         path: &Path,
         grid: Option<&str>,
         up: Option<Up>,
+        motion_blur: bool,
         overrides: &[String],
     ) -> Result<(Scene, String)> {
-        let (file, chose) = scene_for_vdb(path, grid, up)?;
+        let (file, chose) = scene_for_vdb(path, grid, up, motion_blur)?;
         Ok((
             Scene::parse(&toml::to_string(&file)?, path, overrides)?,
             chose,

@@ -166,3 +166,47 @@ for g in grids:
     g.transform = vdb.createLinearTransform(voxelSize=0.1)
     g["file_base_resolution"] = (16, 16, 16)
 vdb.write("blender_colour.vdb", grids=grids)
+
+# Velocity grids holding a known linear field of world position, v(p) = A p + b, under a
+# voxel size of 0.1 and a translation: one staggered as Blender writes `velocity` (component
+# c of voxel i sampled at the face below it, index i - 1/2 along c), one cell-centred as
+# Houdini's `vel` (sampled at the voxel centre). A density block covers both.
+A = [[0.5, -0.25, 0.125], [0.75, 1.5, -0.5], [-0.25, 0.375, -1.0]]
+b = [0.2, -0.4, 0.3]
+h, origin = 0.1, (0.3, -0.2, 0.1)
+
+
+def velocity(p):
+    return [sum(A[r][c] * p[c] for c in range(3)) + b[r] for r in range(3)]
+
+
+def world(ijk):
+    return [origin[a] + h * ijk[a] for a in range(3)]
+
+
+fields = []
+for name, staggered in [("vel_staggered", True), ("vel_centred", False)]:
+    g = vdb.Vec3SGrid()
+    g.name = name
+    g.gridClass = vdb.GridClass.STAGGERED if staggered else vdb.GridClass.UNKNOWN
+    g.transform = vdb.createLinearTransform(
+        [[h, 0, 0, 0], [0, h, 0, 0], [0, 0, h, 0], [origin[0], origin[1], origin[2], 1]]
+    )
+    acc = g.getAccessor()
+    for i in range(0, 12):
+        for j in range(0, 12):
+            for k in range(0, 12):
+                v = []
+                for c in range(3):
+                    at = [i, j, k]
+                    if staggered:
+                        at[c] -= 0.5
+                    v.append(velocity(world(at))[c])
+                acc.setValueOn((i, j, k), tuple(v))
+    fields.append(g)
+block = vdb.FloatGrid()
+block.name = "density"
+block.gridClass = vdb.GridClass.FOG_VOLUME
+block.transform = fields[0].transform
+block.fill((0, 0, 0), (11, 11, 11), 1.0)
+vdb.write("velocity_linear.vdb", grids=fields + [block], metadata={"creator": "make_fixtures.py"})
