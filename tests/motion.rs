@@ -262,6 +262,18 @@ fn velocity_grids_staggered_and_cell_centred_read_back_as_their_linear_field() {
     }
 }
 
+/// Renders `input` at 2 spp with `flags` into `out` by the command line; what it said, once
+/// it succeeded.
+fn render_ok(input: &std::path::Path, flags: &[&str], out: &std::path::Path) -> String {
+    let mut args = vec!["render", input.to_str().unwrap(), "--spp", "2", "--no-png"];
+    args.extend(flags);
+    args.extend(["-o", out.to_str().unwrap()]);
+    let run = nulltrack(&args);
+    let said = String::from_utf8_lossy(&run.stderr).into_owned();
+    assert!(run.status.success(), "{said}");
+    said
+}
+
 /// `render FILE.vdb --motion-blur` picks the velocity grid of a pyro cache and says what it
 /// chose (Blender's: staggered, in voxels per second); a file without one, or a scene file,
 /// is a clear error.
@@ -269,20 +281,8 @@ fn velocity_grids_staggered_and_cell_centred_read_back_as_their_linear_field() {
 fn the_one_liner_blurs_with_the_velocity_grid_it_finds() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fire.exr");
-    let run = nulltrack(&[
-        "render",
-        asset("fire_res96_f40.vdb").to_str().unwrap(),
-        "--motion-blur",
-        "--res",
-        "24x32",
-        "--spp",
-        "2",
-        "--no-png",
-        "-o",
-        out.to_str().unwrap(),
-    ]);
-    let said = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "{said}");
+    let fire = asset("fire_res96_f40.vdb");
+    let said = render_ok(&fire, &["--motion-blur", "--res", "24x32"], &out);
     assert!(
         said.contains("'velocity' (staggered) as the velocity")
             && said.contains("voxels per second"),
@@ -371,4 +371,39 @@ fn bad_motion_keys_are_clear_errors() {
             assert!(msg.contains(n), "{to}: {msg}");
         }
     }
+}
+
+/// A sequence blurs each frame with its own velocity: blob_000N.vdb (make_fixtures.py) holds
+/// a velocity of (0.1 N, 0, 0) per frame, so over Blender's default shutter (a quarter frame
+/// each side) frame N's medium moves by up to 0.025 N along x, and `--frames` renders them.
+#[test]
+fn each_frame_of_a_sequence_blurs_with_its_own_velocity() {
+    let dir = tempfile::tempdir().unwrap();
+    let pattern = test_data("blob_####.vdb");
+    let pattern = pattern.to_str().unwrap();
+    let mut text = std::fs::read_to_string(test_data("blob_sequence.toml"))
+        .unwrap()
+        .replace("file = \"blob_####.vdb\"", &format!("file = \"{pattern}\""))
+        .replace("resolution = [96, 64]", "resolution = [12, 8]");
+    text += "[motion]\nvelocity = [\"vx\", \"vy\", \"vz\"]\nvelocity_unit = \"frame\"\n";
+    for c in ["x", "y", "z"] {
+        text += &format!(
+            "[density.nodes.v{c}]\nkind = \"vdb\"\nfile = \"{pattern}\"\ngrid = \"velocity\"\ncomponent = \"{c}\"\n"
+        );
+    }
+    let path = dir.path().join("moving.toml");
+    std::fs::write(&path, &text).unwrap();
+    let scene = Scene::load(&path).unwrap();
+    for frame in 1..=3 {
+        let medium = scene.at_frame(frame).unwrap().medium().unwrap();
+        let reach = medium.motion.as_ref().unwrap().reach;
+        let want = 0.025 * frame as f32;
+        assert!(
+            (reach.x - want).abs() < 1e-6 && reach.y == 0.0 && reach.z == 0.0,
+            "frame {frame}: reach {reach}, expected ({want}, 0, 0)"
+        );
+    }
+    let out = dir.path().join("moving.exr");
+    let said = render_ok(&path, &["--frames", "1-3"], &out);
+    assert_eq!(said.matches("motion blur:").count(), 3, "{said}");
 }

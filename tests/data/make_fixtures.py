@@ -113,7 +113,8 @@ color.fill((0, 0, 0), (11, 11, 11), (0.9, 0.6, 0.2))
 vdb.write("coloured_smoke.vdb", grids=[smoke, color], metadata={"creator": "make_fixtures.py"})
 
 # A three-frame sequence (blob_0001.vdb .. blob_0003.vdb): a Gaussian puff of density that
-# drifts along +x by two voxels a frame and grows a little, voxel size 0.1.
+# drifts along +x by two voxels a frame and grows a little, voxel size 0.1; beside it a
+# cell-centred `velocity` grid of (0.1 x frame, 0, 0) over the puff (each frame its own).
 for frame in (1, 2, 3):
     blob = vdb.FloatGrid()
     blob.name = "density"
@@ -128,7 +129,13 @@ for frame in (1, 2, 3):
                 v = math.exp(-d2 / (r * r))
                 if v > 0.01:
                     acc.setValueOn((i, j, k), v)
-    vdb.write(f"blob_{frame:04}.vdb", grids=[blob], metadata={"creator": "make_fixtures.py"})
+    vel = vdb.Vec3SGrid()
+    vel.name = "velocity"
+    vel.transform = blob.transform
+    vel.fill((0, 0, 0), (31, 19, 19), (0.1 * frame, 0.0, 0.0))
+    vdb.write(
+        f"blob_{frame:04}.vdb", grids=[blob, vel], metadata={"creator": "make_fixtures.py"}
+    )
 
 # A grid of many root tiles: 16^3 tiles of 4096^3 voxels (2.8e14 voxels of 1.0), the shape
 # of a mutated file that made every majorant cell's range query walk all 4096 root entries
