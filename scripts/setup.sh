@@ -6,7 +6,8 @@
 #   scripts/setup.sh --tests   and what the test suite runs beside nulltrack: Debian's
 #                              slurm-wlm and pip's openjd-cli (into $OPENJD_VENV) for the
 #                              scheduler tests, Debian's blender for the comparison with
-#                              Blender's own renders
+#                              Blender's own renders (and its compositor reading our EXR
+#                              layers), pip's OpenEXR (into $NULLTRACK_PY_VENV) to list them
 set -euo pipefail
 missing=()
 command -v c++ >/dev/null 2>&1 || missing+=(g++)
@@ -33,5 +34,11 @@ if $tests; then
         echo "setup: installing openjd-cli into $venv" >&2
         python3 -m venv "$venv"
         "$venv/bin/pip" install -q openjd-cli
+    fi
+    py=${NULLTRACK_PY_VENV:-/tmp/nulltrack-py-venv}
+    if ! "$py/bin/python" -c 'import OpenEXR' >/dev/null 2>&1; then
+        echo "setup: installing OpenEXR's Python reader into $py" >&2
+        python3 -m venv "$py"
+        "$py/bin/pip" install -q openexr
     fi
 fi

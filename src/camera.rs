@@ -87,6 +87,17 @@ impl Shutter {
     }
 }
 
+/// The smallest length of `a + s (b - a)` for `s` in [0, 1].
+fn smallest_between(a: Vec3, b: Vec3) -> f32 {
+    let d = b - a;
+    let s = if d.length_squared() > 0.0 {
+        (-a.dot(d) / d.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + s * d).length()
+}
+
 /// The eye and target at shutter close.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -158,12 +169,19 @@ impl Camera {
             .map(|c| Camera::pose(c.eye, c.target, up, "camera.close"))
             .transpose()?;
         if let Some(c) = &close {
-            // The pose between the two must be one too.
-            for s in [0.25, 0.5, 0.75] {
-                let (eye, target) = (open.eye.lerp(c.eye, s), open.target.lerp(c.target, s));
-                Camera::pose(eye.into(), target.into(), up, "camera.close")
-                    .map_err(|e| e.context("the camera's pose halfway through the shutter"))?;
-            }
+            // Every pose between the two must be one too: the view `target - eye` (linear in
+            // the shutter's fraction) never vanishes nor turns parallel to `up`.
+            let (a, b) = (open.target - open.eye, c.target - c.eye);
+            let n = up.normalize();
+            let longest = a.length().max(b.length());
+            check(
+                smallest_between(a, b) > 1e-6 * longest.max(1.0)
+                    && smallest_between(n.cross(a), n.cross(b)) > 1e-4 * longest,
+                "camera.close",
+                "a pose whose view, moving from camera.eye -> camera.target to this one's, \
+                 never shrinks to nothing nor turns parallel to camera.up",
+                (c.eye, c.target),
+            )?;
         }
         if let Some(s) = spec.shutter {
             check(

@@ -108,11 +108,9 @@ fn frames_average(frames: u32, spp: u32, seed: u64) -> Film {
             count: n as u32,
         })
         .collect();
-    Film {
-        width: 48,
-        height: 48,
-        pixels,
-    }
+    let mut film = Film::new(48, 48);
+    film.pixels = pixels;
+    film
 }
 
 /// 4x4-pixel blocks of the 48x48 image: 144 blocks, whose mean z^2 has a relative standard
@@ -274,6 +272,35 @@ fn render_ok(input: &std::path::Path, flags: &[&str], out: &std::path::Path) -> 
     said
 }
 
+/// A block moving with the sheared, linear velocity of tests/data/velocity_linear.vdb (its
+/// staggered grid, by up to about two voxels each way), its albedo read from the graph at the
+/// advected point too: the bound majorant bounds every lookup, and the image is finite.
+#[test]
+fn the_bound_majorant_bounds_a_block_moving_with_a_velocity_grid() {
+    let text = velocity_scene("vel_staggered")
+        .replace(
+            "resolution = [8, 8]",
+            "resolution = [24, 24]\nshutter = [-0.5, 0.5]",
+        )
+        .replace(
+            "density_scale = 1.0",
+            "density_scale = 8.0\nalbedo = [\"albedo\", 0.8, 0.8]",
+        )
+        .replace(
+            "velocity = [\"vx\", \"vy\", \"vz\"]",
+            "velocity = [\"vx\", \"vy\", \"vz\"]\nvelocity_unit = \"frame\"\nvelocity_scale = 0.2",
+        )
+        + "[density.nodes.albedo]\nkind = \"affine\"\ninput = \"block\"\nscale = 0.5\nbias = 0.3\n\
+           [render.majorant]\nkind = \"grid\"\nsource = \"bound\"\n\
+           [environment]\nradiance = [1.0, 1.0, 1.0]\n";
+    let scene = scene_from(&text);
+    let reach = scene.medium().unwrap().motion.unwrap().reach;
+    assert!(reach.max_element() > 0.1, "reach {reach}");
+    let (film, above) = render(&text, 64);
+    assert_eq!(above, 0, "lookups above the bound majorant");
+    assert!(film.mean().iter().all(|p| p.is_finite()));
+}
+
 /// `render FILE.vdb --motion-blur` picks the velocity grid of a pyro cache and says what it
 /// chose (Blender's: staggered, in voxels per second); a file without one, or a scene file,
 /// is a clear error.
@@ -399,7 +426,7 @@ fn each_frame_of_a_sequence_blurs_with_its_own_velocity() {
         let reach = medium.motion.as_ref().unwrap().reach;
         let want = 0.025 * frame as f32;
         assert!(
-            (reach.x - want).abs() < 1e-6 && reach.y == 0.0 && reach.z == 0.0,
+            (reach.x - want).abs() < 1e-4 * want && reach.y == 0.0 && reach.z == 0.0,
             "frame {frame}: reach {reach}, expected ({want}, 0, 0)"
         );
     }

@@ -41,6 +41,10 @@ pub struct RenderArgs {
     /// Do not write the PNG preview.
     #[arg(long)]
     no_png: bool,
+    /// Leave the partial render's exact sums out of the EXR: a final frame, smaller, that
+    /// `merge` and `--resume` cannot take.
+    #[arg(long, conflicts_with_all = ["passes", "part"])]
+    no_partial: bool,
     /// Override any scene value: --set medium.density_scale=20 --set camera.fov=30.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
@@ -103,6 +107,10 @@ pub struct MergeArgs {
     /// Do not write the PNG preview.
     #[arg(long)]
     no_png: bool,
+    /// Leave the partial render's exact sums out of the EXR: a final frame, smaller, that
+    /// `merge` and `--resume` cannot take.
+    #[arg(long, conflicts_with_all = ["passes", "part"])]
+    no_partial: bool,
 }
 
 #[derive(clap::Args)]
@@ -169,7 +177,8 @@ fn scene(args: &RenderArgs) -> Result<Scene> {
         scene
     } else if args.motion_blur {
         anyhow::bail!(
-            "--motion-blur is for a .vdb input; {} is a scene file: blur it with a [motion]              table (see the README's \"Motion blur\")",
+            "--motion-blur is for a .vdb input; {} is a scene file: blur it with a [motion] \
+             table (see the README's \"Motion blur\")",
             args.input.display()
         );
     } else {
@@ -213,6 +222,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
             exposure: args.exposure,
             write_every: args.write_every,
             stats_csv: args.stats.clone(),
+            partial: !args.no_partial,
         },
         threads: args.threads,
         ..Job::new(scene)

@@ -271,8 +271,7 @@ impl Job {
         let mut first_pass = 0;
         if let Some((first, _)) = range {
             renderer.freeze();
-            let film =
-                crate::render::film::Film::new(renderer.camera.width, renderer.camera.height);
+            let film = renderer.film().empty_like();
             renderer.continue_from(film, first - 1)?;
             first_pass = first - 1;
         }

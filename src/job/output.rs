@@ -19,6 +19,8 @@ pub struct OutputSpec {
     pub write_every: Option<u32>,
     /// Per-pass statistics as CSV.
     pub stats_csv: Option<PathBuf>,
+    /// Keep the partial render's exact sums in the EXR (for `merge` and `--resume`).
+    pub partial: bool,
 }
 
 impl Default for OutputSpec {
@@ -29,6 +31,7 @@ impl Default for OutputSpec {
             exposure: 0.0,
             write_every: None,
             stats_csv: None,
+            partial: true,
         }
     }
 }
@@ -41,6 +44,7 @@ pub struct Output {
     pub exposure: f32,
     pub write_every: Option<u32>,
     pub stats_csv: Option<PathBuf>,
+    pub partial: bool,
 }
 
 impl Output {
@@ -63,6 +67,7 @@ impl Output {
             exposure: spec.exposure,
             write_every: spec.write_every,
             stats_csv: spec.stats_csv.clone(),
+            partial: spec.partial,
         };
         out.check_writable()?;
         Ok(out)
@@ -83,9 +88,19 @@ impl Output {
         Ok(())
     }
 
-    /// Writes the image (and its preview).
+    /// Writes the image (and its preview); without its partial sums where `partial` is off
+    /// (a final frame: smaller, but `merge` and `--resume` refuse it).
     pub fn write_images(&self, image: &crate::files::image::RgbImage) -> Result<()> {
-        image.write_exr(&self.exr)?;
+        if self.partial {
+            image.write_exr(&self.exr)?;
+        } else {
+            let mut image = image.clone();
+            image.words.clear();
+            image
+                .attributes
+                .retain(|(k, _)| !k.starts_with("nulltrack.partial."));
+            image.write_exr(&self.exr)?;
+        }
         if let Some(png) = &self.png {
             image.write_png(png, self.exposure)?;
         }

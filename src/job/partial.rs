@@ -4,7 +4,9 @@
 //!
 //! Every EXR a render writes is one: beside its mean, variance and counts it holds the
 //! film's f64 sums and sums of squares exactly, as the high and low 32 bits of each
-//! (`sum.R.hi`, `sum.R.lo`, ..., `sum_sq.B.lo`: integer channels) and the counts (`count`),
+//! (`sum.R.hi`, `sum.R.lo`, ..., `sum_sq.B.lo`: integer channels), the counts (`count`) and
+//! each layer's sums (`A.sum0.hi`, `sun_direct.sum2.lo`, ...; the layers in
+//! `nulltrack.partial.layers`), in an EXR part of their own (`partial`, see `files::image`),
 //! so that merged films are the whole render's to the rounding of f64 addition; and attributes naming the render (`nulltrack.partial.*`):
 //! its resolution, seed, samples per pass, render settings (majorant, estimators, depth) and
 //! a hash of the rest of the scene (these must agree to merge), the passes it holds (1-based, inclusive ranges),
@@ -21,6 +23,7 @@
 use crate::files::image::RgbImage;
 use crate::files::stable_hash;
 use crate::render::film::{Film, Pixel};
+use crate::render::layers::Layers;
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;
@@ -114,6 +117,24 @@ impl Partial {
             }
         }
         words.push(("count".into(), f.pixels.iter().map(|p| p.count).collect()));
+        // The layers' sums, each as its two words.
+        let k = f.layers.sums().max(1);
+        let mut at = 0;
+        for layer in &f.layers.0 {
+            for c in 0..layer.sums() {
+                let bits: Vec<u64> = f.sums.chunks(k).map(|s| s[at + c].to_bits()).collect();
+                let name = format!("{}.sum{c}", layer.name());
+                words.push((
+                    format!("{name}.hi"),
+                    bits.iter().map(|b| (b >> 32) as u32).collect(),
+                ));
+                words.push((
+                    format!("{name}.lo"),
+                    bits.iter().map(|b| *b as u32).collect(),
+                ));
+            }
+            at += layer.sums();
+        }
         let mut attributes: Vec<(String, String)> = self
             .keys
             .iter()
@@ -121,6 +142,10 @@ impl Partial {
             .collect();
         attributes.push(("nulltrack.partial.passes".into(), ranges_text(&self.passes)));
         attributes.push(("nulltrack.partial.frozen".into(), self.frozen.to_string()));
+        attributes.push((
+            "nulltrack.partial.layers".into(),
+            f.layers.names().join(","),
+        ));
         if let Some(m) = &self.majorant {
             attributes.push(("nulltrack.partial.majorant_grid".into(), hex(m)));
         }
@@ -133,7 +158,7 @@ impl Partial {
             rgb: f.mean(),
             variance: Some(f.variance()),
             samples: Some(f.pixels.iter().map(|p| p.count as f32).collect()),
-            extra: Vec::new(),
+            extra: f.layer_channels(),
             words,
             attributes,
         }
@@ -233,6 +258,34 @@ impl Partial {
                 pixels[i].count
             );
         }
+        let layers = attr("layers").ok_or_else(not_partial).and_then(|names| {
+            Layers::recorded(&names).with_context(|| format!("{what}: its layers ({names})"))
+        })?;
+        let k = layers.sums();
+        let mut sums = vec![0.0; n * k];
+        let mut at = 0;
+        for layer in &layers.0 {
+            for c in 0..layer.sums() {
+                let values = wide(&format!("{}.sum{c}", layer.name()))?;
+                for (i, v) in values.into_iter().enumerate() {
+                    sums[i * k + at + c] = v;
+                }
+            }
+            at += layer.sums();
+        }
+        let limit = crate::render::MAX_SAMPLE as f64 * crate::scene::MAX_SPP as f64;
+        if let Some(i) = sums
+            .iter()
+            .position(|v| !(v.is_finite() && v.abs() <= limit))
+        {
+            bail!(
+                "{what}: pixel ({}, {}) holds a layer sum of {}, which no render makes: not a \
+                 partial nulltrack wrote",
+                (i / k) % img.width,
+                (i / k) / img.width,
+                sums[i]
+            );
+        }
         let majorant = match attr("majorant_grid") {
             Some(h) => {
                 let bytes = unhex(&h)
@@ -250,6 +303,8 @@ impl Partial {
                 width: img.width as u32,
                 height: img.height as u32,
                 pixels,
+                layers,
+                sums,
             },
             majorant,
         })
@@ -315,12 +370,15 @@ pub fn merge(parts: &[(String, Partial)]) -> Result<Partial> {
                 bail!("{what}: its passes {a}-{b} overlap passes {c}-{d} of the others");
             }
         }
-        merged.passes.extend(&p.passes);
-        for (m, q) in merged.film.pixels.iter_mut().zip(&p.film.pixels) {
-            m.sum += q.sum;
-            m.sum_sq += q.sum_sq;
-            m.count += q.count;
+        if p.film.layers != merged.film.layers {
+            bail!(
+                "{what}: its layers ({}) are not the others' ({}): partials of different renders",
+                p.film.layers.names().join(", "),
+                merged.film.layers.names().join(", ")
+            );
         }
+        merged.passes.extend(&p.passes);
+        merged.film.add(&p.film);
         merged.majorant = match (&merged.majorant, &p.majorant) {
             (Some(a), Some(b)) => Some(crate::majorant::merge_grids(a, b, what)?),
             (a, b) => a.clone().or(b.clone()),

@@ -8,7 +8,9 @@
 //!   `bound` (interval arithmetic per cell, down to the VDB trees' maxima), `bake` (the
 //!   density baked at a voxel size, per-cell maxima widened by one voxel: the baked-grid exact
 //!   majorant), `progressive` (learned while rendering, see `learn`), or `fixed` (one value
-//!   everywhere, never learned: the clamped baseline).
+//!   everywhere, never learned: the clamped baseline). Under motion blur `bound` and `bake`
+//!   read the still medium over each cell grown by how far its points move over the shutter
+//!   (`Medium::blurred`): bounds of the blurred medium, the bake's no longer exact.
 
 pub mod along;
 pub mod grid;
@@ -168,12 +170,11 @@ fn lattice_grid(medium: &Medium, res: UVec3) -> Result<MajorantGrid> {
     ))
 }
 
-/// The size of a cell of a grid of `res` cells over the medium, grown by the motion's reach
-/// on every side (what the still medium is read over for it).
+/// The size of a cell of a grid of `res` cells over the medium, grown by the motion's global
+/// reach on every side (at least what the still medium is read over for it).
 fn blurred_cell(medium: &Medium, res: UVec3) -> Vec3 {
     let cell = (medium.bounds.max - medium.bounds.min) / res.as_vec3();
-    let b = medium.blurred(&Aabb::new(Vec3::ZERO, cell));
-    b.max - b.min
+    cell + 2.0 * medium.motion.as_ref().map_or(Vec3::ZERO, |m| m.reach)
 }
 
 /// A majorant whose tracking would take more steps than this across a cell is refused.
@@ -252,7 +253,10 @@ impl Pilot {
         match spec.pilot {
             Some(0) => Pilot::Cold,
             Some(n) => Pilot::Random(n),
-            None if medium.field.is_pure_vdb() && spec.cap => Pilot::Tree,
+            // Under motion the caps are bounds over grown cells: the pilot looks instead.
+            None if medium.field.is_pure_vdb() && spec.cap && medium.motion.is_none() => {
+                Pilot::Tree
+            }
             None => match medium.field.voxel_lattice() {
                 Some(l) if l.points_per_box(cell) * cells <= PILOT_LOOKUPS => Pilot::Lattice(l),
                 _ => Pilot::Random((PILOT_LOOKUPS / cells).clamp(4, 64) as u32),

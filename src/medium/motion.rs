@@ -21,8 +21,11 @@
 //! scheme) take the first-order error of one step in a varying field to second order for
 //! the cost of one more velocity lookup. The lookups read a dense resampling of the velocity
 //! inputs at the finest VDB input's voxel lattice over the part of their support the blur can
-//! reach (exact for cell-centred grids of that lattice, and for any linear field): 3 floats a
-//! point, one trilinear fetch per step instead of three tree walks.
+//! reach (twice the reach around the still medium: a lookup point lies within the reach of
+//! it, every step's input within the reach of the point); exact for cell-centred grids of
+//! that lattice and for any linear field; 16 bytes a point, one trilinear fetch per step
+//! instead of three tree walks. The velocity's vectors are read as they are: a `rotate` or
+//! `scale` on a velocity node moves where it is read, not the vectors.
 //!
 //! Bounds: each axis' velocity is bounded by its inputs' ranges, so no point moves farther
 //! than `reach` (per axis, the largest `|t|` of the shutter times the largest speed) during
@@ -68,9 +71,16 @@ pub enum VelocityUnit {
     Frame,
 }
 
+/// A displacement bound widened past the rounding of the times, the interpolation and the
+/// advection (relative 1e-5, and 1e-6 of a scene unit): a point never lands an ulp outside
+/// the box it is bounded by.
+fn widen(reach: Vec3) -> Vec3 {
+    reach * (1.0 + 1e-5) + Vec3::select(reach.cmpgt(Vec3::ZERO), Vec3::splat(1e-6), Vec3::ZERO)
+}
+
 /// The most advection steps a lookup may take.
 const MAX_STEPS: u32 = 8;
-/// The most points of the velocity's resampling (12 bytes each: 200 MB); a finer lattice is
+/// The most points of the velocity's resampling (16 bytes each: 268 MB); a finer lattice is
 /// coarsened to fit.
 const MAX_POINTS: f64 = (1u64 << 24) as f64;
 
@@ -201,8 +211,8 @@ pub struct Motion {
 
 impl Motion {
     /// From its spec; its nodes take the field's outputs from `*next` on (see
-    /// `MotionSpec::outputs`). `support` is the still medium's: velocity beyond the blur's
-    /// reach of it moves nothing and is not resampled.
+    /// `MotionSpec::outputs`). `support` is the still medium's: velocity beyond twice the
+    /// blur's reach of it moves nothing and is not resampled.
     pub fn new(
         spec: &MotionSpec,
         field: &Field,
@@ -234,7 +244,7 @@ impl Motion {
                 }
             };
         }
-        let reach = Vec3::from(speed) * (per_frame.abs() * shutter.longest());
+        let reach = widen(Vec3::from(speed) * (per_frame.abs() * shutter.longest()));
         if !(reach.is_finite() && reach.max_element() <= MAX_COORDINATE) {
             bail!(
                 "scene key 'motion': over the shutter the velocity moves the medium by up to \
@@ -245,7 +255,7 @@ impl Motion {
                 shutter.longest()
             );
         }
-        let region = reads.intersect(&support.expand(reach));
+        let region = reads.intersect(&support.expand(2.0 * reach));
         let uniform = Vec3::from(sources.map(|s| match s {
             Source::Value(v) => v,
             Source::Output(_) => 0.0,
@@ -275,7 +285,7 @@ impl Motion {
             Velocity::Uniform(v) => v.abs(),
             Velocity::Grid(g) => g.speed_over(&b.expand(self.reach)),
         };
-        (speed * (self.per_frame.abs() * self.shutter.longest())).min(self.reach)
+        widen(speed * (self.per_frame.abs() * self.shutter.longest())).min(self.reach)
     }
 
     /// The velocity (in the spec's unit, scaled) at `p`.

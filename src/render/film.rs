@@ -1,6 +1,8 @@
 //! The film: per pixel, the sum and sum of squares of its radiance samples, so every image
-//! carries its own error estimate (the variance of each pixel's mean).
+//! carries its own error estimate (the variance of each pixel's mean); and the sums of its
+//! layers (alpha, light layers, albedo, depth: `render::layers`).
 
+use super::layers::Layers;
 use glam::{DVec3, Vec3};
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -42,15 +44,66 @@ pub struct Film {
     pub width: u32,
     pub height: u32,
     pub pixels: Vec<Pixel>,
+    pub layers: Layers,
+    /// Per pixel, `layers.sums()` sums (pixel after pixel).
+    pub sums: Vec<f64>,
 }
 
 impl Film {
+    /// A film of the beauty and alpha.
     pub fn new(width: u32, height: u32) -> Film {
+        Film::with_layers(width, height, Layers::default())
+    }
+
+    pub fn with_layers(width: u32, height: u32, layers: Layers) -> Film {
+        let n = (width * height) as usize;
         Film {
             width,
             height,
-            pixels: vec![Pixel::default(); (width * height) as usize],
+            pixels: vec![Pixel::default(); n],
+            sums: vec![0.0; n * layers.sums()],
+            layers,
         }
+    }
+
+    /// The same film, empty.
+    pub fn empty_like(&self) -> Film {
+        Film::with_layers(self.width, self.height, self.layers.clone())
+    }
+
+    /// Adds the sums of `other` (a film of the same size and layers).
+    pub fn add(&mut self, other: &Film) {
+        for (m, q) in self.pixels.iter_mut().zip(&other.pixels) {
+            m.sum += q.sum;
+            m.sum_sq += q.sum_sq;
+            m.count += q.count;
+        }
+        for (a, b) in self.sums.iter_mut().zip(&other.sums) {
+            *a += b;
+        }
+    }
+
+    /// Each layer's channels as written (full names, e.g. `sun_direct.R`), with their values
+    /// per pixel.
+    pub fn layer_channels(&self) -> Vec<(String, Vec<f32>)> {
+        let k = self.layers.sums().max(1);
+        let mut out: Vec<(String, Vec<f32>)> = self
+            .layers
+            .0
+            .iter()
+            .flat_map(|l| l.channels())
+            .map(|c| (c, Vec::with_capacity(self.pixels.len())))
+            .collect();
+        for (p, sums) in self.pixels.iter().zip(self.sums.chunks(k)) {
+            let mut c = 0;
+            for (layer, s) in self.layers.split(sums) {
+                for v in layer.values(s, p.count) {
+                    out[c].1.push(v);
+                    c += 1;
+                }
+            }
+        }
+        out
     }
 
     pub fn mean(&self) -> Vec<Vec3> {

@@ -25,6 +25,7 @@ use crate::light::{Environment, Sun};
 use crate::majorant::Majorant;
 use crate::majorant::along::LookupStats;
 use crate::medium::{Medium, MediumSampler};
+use crate::render::layers::{Light, Sample};
 use crate::rng::Rng;
 use crate::tracking::{Estimator, Extinction, Segment, Transmittance, free_flight};
 use glam::Vec3;
@@ -221,17 +222,18 @@ impl<'a> Integrator<'a> {
         (w, pdf)
     }
 
-    /// Radiance arriving at `o` from direction `-d`.
+    /// Radiance arriving at `o` from direction `-d`, split by what lit it (`render::layers`),
+    /// with the camera ray's opacity and first scattering event.
     pub fn radiance(
         &self,
         ctx: &mut PathContext<'a>,
         rng: &mut Rng,
         mut o: Vec3,
         mut d: Vec3,
-    ) -> Vec3 {
+    ) -> Sample {
         ctx.stats.paths += 1;
         let mut throughput = Vec3::ONE;
-        let mut l = Vec3::ZERO;
+        let mut s = Sample::default();
         let mut phase_pdf = None;
         // The phase function's density of this flight's direction, where the emission was
         // sampled as a light at its start (its collection is then weighted against that).
@@ -239,7 +241,12 @@ impl<'a> Integrator<'a> {
         let mut depth = 0;
         loop {
             let Some((t0, t1)) = self.medium.bounds.intersect_ray(o, d) else {
-                return l + self.escaped(throughput, d, phase_pdf);
+                s.split.add(
+                    Light::Environment,
+                    depth,
+                    self.escaped(throughput, d, phase_pdf),
+                );
+                return s;
             };
             let mut along =
                 self.majorant
@@ -259,31 +266,48 @@ impl<'a> Integrator<'a> {
                 }
                 _ => free_flight(segments, rng, &mut along, chroma, throughput),
             };
-            l += throughput * flight.emitted;
+            s.split
+                .add(Light::Emission, depth, throughput * flight.emitted);
             throughput *= flight.weight;
             let collisions = flight.collisions as u64;
             let Some(t) = flight.hit else {
                 ctx.stats.null += collisions;
-                return l + self.escaped(throughput, d, phase_pdf);
+                if depth == 0 {
+                    // The camera ray passed through: its transmittance, as tracking estimates it.
+                    s.alpha = 1.0 - flight.weight.element_sum() / 3.0;
+                }
+                s.split.add(
+                    Light::Environment,
+                    depth,
+                    self.escaped(throughput, d, phase_pdf),
+                );
+                return s;
             };
             ctx.stats.real += 1;
             ctx.stats.null += collisions - 1;
             if depth == self.max_depth {
                 // The flight after the last scattering event (emitting media only): it has
                 // collected the emission in front of it, and stops.
-                return l;
+                return s;
             }
-            depth += 1;
             // A real collision scatters a share albedo of each channel.
             let p = o + t * d;
-            throughput *= ctx.sampler.albedo(p);
+            let albedo = ctx.sampler.albedo(p);
+            if depth == 0 {
+                (s.alpha, s.first) = (1.0, Some((albedo, t)));
+            }
+            depth += 1;
+            throughput *= albedo;
             if let Some(sun) = self.sun {
                 let wi = sun.sample_direction(rng.next_f32(), rng.next_f32());
                 let tr = self.transmittance(ctx, rng, p, wi, f32::INFINITY);
-                l += throughput * sun.irradiance * tr * self.medium.phase.eval(d, wi);
+                let v = throughput * sun.irradiance * tr * self.medium.phase.eval(d, wi);
+                s.split.add(Light::Sun, depth, v);
             }
-            l += throughput * self.sample_map(ctx, rng, p, d);
-            l += throughput * self.sample_emission(ctx, rng, p, d);
+            let v = throughput * self.sample_map(ctx, rng, p, d);
+            s.split.add(Light::Environment, depth, v);
+            let v = throughput * self.sample_emission(ctx, rng, p, d);
+            s.split.add(Light::Emission, depth, v);
             if depth == self.max_depth && self.medium.emission.is_none() {
                 // The last scattering event: the path may still escape to the environment
                 // (Mitsuba's max_depth counts that last segment too). Ratio tracking
@@ -292,15 +316,19 @@ impl<'a> Integrator<'a> {
                 if self.environment.is_some() {
                     let (w, pdf) = self.sample_phase(rng, d);
                     let tr = self.transmittance(ctx, rng, p, w, f32::INFINITY);
-                    l += self.escaped(throughput * tr, w, pdf);
+                    s.split.add(
+                        Light::Environment,
+                        depth,
+                        self.escaped(throughput * tr, w, pdf),
+                    );
                 }
-                return l;
+                return s;
             }
             // abs: unclamped weights can be negative.
             let m = throughput.abs().max_element();
             if m < RR_THRESHOLD {
                 if rng.next_f32() * RR_THRESHOLD >= m {
-                    return l;
+                    return s;
                 }
                 throughput *= RR_THRESHOLD / m;
             }

@@ -9,6 +9,7 @@
 
 pub mod film;
 pub mod integrator;
+pub mod layers;
 
 use crate::camera::{Camera, Shutter};
 use crate::light::volume::VolumeLight;
@@ -18,6 +19,7 @@ use crate::medium::Medium;
 use crate::medium::emission::Sampling;
 use crate::render::film::Film;
 use crate::render::integrator::{Integrator, PathStats};
+use crate::render::layers::{Layers, Sample};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
@@ -50,9 +52,14 @@ pub struct Renderer {
     /// The shutter, where something moves (the medium or the camera): samples then take
     /// times in it (see `camera`).
     pub shutter: Option<Shutter>,
-    /// Samples per pixel per pass as the scene sets them: a sample's number within its pixel
-    /// is `pass * pass_spp + i`.
+    /// Whether the environment seen directly stays out of the beauty (`film.transparent`).
+    pub transparent: bool,
+    /// Samples per pixel per pass as the scene sets them: a range of passes starting at pass
+    /// `k` starts at sample `k * pass_spp` of each pixel, as a whole render's passes do.
     pass_spp: u32,
+    /// Samples per pixel of the passes before the next one: the next sample's number within
+    /// its pixel (what its time is drawn from).
+    samples_done: u32,
     film: Film,
     /// The number of the next pass (0-based): the passes before it are done, or belong to
     /// another partial render.
@@ -141,7 +148,13 @@ impl Renderer {
             seed: r.seed,
             shutter,
             pass_spp: r.pass_spp(),
-            film: Film::new(camera.width, camera.height),
+            samples_done: 0,
+            transparent: f.film.transparent,
+            film: Film::with_layers(
+                camera.width,
+                camera.height,
+                Layers::from_names(&f.film.layers)?,
+            ),
             passes_done: 0,
             frozen: false,
             camera,
@@ -199,6 +212,7 @@ impl Renderer {
             );
         }
         (self.film, self.passes_done) = (film, passes);
+        self.samples_done = passes.saturating_mul(self.pass_spp);
         Ok(())
     }
 
@@ -216,6 +230,7 @@ impl Renderer {
         let mut film = std::mem::take(&mut self.film);
         let stats = self.render_pass(&mut film, self.passes_done, spp);
         self.film = film;
+        self.samples_done = self.samples_done.saturating_add(spp);
         // Between passes: the learned majorant changes here only.
         let update = if self.frozen {
             PassUpdate::default()
@@ -278,39 +293,48 @@ impl Renderer {
         let cam = &self.camera;
         let width = cam.width as usize;
         let seed = self.seed.wrapping_mul(0x9e3779b97f4a7c15) ^ pass as u64;
-        let first_sample = pass.wrapping_mul(self.pass_spp);
+        let first_sample = self.samples_done;
+        let layers = &film.layers;
+        let k = layers.sums();
         film.pixels
             .par_chunks_mut(width)
+            .zip(film.sums.par_chunks_mut(width * k))
             .enumerate()
             .map_init(
                 || integrator.context(),
-                |ctx, (y, row)| {
-                    for (x, pixel) in row.iter_mut().enumerate() {
+                |ctx, (y, (row, row_sums))| {
+                    for (x, (pixel, sums)) in row.iter_mut().zip(row_sums.chunks_mut(k)).enumerate()
+                    {
                         let index = (y * width + x) as u64;
                         let mut rng = Rng::new(seed, index);
                         // The shutter's offset for this pixel, the same in every pass.
                         let offset = self
                             .shutter
-                            .map(|_| Rng::new(self.seed ^ TIME, index).next_f32());
+                            .map(|sh| (sh, Rng::new(self.seed ^ TIME, index).next_f32()));
                         for i in 0..spp {
-                            let s = offset.map_or(0.0, |o| {
-                                Shutter::fraction(first_sample.wrapping_add(i), o)
-                            });
-                            if let Some(shutter) = &self.shutter {
-                                ctx.set_time(shutter.time(s));
-                            }
-                            let (x, y) = (x as u32, y as u32);
-                            let (o, d) = cam.ray(x, y, rng.next_f32(), rng.next_f32(), s);
-                            let l = integrator.radiance(ctx, &mut rng, o, d);
+                            // The fraction of the shutter of this sample.
+                            let s = match offset {
+                                Some((sh, o)) => {
+                                    let s = Shutter::fraction(first_sample.wrapping_add(i), o);
+                                    ctx.set_time(sh.time(s));
+                                    s
+                                }
+                                None => 0.0,
+                            };
+                            let (u, v) = (rng.next_f32(), rng.next_f32());
+                            let (o, d) = cam.ray(x as u32, y as u32, u, v, s);
+                            let mut sample = integrator.radiance(ctx, &mut rng, o, d);
+                            let mut l = sample.split.beauty(self.transparent);
                             // An exploding estimator (unclamped weights) must not poison the
                             // image: a non-finite sample, or one whose square would leave f32
-                            // (the variance written), counts as 0, and is reported.
-                            if l.is_finite() && l.abs().max_element() <= MAX_SAMPLE {
-                                pixel.add(l);
-                            } else {
+                            // (the variance written), counts as 0 in every layer, and is
+                            // reported.
+                            if !(l.is_finite() && l.abs().max_element() <= MAX_SAMPLE) {
                                 ctx.stats.non_finite += 1;
-                                pixel.add(glam::Vec3::ZERO);
+                                (l, sample) = (glam::Vec3::ZERO, Sample::default());
                             }
+                            pixel.add(l);
+                            layers.accumulate(&sample, sums);
                         }
                     }
                     ctx.take_stats()

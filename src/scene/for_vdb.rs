@@ -277,6 +277,7 @@ pub fn scene_for_vdb(
         },
         emission,
         motion,
+        film: Default::default(),
         // The fast default: a progressive grid, which for a VDB starts from its tree's range.
         render: RenderSpec {
             majorant: MajorantSpec::grid(crate::majorant::spec::Source::Progressive(

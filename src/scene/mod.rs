@@ -28,6 +28,10 @@
 //! [motion]                   # optional: motion blur (see medium::motion; camera.shutter)
 //! velocity = ["vel_x", "vel_y", "vel_z"]   # density nodes (a vec3 grid's channels) or numbers
 //!
+//! [film]                     # optional: see render::layers
+//! transparent = true          # the environment seen directly leaves RGB (alpha in A)
+//! layers = ["lights", "albedo", "depth"]
+//!
 //! [render]
 //! spp = 64                    # samples per pixel in all
 //! pass_spp = 4                # samples per pixel per pass
@@ -60,6 +64,7 @@ pub use crate::majorant::spec::MajorantSpec;
 pub use crate::medium::MediumSpec;
 pub use crate::medium::emission::EmissionSpec;
 pub use crate::medium::motion::MotionSpec;
+pub use crate::render::layers::FilmSpec;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -124,6 +129,8 @@ pub struct SceneFile {
     pub emission: Option<EmissionSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<MotionSpec>,
+    #[serde(default, skip_serializing_if = "FilmSpec::is_default")]
+    pub film: FilmSpec,
     #[serde(default)]
     pub render: RenderSpec,
     pub density: GraphSpec,
@@ -184,6 +191,7 @@ impl SceneFile {
         if let Some(m) = &self.motion {
             m.validate()?;
         }
+        self.film.validate()?;
         self.render.validate()?;
         self.density.validate(&self.graph_outputs())
     }
@@ -338,7 +346,8 @@ impl Scene {
     }
 
     /// The baked twin: the density graph baked at its default voxel size into `dir`, and this
-    /// scene with that grid as its density (the emission reads the graph as before).
+    /// scene with that grid as its density (the albedo, emission and motion read the graph as
+    /// before).
     pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
         self.baked_twin_at(dir, self.field()?.bake_voxel())
     }
@@ -354,11 +363,12 @@ impl Scene {
         let report = crate::field::bake::bake(&field, h, &path, crate::vdb::Storage::Float)?;
         let mut twin = self.clone();
         let baked = single_vdb_graph(&path, "density")?;
-        if twin.file.emission.is_none() {
+        if twin.file.graph_outputs().is_empty() {
             twin.file.density = baked;
         } else {
-            // The emission still reads the graph's other outputs (a temperature grid): the
-            // bake becomes the density beside them.
+            // The albedo, the emission and the motion still read the graph's other outputs (a
+            // colour, a temperature, a velocity grid): the bake becomes the density beside
+            // them.
             let graph = &mut twin.file.density;
             let name = (0..)
                 .map(|i| format!("baked_density{i}"))
