@@ -218,11 +218,11 @@ impl Camera {
             "at most 32768 on each axis",
             spec.resolution,
         )?;
-        // The film holds 56 bytes a pixel.
+        // The film holds 64 bytes a pixel, more with layers (`render::layers`).
         check(
             w as u64 * h as u64 <= MAX_PIXELS,
             "camera.resolution",
-            "at most 67M pixels in all (8192x8192; the film needs 56 bytes a pixel)",
+            "at most 67M pixels in all (8192x8192; the film needs 64 bytes a pixel)",
             spec.resolution,
         )?;
         let half_h = (spec.fov.to_radians() * 0.5).tan();

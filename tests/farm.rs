@@ -63,6 +63,13 @@ fn assert_same_sums(a: &Partial, b: &Partial) {
         let scale = q.sum_sq.abs().max_element().max(1e-3);
         assert!((p.sum_sq - q.sum_sq).abs().max_element() <= 1e-12 * scale);
     }
+    assert_eq!(a.film.layers, b.film.layers);
+    for (p, q) in a.film.sums.iter().zip(&b.film.sums) {
+        assert!(
+            (p - q).abs() <= 1e-12 * q.abs().max(1e-3),
+            "layer sum {p} vs {q}"
+        );
+    }
 }
 
 #[test]
@@ -87,7 +94,9 @@ fn three_partials_merge_into_the_whole_render_in_any_order() {
         String::from_utf8_lossy(&learn.stderr)
     );
     let pilot = ["--majorant", m.to_str().unwrap()];
-    let with = |range: &'static str| [&pilot[..], &["--passes", range]].concat();
+    // With layers: they merge exactly too.
+    let layers = ["--set", "film.layers=[\"lights\", \"albedo\", \"depth\"]"];
+    let with = |range: &'static str| [&pilot[..], &layers, &["--passes", range]].concat();
     let whole = render(d, "whole.exr", &with("1..6"));
     let parts = [
         render(d, "a.exr", &with("4..6")),

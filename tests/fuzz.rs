@@ -212,6 +212,8 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
         "density.nodes.smoke.grid",
         "density.nodes.smoke.value_scale",
         "density.output",
+        "film.transparent",
+        "film.layers",
     ];
     fuzz_scene_keys("plume_vdb.toml", &keys, 120, 16);
 }
@@ -619,21 +621,33 @@ fn bad_farm_flags_name_the_flag_or_render_finite_images() {
                 pick(&mut rng),
             ),
         };
-        let what = format!("{flag} {value:?}");
-        let run = nulltrack_within(
-            LIMIT,
-            &[
-                "render",
-                s,
-                flag,
-                &value,
-                "--no-png",
-                "-o",
-                out.to_str().unwrap(),
-            ],
+        // Every third case a final frame: no partial sums (and no range of passes with it).
+        let final_frame = k % 3 == 0;
+        let what = format!(
+            "{flag} {value:?}{}",
+            if final_frame { " --no-partial" } else { "" }
         );
-        let names = [flag, value.as_str(), "farm.toml"];
+        let mut args = vec![
+            "render",
+            s,
+            flag,
+            &value,
+            "--no-png",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        if final_frame {
+            args.push("--no-partial");
+        }
+        let run = nulltrack_within(LIMIT, &args);
+        let names = [flag, value.as_str(), "farm.toml", "--no-partial"];
         let written = run.status.success().then_some(out.as_path());
+        if final_frame && run.status.success() {
+            assert!(
+                nulltrack::job::partial::Partial::read(&out).is_err(),
+                "{what}: a final frame reads as a partial"
+            );
+        }
         outcomes.record(&run, &what, &names, written);
     }
     assert_no_temp_files(d);

@@ -37,8 +37,8 @@ const KNOWN: [&str; 7] = [
     "samples",
 ];
 
-/// The largest image read or rendered: pixels a side; pixels of a render (its film holds 56
-/// bytes a pixel); values (pixels x channels) of an image read (8 GiB as f32: a 32768x16384
+/// The largest image read or rendered: pixels a side; pixels of a render (its film holds 64
+/// bytes a pixel without layers); values (pixels x channels) of an image read (8 GiB as f32: a 32768x16384
 /// HDR map, or a partial of the largest render).
 pub const MAX_SIDE: usize = 32768;
 pub const MAX_PIXELS: u64 = 1 << 26;

@@ -31,6 +31,9 @@ use std::time::Instant;
 /// a partial holds); larger ones come only from an exploding estimator and count as 0.
 pub const MAX_SAMPLE: f32 = 1e18;
 
+/// Films larger than this are refused before they are allocated.
+const MAX_FILM_BYTES: u64 = 1 << 34;
+
 /// The stream of the shutter's per-pixel offsets (apart from every path's).
 const TIME: u64 = 0x7469_6d65;
 
@@ -132,6 +135,21 @@ impl Renderer {
             _ => None,
         };
         let shutter = (medium.motion.is_some() || camera.moves()).then(|| f.camera.shutter());
+        let layers = Layers::from_names(&f.film.layers)?;
+        // A pixel's beauty sums and count, and 8 bytes a layer sum.
+        let film_bytes =
+            (camera.width as u64 * camera.height as u64) * (56 + 8 * layers.sums() as u64);
+        if film_bytes > MAX_FILM_BYTES {
+            bail!(
+                "scene {}: a film of {}x{} pixels with the layers {} needs {:.1} GiB, more than \
+                 16 GiB: lower camera.resolution or drop some of film.layers",
+                scene.path.display(),
+                camera.width,
+                camera.height,
+                layers.names().join(", "),
+                film_bytes as f64 / (1u64 << 30) as f64
+            );
+        }
         Ok(Renderer {
             volume_light,
             medium,
@@ -150,11 +168,7 @@ impl Renderer {
             pass_spp: r.pass_spp(),
             samples_done: 0,
             transparent: f.film.transparent,
-            film: Film::with_layers(
-                camera.width,
-                camera.height,
-                Layers::from_names(&f.film.layers)?,
-            ),
+            film: Film::with_layers(camera.width, camera.height, layers),
             passes_done: 0,
             frozen: false,
             camera,
