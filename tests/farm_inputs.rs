@@ -7,6 +7,7 @@ mod common;
 
 use common::*;
 use nulltrack::files::image::RgbImage;
+use nulltrack::job::partial::beside;
 use std::path::{Path, PathBuf};
 
 /// A tiny learning scene of the smoke plume under `extra` tables, written into `dir`.
@@ -178,7 +179,8 @@ fn partials_with_impossible_sums_or_sizes_are_refused_by_merge_and_resume() {
     let d = dir.path();
     let scene = tiny_scene(d, "");
     let a = render(&scene, d, "a.exr", &["--passes", "1..2"]);
-    let b = render(&scene, d, "b.exr", &["--passes", "3..4"]);
+    // The partial beside b.exr, whose sums the cases edit (each written as a partial file).
+    let b = beside(&render(&scene, d, "b.exr", &["--passes", "3..4"]));
     let hi = |v: f64| (v.to_bits() >> 32) as u32;
     let cases: Vec<(&str, PathBuf, &str)> = vec![
         (
@@ -219,6 +221,27 @@ fn partials_with_impossible_sums_or_sizes_are_refused_by_merge_and_resume() {
             "resolution attribute says 16x8",
         ),
     ];
+    // The image of a partial moved without it, or beside the partial of another render.
+    let moved = d.join("moved");
+    std::fs::create_dir(&moved).unwrap();
+    let lone = moved.join("a.exr");
+    std::fs::copy(&a, &lone).unwrap();
+    let mut cases = cases;
+    cases.push(("an image without its partial", lone, "move both"));
+    let sky = "environment.radiance=[0.5, 0.5, 0.5]";
+    let other = render(&scene, d, "other.exr", &["--passes", "1..2", "--set", sky]);
+    let swapped = d.join("swapped.exr");
+    std::fs::copy(&a, &swapped).unwrap();
+    std::fs::copy(beside(&other), beside(&swapped)).unwrap();
+    // Its header names a.partial.exr: point it at the swapped one.
+    let mut img = RgbImage::read_exr(&swapped).unwrap();
+    for (k, v) in img.attributes.iter_mut() {
+        if k == "nulltrack.partial" {
+            *v = "swapped.partial.exr".into();
+        }
+    }
+    img.write_exr(&swapped).unwrap();
+    cases.push(("the partial of another render", swapped, "not the image's"));
     let merged = d.join("merged.exr");
     for (what, part, needle) in &cases {
         let r = run(&["merge", s(&a), s(part), "-o", s(&merged), "--no-png"]);
@@ -250,7 +273,7 @@ fn outputs_that_would_replace_an_input_are_refused_before_any_work() {
     assert!(!png.exists());
     // merge --majorant-out with partials that carry no grid: nothing written.
     let strip = |p: &Path, n: &str| {
-        edited(p, d, n, |i| {
+        edited(&beside(p), d, n, |i| {
             i.attributes
                 .retain(|(k, _)| k != "nulltrack.partial.majorant_grid")
         })

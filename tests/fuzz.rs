@@ -342,8 +342,10 @@ fn mutated_partials_are_refused_by_name_or_merge_into_finite_images() {
             p.to_str().unwrap(),
         ]));
     }
-    let bytes = std::fs::read(&b).unwrap();
-    let img = RgbImage::read_exr(&b).unwrap();
+    // The partial beside b.exr: the file that holds the sums.
+    let b_partial = nulltrack::job::partial::beside(&b);
+    let bytes = std::fs::read(&b_partial).unwrap();
+    let img = RgbImage::read_exr(&b_partial).unwrap();
     let mut rng = Rng::new(2026, 28);
     let mut outcomes = Outcomes::default();
     let out = d.join("merged.exr");

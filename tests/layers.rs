@@ -145,8 +145,8 @@ fn the_light_layers_sum_to_the_beauty_and_hold_their_lights() {
 }
 
 /// A render's EXR lists its layers under the documented names, as OpenEXR's own Python
-/// reader sees them (the image part `rgba`, the partial sums in a part `partial`), and
-/// Blender's compositor reads them as passes; `--no-partial` leaves the sums out.
+/// reader sees them (and no sum: those are in the partial beside it), and Blender's
+/// compositor reads them as passes; `--no-partial` writes no partial, and merge refuses it.
 #[test]
 fn the_layers_are_named_for_openexr_and_blenders_compositor() {
     let dir = tempfile::tempdir().unwrap();
@@ -196,19 +196,23 @@ fn the_layers_are_named_for_openexr_and_blenders_compositor() {
         );
         String::from_utf8(out.stdout).unwrap()
     };
+    // The image: one part, every layer and no sum; the partial beside it holds the sums.
     let parts = list(&exr);
     let lines: Vec<&str> = parts.lines().collect();
-    assert_eq!(lines.len(), 2, "{parts}");
+    assert_eq!(lines.len(), 1, "{parts}");
     let image: Vec<&str> = lines[0].split(' ').collect();
-    assert_eq!(image[0], "rgba");
     for c in ["R", "G", "B", "A", "depth.Z", "albedo.R", "variance.G"] {
         assert!(image.contains(&c), "{c}: {parts}");
     }
     for l in nulltrack::render::layers::LIGHT_LAYERS {
         assert!(image.contains(&format!("{l}.R").as_str()), "{l}: {parts}");
     }
-    assert!(!lines[0].contains(".hi"), "sums in the image part: {parts}");
-    assert!(lines[1].starts_with("partial ") && lines[1].contains("sun_direct.sum0.hi"));
+    assert!(!lines[0].contains(".hi"), "sums in the image: {parts}");
+    let sums = list(&nulltrack::job::partial::beside(&exr));
+    assert!(
+        sums.contains("sun_direct.sum0.hi") && sums.contains("sum.R.lo"),
+        "{sums}"
+    );
     // Blender's compositor: an Image node lists the layers as passes.
     let script = dir.path().join("passes.py");
     std::fs::write(
@@ -246,10 +250,9 @@ fn the_layers_are_named_for_openexr_and_blenders_compositor() {
     ] {
         assert!(passes.split(' ').any(|x| x == p), "{p}: {passes}");
     }
-    // A final frame: one part, no sums; merge refuses it.
+    // A final frame: no partial named in it (the earlier one beside it is not its); merge
+    // refuses it.
     run(&["--no-partial"]);
-    let parts = list(&exr);
-    assert_eq!(parts.lines().count(), 1, "{parts}");
     let merged = dir.path().join("m.exr");
     let out = nulltrack(&[
         "merge",

@@ -1,6 +1,6 @@
 //! Images on disk: EXR (linear float RGB, optional variance, sample-count and layer channels,
-//! the render settings in the header; a partial render's integer sums in a second part) and
-//! PNG previews (sRGB, with an exposure), both written
+//! integer channels for a partial render's sums, the render settings in the header) and PNG
+//! previews (sRGB, with an exposure), both written
 //! atomically; and reading EXR back for comparisons.
 
 use crate::files::atomic::write_atomic;
@@ -48,40 +48,7 @@ fn channel(name: &str, values: Vec<f32>) -> AnyChannel<FlatSamples> {
     AnyChannel::new(name, FlatSamples::F32(values))
 }
 
-/// The EXR part that holds a partial render's exact sums, and the attributes that go with it.
-const PARTIAL_PART: &str = "partial";
-const IMAGE_PART: &str = "rgba";
-const PARTIAL_ATTRIBUTES: &str = "nulltrack.partial.";
-
-/// One part of an EXR: its name (none for the image), text attributes and channels.
-fn part(
-    size: (usize, usize),
-    name: Option<&str>,
-    text: &[&(String, String)],
-    channels: Vec<AnyChannel<FlatSamples>>,
-) -> Layer<AnyChannels<FlatSamples>> {
-    let mut attributes = match name {
-        Some(n) => LayerAttributes::named(n),
-        None => LayerAttributes::default(),
-    };
-    for (k, v) in text {
-        attributes.other.insert(
-            Text::from(k.as_str()),
-            AttributeValue::Text(Text::from(v.as_str())),
-        );
-    }
-    Layer::new(
-        size,
-        attributes,
-        Encoding::FAST_LOSSLESS,
-        AnyChannels::sort(SmallVec::from_vec(channels)),
-    )
-}
-
 impl RgbImage {
-    /// Writes a two-part EXR: the image (RGB, the float channels, the render's attributes),
-    /// and, where it has integer channels, a part named `partial` holding them with the
-    /// `nulltrack.partial.*` attributes, out of a compositor's way.
     pub fn write_exr(&self, path: &Path) -> Result<()> {
         let mut channels: Vec<AnyChannel<FlatSamples>> = Vec::new();
         for (c, name) in ["R", "G", "B"].iter().enumerate() {
@@ -101,29 +68,27 @@ impl RgbImage {
         for (name, values) in &self.extra {
             channels.push(channel(name, values.clone()));
         }
-        let (partial, image): (Vec<_>, Vec<_>) = self
-            .attributes
-            .iter()
-            .partition(|(k, _)| k.starts_with(PARTIAL_ATTRIBUTES));
-        let size = (self.width, self.height);
-        // Every part of a file of two is named: the image as Nuke names its own, `rgba`.
-        let two = !self.words.is_empty();
-        let mut layers = vec![part(size, two.then_some(IMAGE_PART), &image, channels)];
-        if two {
-            let words = self
-                .words
-                .iter()
-                .map(|(name, values)| {
-                    AnyChannel::new(name.as_str(), FlatSamples::U32(values.clone()))
-                })
-                .collect();
-            layers.push(part(size, Some(PARTIAL_PART), &partial, words));
+        for (name, values) in &self.words {
+            channels.push(AnyChannel::new(
+                name.as_str(),
+                FlatSamples::U32(values.clone()),
+            ));
         }
-        let bounds = IntegerBounds::new((0, 0), size);
+        let mut attributes = LayerAttributes::default();
+        for (k, v) in &self.attributes {
+            attributes.other.insert(
+                Text::from(k.as_str()),
+                AttributeValue::Text(Text::from(v.as_str())),
+            );
+        }
+        let layer = Layer::new(
+            (self.width, self.height),
+            attributes,
+            Encoding::FAST_LOSSLESS,
+            AnyChannels::sort(SmallVec::from_vec(channels)),
+        );
         write_atomic(path, |tmp| {
-            Ok(Image::from_layers(ImageAttributes::new(bounds), layers)
-                .write()
-                .to_file(tmp)?)
+            Ok(Image::from_layer(layer).write().to_file(tmp)?)
         })
     }
 
@@ -149,27 +114,12 @@ impl RgbImage {
             .no_deep_data()
             .largest_resolution_level()
             .all_channels()
-            .all_layers()
+            .first_valid_layer()
             .all_attributes()
             .from_file(path)
             .map_err(|e| anyhow!("cannot read {} as EXR: {e}", path.display()))?;
-        // The image is the first part; a `partial` part of the same size adds its channels
-        // and attributes (any other part is not ours, and is left alone).
-        let Some(layer) = image.layer_data.first() else {
-            bail!("{}: no image in the file", path.display());
-        };
+        let layer = image.layer_data;
         let (width, height) = (layer.size.width(), layer.size.height());
-        let parts: Vec<_> = std::iter::once(layer)
-            .chain(image.layer_data.iter().skip(1).filter(|l| {
-                l.attributes
-                    .layer_name
-                    .as_ref()
-                    .map(|n| n.to_string())
-                    .as_deref()
-                    == Some(PARTIAL_PART)
-                    && l.size == layer.size
-            }))
-            .collect();
         let find = |name: &str| -> Option<Vec<f32>> {
             layer
                 .channel_data
@@ -185,16 +135,17 @@ impl RgbImage {
         let Some(rgb) = rgb3(["R", "G", "B"]) else {
             bail!("{}: no R, G, B channels", path.display());
         };
-        let attributes = parts
+        let attributes = layer
+            .attributes
+            .other
             .iter()
-            .flat_map(|l| l.attributes.other.iter())
             .filter_map(|(k, v)| match v {
                 AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
                 _ => None,
             })
             .collect();
         let (mut extra, mut words) = (Vec::new(), Vec::new());
-        for c in parts.iter().flat_map(|l| l.channel_data.list.iter()) {
+        for c in &layer.channel_data.list {
             let name = c.name.to_string();
             if KNOWN.contains(&name.as_str()) {
                 continue;

@@ -230,7 +230,8 @@ impl Job {
             .as_ref()
             .map(|p| scene.base.join(p));
         let mut inputs = scene.inputs();
-        files::refuse_overwriting_inputs([output.exr.as_path()], &inputs)?;
+        let written = std::iter::once(&output.exr).chain(&output.partial);
+        files::refuse_overwriting_inputs(written.map(|p| p.as_path()), &inputs)?;
         if let Some(p) = &self.resume {
             inputs.push((p.clone(), "--resume".into()));
         }
@@ -393,7 +394,12 @@ pub fn merge_files(
         },
         output.to_path_buf(),
     )?;
-    let outputs = [Some(out.exr.as_path()), out.png.as_deref(), majorant_out];
+    let outputs = [
+        Some(out.exr.as_path()),
+        out.partial.as_deref(),
+        out.png.as_deref(),
+        majorant_out,
+    ];
     files::refuse_overwriting_inputs(outputs.into_iter().flatten(), &inputs)?;
     let read: Vec<(String, Partial)> = parts
         .iter()

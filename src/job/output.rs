@@ -1,5 +1,6 @@
-//! Where a job writes: the EXR (a partial render), its PNG preview and the per-pass
-//! statistics, checked before anything renders.
+//! Where a job writes: the EXR (the image a compositor reads), the partial render beside it
+//! (`NAME.partial.exr`: the exact sums `merge` and `--resume` take, see `partial`), its PNG
+//! preview and the per-pass statistics, checked before anything renders.
 
 use crate::render::PassReport;
 use anyhow::{Result, bail};
@@ -40,11 +41,12 @@ impl Default for OutputSpec {
 #[derive(Clone, Debug)]
 pub struct Output {
     pub exr: PathBuf,
+    /// The partial render beside the image (none for a final frame: `--no-partial`).
+    pub partial: Option<PathBuf>,
     pub png: Option<PathBuf>,
     pub exposure: f32,
     pub write_every: Option<u32>,
     pub stats_csv: Option<PathBuf>,
-    pub partial: bool,
 }
 
 impl Output {
@@ -63,11 +65,11 @@ impl Output {
         }
         let out = Output {
             png: spec.png.then(|| exr.with_extension("png")),
+            partial: spec.partial.then(|| super::partial::beside(&exr)),
             exr,
             exposure: spec.exposure,
             write_every: spec.write_every,
             stats_csv: spec.stats_csv.clone(),
-            partial: spec.partial,
         };
         out.check_writable()?;
         Ok(out)
@@ -75,10 +77,8 @@ impl Output {
 
     /// Each output must be a regular file or not exist, in a directory that can be written.
     fn check_writable(&self) -> Result<()> {
-        for path in [Some(&self.exr), self.png.as_ref(), self.stats_csv.as_ref()]
-            .into_iter()
-            .flatten()
-        {
+        let outputs = [&self.png, &self.stats_csv, &self.partial];
+        for path in std::iter::once(&self.exr).chain(outputs.into_iter().flatten()) {
             crate::files::atomic::check_target(path)?;
         }
         let probe = crate::files::atomic::temp_path(&self.exr);
@@ -88,19 +88,25 @@ impl Output {
         Ok(())
     }
 
-    /// Writes the image (and its preview); without its partial sums where `partial` is off
-    /// (a final frame: smaller, but `merge` and `--resume` refuse it).
+    /// Writes a partial render's images: the partial beside the image first (where there is
+    /// one), then the image, without the partial's sums and attributes (a compositor lists
+    /// every channel), naming the partial in its header; and the preview.
     pub fn write_images(&self, image: &crate::files::image::RgbImage) -> Result<()> {
-        if self.partial {
-            image.write_exr(&self.exr)?;
-        } else {
-            let mut image = image.clone();
-            image.words.clear();
-            image
+        let mut clean = image.clone();
+        clean.words.clear();
+        clean
+            .attributes
+            .retain(|(k, _)| !k.starts_with(super::partial::ATTRIBUTES));
+        if let Some(partial) = &self.partial {
+            image.write_exr(partial)?;
+            let name = partial
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned());
+            clean
                 .attributes
-                .retain(|(k, _)| !k.starts_with("nulltrack.partial."));
-            image.write_exr(&self.exr)?;
+                .push((super::partial::BESIDE.into(), name.unwrap_or_default()));
         }
+        clean.write_exr(&self.exr)?;
         if let Some(png) = &self.png {
             image.write_png(png, self.exposure)?;
         }

@@ -2,11 +2,12 @@
 //! passes they hold and of what render, so that passes rendered on several machines merge
 //! into exactly the image one machine would have made, and an interrupted render resumes.
 //!
-//! Every EXR a render writes is one: beside its mean, variance and counts it holds the
-//! film's f64 sums and sums of squares exactly, as the high and low 32 bits of each
+//! Every render writes one (unless `--no-partial`): beside its mean, variance and counts it
+//! holds the film's f64 sums and sums of squares exactly, as the high and low 32 bits of each
 //! (`sum.R.hi`, `sum.R.lo`, ..., `sum_sq.B.lo`: integer channels), the counts (`count`) and
 //! each layer's sums (`A.sum0.hi`, `sun_direct.sum2.lo`, ...; the layers in
-//! `nulltrack.partial.layers`), in an EXR part of their own (`partial`, see `files::image`),
+//! `nulltrack.partial.layers`), in a file of their own beside the image (`NAME.partial.exr`
+//! beside `NAME.exr`, whose header names it: a compositor lists every channel of a file),
 //! so that merged films are the whole render's to the rounding of f64 addition; and attributes naming the render (`nulltrack.partial.*`):
 //! its resolution, seed, samples per pass, render settings (majorant, estimators, depth) and
 //! a hash of the rest of the scene (these must agree to merge), the passes it holds (1-based, inclusive ranges),
@@ -28,6 +29,16 @@ use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;
 use std::path::Path;
+
+/// The attributes a partial holds start so (an image beside it holds none of them).
+pub const ATTRIBUTES: &str = "nulltrack.partial.";
+/// The attribute of an image naming the partial beside it.
+pub const BESIDE: &str = "nulltrack.partial";
+
+/// The partial render beside the image `exr`: `NAME.partial.exr`.
+pub fn beside(exr: &Path) -> std::path::PathBuf {
+    exr.with_extension("partial.exr")
+}
 
 /// What must agree between partials of one render, in the order they are compared.
 pub const KEYS: [&str; 5] = ["resolution", "seed", "pass_spp", "settings", "scene"];
@@ -138,7 +149,7 @@ impl Partial {
         let mut attributes: Vec<(String, String)> = self
             .keys
             .iter()
-            .map(|(k, v)| (format!("nulltrack.partial.{k}"), v.clone()))
+            .map(|(k, v)| (format!("{ATTRIBUTES}{k}"), v.clone()))
             .collect();
         attributes.push(("nulltrack.partial.passes".into(), ranges_text(&self.passes)));
         attributes.push(("nulltrack.partial.frozen".into(), self.frozen.to_string()));
@@ -164,13 +175,49 @@ impl Partial {
         }
     }
 
-    /// Reads a partial (any EXR a render wrote), naming the file in every error.
+    /// Reads a partial: the partial file a render wrote, or the image beside it (whose
+    /// header names it, and whose pixels must be its mean), naming the file in every error.
     pub fn read(path: &Path) -> Result<Partial> {
         let what = path.display().to_string();
         if !path.is_file() {
             bail!("{what}: no such partial render (a file a render wrote)");
         }
         let img = RgbImage::read_exr(path)?;
+        let named = img.attributes.iter().find(|(k, _)| k == BESIDE);
+        match named {
+            Some((_, name))
+                if !img
+                    .attributes
+                    .iter()
+                    .any(|(k, _)| k.starts_with(ATTRIBUTES)) =>
+            {
+                let file = path.parent().unwrap_or(Path::new("")).join(name);
+                let beside = format!("{what}'s partial {}", file.display());
+                if !file.is_file() {
+                    bail!("{beside}: no such file (it is written beside the image: move both)");
+                }
+                let sums = RgbImage::read_exr(&file)?;
+                let same = |a: &[glam::Vec3], b: &[glam::Vec3]| {
+                    a.len() == b.len()
+                        && a.iter().zip(b).all(|(x, y)| {
+                            x.to_array().map(f32::to_bits) == y.to_array().map(f32::to_bits)
+                        })
+                };
+                if !same(&sums.rgb, &img.rgb) {
+                    bail!(
+                        "{beside}: its mean is not the image's: the partial of another render \
+                         written to the same name"
+                    );
+                }
+                Partial::parse(sums, &beside)
+            }
+            _ => Partial::parse(img, &what),
+        }
+    }
+
+    /// A partial from the image of a partial file; `what` names it.
+    fn parse(img: RgbImage, what: &str) -> Result<Partial> {
+        let what = what.to_string();
         let attr = |k: &str| {
             img.attributes
                 .iter()
@@ -179,7 +226,9 @@ impl Partial {
         };
         let not_partial = || {
             anyhow::anyhow!(
-                "{what}: not a partial render: it lacks nulltrack's partial attributes and sum channels (write it with nulltrack render)"
+                "{what}: not a partial render: it lacks nulltrack's partial attributes and sum \
+                 channels, and names no partial beside it (a render writes NAME.partial.exr \
+                 beside NAME.exr, unless --no-partial)"
             )
         };
         let keys = KEYS
