@@ -134,13 +134,32 @@ fn the_light_layers_sum_to_the_beauty_and_hold_their_lights() {
             assert_eq!(*z, nulltrack::render::layers::NO_DEPTH);
         }
     }
+    // A sun of no irradiance still draws its samples: every random decision is the same, so
+    // every other layer is the same to the bit, and the beauty lost exactly the sun's layers
+    // (to rounding): a term the split misplaced, or one the beauty took and no layer did,
+    // shows here.
     let no_sun = fire(&["sun.irradiance=[0.0, 0.0, 0.0]"]);
     assert_eq!(
         total(&no_sun, "sun_direct") + total(&no_sun, "sun_indirect"),
         0.0
     );
+    for name in nulltrack::render::layers::LIGHT_LAYERS {
+        if !name.starts_with("sun") {
+            assert_eq!(layer(&no_sun, name), layer(&r, name), "{name}");
+        }
+    }
+    let (sun_d, sun_i) = (layer(&r, "sun_direct"), layer(&r, "sun_indirect"));
+    for (i, (a, b)) in beauty.iter().zip(no_sun.film().mean()).enumerate() {
+        let lost = *a - b;
+        let sun = sun_d[i] + sun_i[i];
+        assert!(
+            (lost - sun).abs().max_element() <= 1e-5 * a.max_element() + 1e-7,
+            "pixel {i}: the beauty lost {lost} without the sun, its layers hold {sun}"
+        );
+    }
     let single = fire(&["render.max_depth=1"]);
     assert_eq!(total(&single, "sun_indirect"), 0.0);
+    assert_eq!(total(&single, "environment_indirect"), 0.0);
     assert!(total(&single, "emission_indirect") > 0.0);
 }
 
@@ -250,6 +269,21 @@ fn the_layers_are_named_for_openexr_and_blenders_compositor() {
     ] {
         assert!(passes.split(' ').any(|x| x == p), "{p}: {passes}");
     }
+    // A merge into a final frame writes no partial.
+    let last = dir.path().join("last.exr");
+    let out = nulltrack(&[
+        "merge",
+        exr.to_str().unwrap(),
+        "-o",
+        last.to_str().unwrap(),
+        "--no-partial",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(last.exists() && !nulltrack::job::partial::beside(&last).exists());
     // A final frame: no partial named in it (the earlier one beside it is not its); merge
     // refuses it.
     run(&["--no-partial"]);

@@ -41,8 +41,8 @@ pub struct RenderArgs {
     /// Do not write the PNG preview.
     #[arg(long)]
     no_png: bool,
-    /// Leave the partial render's exact sums out of the EXR: a final frame, smaller, that
-    /// `merge` and `--resume` cannot take.
+    /// Write no partial render (NAME.partial.exr, the exact sums) beside the image: a final
+    /// frame that `merge` and `--resume` cannot take.
     #[arg(long, conflicts_with_all = ["passes", "part"])]
     no_partial: bool,
     /// Override any scene value: --set medium.density_scale=20 --set camera.fov=30.
@@ -107,9 +107,9 @@ pub struct MergeArgs {
     /// Do not write the PNG preview.
     #[arg(long)]
     no_png: bool,
-    /// Leave the partial render's exact sums out of the EXR: a final frame, smaller, that
-    /// `merge` and `--resume` cannot take.
-    #[arg(long, conflicts_with_all = ["passes", "part"])]
+    /// Write no partial render (NAME.partial.exr) beside the merged image: a final frame
+    /// that `merge` and `--resume` cannot take again.
+    #[arg(long)]
     no_partial: bool,
 }
 
@@ -305,10 +305,17 @@ pub fn merge(args: MergeArgs) -> Result<()> {
         &args.output,
         args.majorant_out.as_deref(),
         !args.no_png,
+        !args.no_partial,
     )?;
+    let beside = nulltrack::job::partial::beside(&args.output);
     println!(
-        "wrote {}: {} partials, passes {:?}, {} spp",
+        "wrote {}{}: {} partials, passes {:?}, {} spp",
         args.output.display(),
+        if args.no_partial {
+            String::new()
+        } else {
+            format!(" and {}", beside.display())
+        },
         args.parts.len(),
         merged.passes,
         merged.film.samples_per_pixel()

@@ -38,11 +38,11 @@ const KNOWN: [&str; 7] = [
 ];
 
 /// The largest image read or rendered: pixels a side; pixels of a render (its film holds 64
-/// bytes a pixel without layers); values (pixels x channels) of an image read (8 GiB as f32: a 32768x16384
-/// HDR map, or a partial of the largest render).
+/// bytes a pixel without layers); values (pixels x channels) of an image read (8 GiB as f32:
+/// a 32768x16384 HDR map; a render whose partial would hold more is refused before it starts).
 pub const MAX_SIDE: usize = 32768;
 pub const MAX_PIXELS: u64 = 1 << 26;
-const MAX_VALUES: u64 = 1 << 31;
+pub const MAX_VALUES: u64 = 1 << 31;
 
 fn channel(name: &str, values: Vec<f32>) -> AnyChannel<FlatSamples> {
     AnyChannel::new(name, FlatSamples::F32(values))

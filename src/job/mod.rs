@@ -2,8 +2,8 @@
 //! (a range of passes, or part K of N), a resumed render or a frame sequence. The command
 //! line, a script and the tests build a [`Job`] from a scene and call [`Job::run`]; it
 //! chooses the passes, resumes from a partial, warm-starts each frame's majorant from the
-//! previous frame's, writes every image as a partial render (`partial`) and reports each
-//! pass. The pilot of a farm job is [`learn`]; [`merge_files`] joins the workers' partials.
+//! previous frame's, writes every image with a partial render beside it (`partial`) and
+//! reports each pass. The pilot of a farm job is [`learn`]; [`merge_files`] joins the workers' partials.
 
 pub mod output;
 pub mod partial;
@@ -264,6 +264,9 @@ impl Job {
         } = plan;
         let scene = &scene;
         let mut renderer = Renderer::new(scene)?;
+        if output.partial.is_some() {
+            partial::check_readable(renderer.film())?;
+        }
         if let Some((what, grid)) = warm {
             renderer.majorant.warm_start(grid, what)?;
         }
@@ -382,14 +385,18 @@ pub fn merge_files(
     output: &Path,
     majorant_out: Option<&Path>,
     png: bool,
+    partial: bool,
 ) -> Result<Partial> {
+    // The partials and the files beside them (an image names its partial).
     let inputs: Vec<(PathBuf, String)> = parts
         .iter()
-        .map(|p| (p.clone(), "a partial to merge".to_string()))
+        .flat_map(|p| [p.clone(), partial::beside(p)])
+        .map(|p| (p, "a partial to merge".to_string()))
         .collect();
     let out = Output::new(
         &OutputSpec {
             png,
+            partial,
             ..OutputSpec::default()
         },
         output.to_path_buf(),

@@ -20,7 +20,7 @@ pub struct OutputSpec {
     pub write_every: Option<u32>,
     /// Per-pass statistics as CSV.
     pub stats_csv: Option<PathBuf>,
-    /// Keep the partial render's exact sums in the EXR (for `merge` and `--resume`).
+    /// Write the partial render (the exact sums `merge` and `--resume` take) beside the EXR.
     pub partial: bool,
 }
 

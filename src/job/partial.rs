@@ -40,6 +40,28 @@ pub fn beside(exr: &Path) -> std::path::PathBuf {
     exr.with_extension("partial.exr")
 }
 
+/// Fails unless the partial of `film` can be read back (by `merge`, `--resume`): its values
+/// (pixels times channels: mean, variance, counts, layers, and two words a sum) within what
+/// nulltrack reads.
+pub fn check_readable(film: &Film) -> Result<()> {
+    let layers = &film.layers;
+    let channels: usize =
+        7 + layers.0.iter().map(|l| l.channels().len()).sum::<usize>() + 13 + 2 * layers.sums();
+    let values = film.pixels.len() as u64 * channels as u64;
+    if values > crate::files::image::MAX_VALUES {
+        bail!(
+            "the partial of a {}x{} render with the layers {} would hold {values} values, more \
+             than nulltrack reads back ({}): drop some of film.layers, lower \
+             camera.resolution, or render a final frame with --no-partial",
+            film.width,
+            film.height,
+            layers.names().join(", "),
+            crate::files::image::MAX_VALUES
+        );
+    }
+    Ok(())
+}
+
 /// What must agree between partials of one render, in the order they are compared.
 pub const KEYS: [&str; 5] = ["resolution", "seed", "pass_spp", "settings", "scene"];
 
@@ -191,7 +213,13 @@ impl Partial {
                     .iter()
                     .any(|(k, _)| k.starts_with(ATTRIBUTES)) =>
             {
-                let file = path.parent().unwrap_or(Path::new("")).join(name);
+                // The file the header names, else (the pair renamed) the one beside it.
+                let named = path.parent().unwrap_or(Path::new("")).join(name);
+                let file = if named.is_file() {
+                    named
+                } else {
+                    super::partial::beside(path)
+                };
                 let beside = format!("{what}'s partial {}", file.display());
                 if !file.is_file() {
                     bail!("{beside}: no such file (it is written beside the image: move both)");
@@ -206,7 +234,8 @@ impl Partial {
                 if !same(&sums.rgb, &img.rgb) {
                     bail!(
                         "{beside}: its mean is not the image's: the partial of another render \
-                         written to the same name"
+                         written to the same name, or a render stopped between writing the \
+                         two (the partial itself can be merged or resumed: name it)"
                     );
                 }
                 Partial::parse(sums, &beside)

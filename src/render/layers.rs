@@ -7,11 +7,13 @@
 //! transparent = true            # the environment seen directly leaves RGB (Cycles' name) [false]
 //! layers = ["lights", "albedo", "depth"]   # [none]: beauty and alpha only
 //! ```
-//! Definitions (each a per-sample value the film averages, so every layer is an unbiased
-//! estimate of its expectation and merges like the beauty):
+//! Definitions (each a per-sample value the film averages, so every layer but `depth`, a
+//! ratio, is an unbiased estimate of its expectation, and all merge like the beauty):
 //! - `A`: 1 minus the camera ray's transmittance through the medium, as tracking estimates
-//!   it (the channels' mean of the first flight's escape weight: 0 or 1 for grey smoke), so
-//!   `RGB + (1 - A) * plate` is the render over a plate of that radiance.
+//!   it (the channels' mean of the first flight's escape weight: 0 or 1 for grey smoke). On a
+//!   transparent film RGBA is premultiplied and `RGB + (1 - A) * plate` is the render over a
+//!   plate of that radiance (for a chromatic medium only approximately: one alpha for three
+//!   channels); on an opaque film RGB holds the sky too and `A` is the medium's matte.
 //! - the light layers, by the light and the number of scattering events before it arrives:
 //!   `background` (the environment seen directly, through the medium), `sun_direct` and
 //!   `environment_direct` (arriving at the first scattering event: next-event estimation
@@ -21,10 +23,11 @@
 //!   scattering events). They sum to the beauty (the beauty without `background` under a
 //!   transparent film) to float rounding: the integrator adds each term to one of them.
 //! - `albedo`: the medium's albedo at the camera ray's first scattering event, 0 where it
-//!   passes through: an albedo premultiplied by the opacity, as a denoiser's albedo guide
-//!   of a volume.
-//! - `depth` (channel `Z`): the mean distance along the camera ray to its first scattering
-//!   event over the samples that scatter; 1e10 where none does (Blender's background depth).
+//!   passes through: the albedo times the probability of scattering (the opacity, for grey
+//!   media under the clamped estimator), as a denoiser's albedo guide of a volume.
+//! - `depth` (channel `Z`): the mean distance along the camera ray (not a planar Z) to its
+//!   first scattering event over the samples that scatter; 1e10 where none does (Blender's
+//!   background depth).
 //!
 //! `layers` names any of them, or `lights` for all seven light layers.
 
@@ -61,12 +64,17 @@ pub const LIGHT_LAYERS: [&str; 7] = [
     "emission_indirect",
 ];
 
-/// A sample's radiance split by what lit it (`LIGHT_LAYERS`).
+/// A sample's radiance split by what lit it (`LIGHT_LAYERS`), and its total in the order the
+/// terms came (an opaque film's beauty: the same bits as before there were layers).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct Split(pub [Vec3; 7]);
+pub struct Split {
+    pub layers: [Vec3; 7],
+    total: Vec3,
+}
 
 impl Split {
-    /// Adds `v`, from `light`, arriving after `events` scattering events.
+    /// Adds `v`, from `light`, arriving after `events` scattering events (the sun and the
+    /// sky's next-event estimates come at events from 1 on).
     #[inline]
     pub fn add(&mut self, light: Light, events: u32, v: Vec3) {
         let i = match (light, events) {
@@ -78,14 +86,18 @@ impl Split {
             (Light::Emission, 0) => 5,
             (Light::Emission, _) => 6,
         };
-        self.0[i] += v;
+        self.layers[i] += v;
+        self.total += v;
     }
 
     /// The beauty: every layer, without the background under a transparent film.
     #[inline]
     pub fn beauty(&self, transparent: bool) -> Vec3 {
-        let skip = usize::from(transparent);
-        self.0[skip..].iter().fold(Vec3::ZERO, |a, b| a + *b)
+        if transparent {
+            self.layers[1..].iter().fold(Vec3::ZERO, |a, b| a + *b)
+        } else {
+            self.total
+        }
     }
 }
 
@@ -98,6 +110,18 @@ pub struct Sample {
     pub alpha: f32,
     /// The albedo and the distance of the first scattering event, if the camera ray scattered.
     pub first: Option<(Vec3, f32)>,
+}
+
+impl Sample {
+    /// Whether every value it adds to a film (its beauty `l` and each layer) is finite and
+    /// within `limit`: an exploding estimator must poison no layer.
+    pub fn is_sane(&self, l: Vec3, limit: f32) -> bool {
+        let ok = |v: Vec3| v.is_finite() && v.abs().max_element() <= limit;
+        ok(l)
+            && self.split.layers.iter().all(|v| ok(*v))
+            && self.alpha.is_finite()
+            && self.alpha.abs() <= limit
+    }
 }
 
 /// A layer the film can hold beside the beauty.
@@ -150,7 +174,7 @@ impl Layer {
     fn accumulate(self, s: &Sample, out: &mut [f64]) {
         match self {
             Layer::Alpha => out[0] += s.alpha as f64,
-            Layer::Light(i) => add3(out, s.split.0[i]),
+            Layer::Light(i) => add3(out, s.split.layers[i]),
             Layer::Albedo => add3(out, s.first.map_or(Vec3::ZERO, |f| f.0)),
             Layer::Depth => {
                 if let Some((_, t)) = s.first {

@@ -216,6 +216,13 @@ impl Renderer {
     /// Continues after `passes` passes whose sums `film` holds (an empty film for a range
     /// that starts later).
     pub fn continue_from(&mut self, film: Film, passes: u32) -> Result<()> {
+        if film.layers != self.film.layers {
+            bail!(
+                "a film of the layers {} cannot continue a render of the layers {}",
+                film.layers.names().join(", "),
+                self.film.layers.names().join(", ")
+            );
+        }
         if film.pixels.len() != self.film.pixels.len() {
             bail!(
                 "a film of {}x{} pixels cannot continue a render of {}x{}",
@@ -343,7 +350,7 @@ impl Renderer {
                             // image: a non-finite sample, or one whose square would leave f32
                             // (the variance written), counts as 0 in every layer, and is
                             // reported.
-                            if !(l.is_finite() && l.abs().max_element() <= MAX_SAMPLE) {
+                            if !sample.is_sane(l, MAX_SAMPLE) {
                                 ctx.stats.non_finite += 1;
                                 (l, sample) = (glam::Vec3::ZERO, Sample::default());
                             }
