@@ -656,3 +656,41 @@ fn bad_farm_flags_name_the_flag_or_render_finite_images() {
     eprintln!("farm flags: {outcomes:?}");
     assert_eq!(outcomes.ok + outcomes.refused, 130);
 }
+
+/// `--display-server` values: malformed ones name the flag; well-formed ones where no viewer
+/// listens render, saying so.
+#[test]
+fn bad_display_addresses_name_the_flag_or_render_without_a_viewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = farm_scene(dir.path(), None);
+    let out = dir.path().join("out.exr");
+    let mut outcomes = Outcomes::default();
+    for value in [
+        "",
+        ":",
+        "x",
+        "127.0.0.1",
+        "127.0.0.1:",
+        "127.0.0.1:0",
+        "127.0.0.1:65536",
+        ":80",
+        "127.0.0.1:-1",
+        "127.0.0.1:1",
+        "[::1]:1",
+        "256.1.1.1:80",
+        "a:b:c",
+        "٣:1",
+    ] {
+        let what = format!("--display-server {value:?}");
+        let run = render_tiny(sc.to_str().unwrap(), &out, &["--display-server", value]);
+        let written = run.status.success().then_some(out.as_path());
+        if written.is_some() {
+            let said = String::from_utf8_lossy(&run.stderr);
+            assert!(said.contains("no viewer answers"), "{what}: {said}");
+        }
+        outcomes.record(&run, &what, &["--display-server"], written);
+    }
+    assert_no_temp_files(dir.path());
+    eprintln!("display addresses: {outcomes:?}");
+    assert!(outcomes.refused >= 9, "{outcomes:?}");
+}

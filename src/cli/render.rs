@@ -45,6 +45,10 @@ pub struct RenderArgs {
     /// frame that `merge` and `--resume` cannot take.
     #[arg(long, conflicts_with_all = ["passes", "part"])]
     no_partial: bool,
+    /// Stream each pass to a running tev at HOST:PORT (tev's default: 127.0.0.1:14158); the
+    /// render goes on without it if it is not there or goes away.
+    #[arg(long, value_name = "HOST:PORT", value_parser = nulltrack::job::display::parse_address)]
+    display_server: Option<String>,
     /// Override any scene value: --set medium.density_scale=20 --set camera.fov=30.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
@@ -223,6 +227,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
             write_every: args.write_every,
             stats_csv: args.stats.clone(),
             partial: !args.no_partial,
+            display: args.display_server.clone(),
         },
         threads: args.threads,
         ..Job::new(scene)
@@ -267,6 +272,13 @@ pub fn render(args: RenderArgs) -> Result<()> {
                     report.stats.paths as f64 / report.seconds.max(1e-9)
                 ));
                 bar.inc(1);
+            }
+        }
+        Event::Note(said) => {
+            if bar.is_hidden() {
+                eprintln!("{said}");
+            } else {
+                bar.println(said);
             }
         }
         Event::Finished { rendered: r } => {

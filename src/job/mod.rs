@@ -5,6 +5,7 @@
 //! previous frame's, writes every image with a partial render beside it (`partial`) and
 //! reports each pass. The pilot of a farm job is [`learn`]; [`merge_files`] joins the workers' partials.
 
+pub mod display;
 pub mod output;
 pub mod partial;
 
@@ -98,6 +99,8 @@ pub enum Event<'a> {
     Pass { report: &'a PassReport, passes: u32 },
     /// A frame (or the one image) is written.
     Finished { rendered: &'a Rendered },
+    /// Something the user should know, in a sentence (a viewer missing or gone).
+    Note(&'a str),
 }
 
 /// One image a job renders: its frame, scene, outputs and where its majorant is saved.
@@ -330,6 +333,26 @@ impl Job {
             };
             partial.image(&attributes)
         };
+        // The live preview, if asked for: the image's file name in the viewer.
+        let mut display = match &self.output.display {
+            Some(address) => {
+                let name = output
+                    .exr
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned());
+                let (d, said) = display::Display::open(
+                    address,
+                    &name.unwrap_or_default(),
+                    renderer.camera.width,
+                    renderer.camera.height,
+                )?;
+                if let Some(said) = said {
+                    on(Event::Note(&said));
+                }
+                Some(d)
+            }
+            None => None,
+        };
         let mut reports = Vec::new();
         let end = range.map(|(_, last)| last);
         let interrupted = renderer.render(
@@ -339,6 +362,12 @@ impl Job {
             cancel,
             |renderer, report, passes| {
                 on(Event::Pass { report, passes });
+                if let Some(said) = display
+                    .as_mut()
+                    .and_then(|d| d.update(&renderer.film().mean()))
+                {
+                    on(Event::Note(&said));
+                }
                 reports.push(report.clone());
                 let done = renderer.passes_done();
                 let last = done == passes || cancel.load(Ordering::SeqCst);

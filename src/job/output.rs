@@ -22,6 +22,8 @@ pub struct OutputSpec {
     pub stats_csv: Option<PathBuf>,
     /// Write the partial render (the exact sums `merge` and `--resume` take) beside the EXR.
     pub partial: bool,
+    /// Stream each pass to the viewer at this `HOST:PORT` (tev; see `display`).
+    pub display: Option<String>,
 }
 
 impl Default for OutputSpec {
@@ -33,6 +35,7 @@ impl Default for OutputSpec {
             write_every: None,
             stats_csv: None,
             partial: true,
+            display: None,
         }
     }
 }
