@@ -218,7 +218,7 @@ impl Camera {
             "at most 32768 on each axis",
             spec.resolution,
         )?;
-        // The film holds 64 bytes a pixel, more with layers (`render::layers`).
+        // The film holds 64 bytes a pixel, more with layers (`film::layers`).
         check(
             w as u64 * h as u64 <= MAX_PIXELS,
             "camera.resolution",

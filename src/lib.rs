@@ -6,14 +6,18 @@
 //!   numbers, images on disk and atomic writes;
 //! - `vdb`: the OpenVDB bridge (the only C++), with `info` and `export`;
 //! - `field`: the density graph (grids, noise, arithmetic, shapes, warps) and baking;
-//! - `medium`: sigma_t, albedo, emission (blackbody) and the phase function over the graph;
+//! - `medium`: sigma_t, albedo, emission (blackbody), the phase function and motion blur over
+//!   the graph;
 //! - `tracking`: majorant segments, the estimators and the one tracking driver;
 //! - `majorant`: majorants as segments along a ray, and the progressive learner;
-//! - `camera`, `light`: the pinhole camera, the sun and the environment (HDR maps);
+//! - `camera`, `light`: the pinhole camera and its shutter, the sun and the environment (HDR
+//!   maps);
+//! - `film`: the pixels' sums, and the layers beside the beauty (alpha, light layers, albedo,
+//!   depth) with the `[film]` keys;
 //! - `scene`: the scene file, parsed and validated in one place;
-//! - `render`: the integrator, the film and the pass driver;
+//! - `render`: the integrator and the pass driver;
 //! - `job`: what a render runs: which passes, frames, resume, warm starts, where it writes,
-//!   and partial renders that merge exactly (farm work);
+//!   partial renders that merge exactly (farm work), the live preview;
 //! - `measure`: benchmarks, convergence runs, image comparison, charts, quadrature.
 
 pub mod bbox;
@@ -30,6 +34,7 @@ pub mod majorant;
 pub mod tracking;
 
 pub mod camera;
+pub mod film;
 pub mod light;
 
 pub mod scene;

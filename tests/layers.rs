@@ -96,7 +96,7 @@ fn the_light_layers_sum_to_the_beauty_and_hold_their_lights() {
     };
     let r = fire(&[]);
     let beauty = r.film().mean();
-    let lights = nulltrack::render::layers::LIGHT_LAYERS.map(|n| layer(&r, n));
+    let lights = nulltrack::film::layers::LIGHT_LAYERS.map(|n| layer(&r, n));
     for i in 0..beauty.len() {
         let sum = lights.iter().fold(Vec3::ZERO, |a, l| a + l[i]);
         assert!(
@@ -131,7 +131,7 @@ fn the_light_layers_sum_to_the_beauty_and_hold_their_lights() {
             assert!(*z > near && *z < near + 6.0, "depth {z} at alpha {o}");
         } else {
             assert!(*o < 1e-4, "alpha {o}");
-            assert_eq!(*z, nulltrack::render::layers::NO_DEPTH);
+            assert_eq!(*z, nulltrack::film::layers::NO_DEPTH);
         }
     }
     // A sun of no irradiance still draws its samples: every random decision is the same, so
@@ -143,7 +143,7 @@ fn the_light_layers_sum_to_the_beauty_and_hold_their_lights() {
         total(&no_sun, "sun_direct") + total(&no_sun, "sun_indirect"),
         0.0
     );
-    for name in nulltrack::render::layers::LIGHT_LAYERS {
+    for name in nulltrack::film::layers::LIGHT_LAYERS {
         if !name.starts_with("sun") {
             assert_eq!(layer(&no_sun, name), layer(&r, name), "{name}");
         }
@@ -223,7 +223,7 @@ fn the_layers_are_named_for_openexr_and_blenders_compositor() {
     for c in ["R", "G", "B", "A", "depth.Z", "albedo.R", "variance.G"] {
         assert!(image.contains(&c), "{c}: {parts}");
     }
-    for l in nulltrack::render::layers::LIGHT_LAYERS {
+    for l in nulltrack::film::layers::LIGHT_LAYERS {
         assert!(image.contains(&format!("{l}.R").as_str()), "{l}: {parts}");
     }
     assert!(!lines[0].contains(".hi"), "sums in the image: {parts}");

@@ -6,9 +6,9 @@ mod common;
 use common::*;
 use glam::{UVec3, Vec3};
 use nulltrack::bbox::Aabb;
+use nulltrack::film::Film;
 use nulltrack::majorant::grid::MajorantGrid;
 use nulltrack::render::Renderer;
-use nulltrack::render::film::Film;
 use nulltrack::rng::Rng;
 use nulltrack::scene::Scene;
 

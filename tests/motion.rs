@@ -7,9 +7,9 @@ mod common;
 
 use common::*;
 use glam::{DVec3, Vec3};
+use nulltrack::film::{Film, Pixel};
 use nulltrack::measure::compare::{Agreement, agreement};
 use nulltrack::render::Renderer;
-use nulltrack::render::film::{Film, Pixel};
 use nulltrack::scene::Scene;
 
 fn scene_from(text: &str) -> Scene {

@@ -7,9 +7,9 @@ use common::*;
 use glam::Vec3;
 use nulltrack::camera::Camera;
 use nulltrack::files::image::RgbImage;
+use nulltrack::film::Film;
 use nulltrack::medium::phase::HenyeyGreenstein;
 use nulltrack::render::Renderer;
-use nulltrack::render::film::Film;
 use nulltrack::rng::Rng;
 use nulltrack::scene::Scene;
 

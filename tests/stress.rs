@@ -6,9 +6,9 @@
 mod common;
 
 use common::*;
+use nulltrack::film::Film;
 use nulltrack::measure::compare::REL_EPS;
 use nulltrack::render::Renderer;
-use nulltrack::render::film::Film;
 use nulltrack::scene::Scene;
 
 fn stress(name: &str, sets: &[&str]) -> Renderer {

@@ -23,8 +23,8 @@
 
 use crate::files::image::RgbImage;
 use crate::files::stable_hash;
-use crate::render::film::{Film, Pixel};
-use crate::render::layers::Layers;
+use crate::film::layers::Layers;
+use crate::film::{Film, Pixel};
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
 use glam::DVec3;

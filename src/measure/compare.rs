@@ -2,7 +2,7 @@
 //! variance channels exist, the mean squared z-score), and an error heat map.
 
 use crate::files::image::RgbImage;
-use crate::render::film::Film;
+use crate::film::Film;
 use anyhow::{Result, bail};
 use glam::Vec3;
 

@@ -20,12 +20,12 @@
 //! the fireflies around a fireball). Both see the medium tracking sees: under the clamped
 //! estimator, the clamped `sigma_a`.
 
+use crate::film::layers::{Light, Sample};
 use crate::light::volume::VolumeLight;
 use crate::light::{Environment, Sun};
 use crate::majorant::Majorant;
 use crate::majorant::along::LookupStats;
 use crate::medium::{Medium, MediumSampler};
-use crate::render::layers::{Light, Sample};
 use crate::rng::Rng;
 use crate::tracking::{Estimator, Extinction, Segment, Transmittance, free_flight};
 use glam::Vec3;
@@ -222,7 +222,7 @@ impl<'a> Integrator<'a> {
         (w, pdf)
     }
 
-    /// Radiance arriving at `o` from direction `-d`, split by what lit it (`render::layers`),
+    /// Radiance arriving at `o` from direction `-d`, split by what lit it (`film::layers`),
     /// with the camera ray's opacity and first scattering event.
     pub fn radiance(
         &self,

@@ -7,19 +7,17 @@
 //! learn (the only place it changes) and times both. Everything that renders — a job,
 //! `converge` and its references, `bench`, the tests — calls it.
 
-pub mod film;
 pub mod integrator;
-pub mod layers;
 
 use crate::camera::{Camera, Shutter};
+use crate::film::Film;
+use crate::film::layers::{Layers, Sample};
 use crate::light::volume::VolumeLight;
 use crate::light::{Environment, Sun};
 use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::medium::emission::Sampling;
-use crate::render::film::Film;
 use crate::render::integrator::{Integrator, PathStats};
-use crate::render::layers::{Layers, Sample};
 use crate::rng::Rng;
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};

@@ -28,7 +28,7 @@
 //! [motion]                   # optional: motion blur (see medium::motion; camera.shutter)
 //! velocity = ["vel_x", "vel_y", "vel_z"]   # density nodes (a vec3 grid's channels) or numbers
 //!
-//! [film]                     # optional: see render::layers
+//! [film]                     # optional: see film::layers
 //! transparent = true          # the environment seen directly leaves RGB (alpha in A)
 //! layers = ["lights", "albedo", "depth"]
 //!
@@ -59,12 +59,12 @@ pub use frames::frame_path;
 pub use crate::camera::CameraSpec;
 use crate::check::check;
 use crate::field::spec::GraphSpec;
+pub use crate::film::layers::FilmSpec;
 pub use crate::light::{EnvironmentSpec, SunSpec};
 pub use crate::majorant::spec::MajorantSpec;
 pub use crate::medium::MediumSpec;
 pub use crate::medium::emission::EmissionSpec;
 pub use crate::medium::motion::MotionSpec;
-pub use crate::render::layers::FilmSpec;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

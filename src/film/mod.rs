@@ -1,9 +1,11 @@
 //! The film: per pixel, the sum and sum of squares of its radiance samples, so every image
 //! carries its own error estimate (the variance of each pixel's mean); and the sums of its
-//! layers (alpha, light layers, albedo, depth: `render::layers`).
+//! layers (alpha, light layers, albedo, depth: `film::layers`).
 
-use super::layers::Layers;
+pub mod layers;
+
 use glam::{DVec3, Vec3};
+use layers::Layers;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Pixel {
