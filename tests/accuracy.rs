@@ -17,6 +17,9 @@ const SPP: u32 = 64;
 /// 8x8-pixel blocks of a 128x128 image: 256 blocks, whose mean z^2 has a relative standard
 /// deviation of about sqrt(2 / 256) = 0.09 for an unbiased render.
 const BLOCK: u32 = 8;
+/// The block z^2 a render may reach against the exact pair's: the ratio of two such means has
+/// a relative standard deviation of about 0.13 here, so 1.5 is about 4 of them.
+const BLOCK_Z2_FACTOR: f64 = 1.5;
 
 fn render(name: &str, method: Method, seed: u64, pass_spp: u32) -> Renderer {
     render_with(name, method, seed, pass_spp, &[])
@@ -36,26 +39,6 @@ fn render_with(name: &str, method: Method, seed: u64, pass_spp: u32, sets: &[&st
     r
 }
 
-/// Asserts that `p` agrees with the exact render as well as a second exact render does
-/// (`noise`): its mean within 0.1% (plus 4 standard errors of the measured ratio: a test of
-/// "the bias is at most 0.1%"), and its block z^2 at most 1.5 times the exact pair's (the
-/// ratio of two such means has a relative standard deviation of about 0.13 here, so 1.5 is
-/// about 4 of them).
-fn assert_agrees(p: &Agreement, noise: &Agreement, what: &str) {
-    assert!(
-        (p.mean_ratio - 1.0).abs() <= 1e-3 + 4.0 * p.mean_ratio_se,
-        "{what}: mean ratio {} ± {}",
-        p.mean_ratio,
-        p.mean_ratio_se
-    );
-    assert!(
-        p.block_z2 <= 1.5 * noise.block_z2,
-        "{what}: block z^2 {} against {} between exact renders",
-        p.block_z2,
-        noise.block_z2
-    );
-}
-
 /// Asserts that the progressive render agrees with the exact one, in passes of 4 and of 64.
 fn assert_within_noise(name: &str) {
     let exact = render(name, Method::Bound, 1, SPP);
@@ -70,7 +53,12 @@ fn assert_within_noise(name: &str) {
             exact.film(),
             BLOCK,
         );
-        assert_agrees(&p, &noise, &format!("{name}, passes of {pass_spp}"));
+        assert_agrees(
+            &p,
+            &noise,
+            BLOCK_Z2_FACTOR,
+            &format!("{name}, passes of {pass_spp}"),
+        );
     }
 }
 
@@ -109,7 +97,12 @@ fn importance_sampled_shadow_rays_render_within_noise_of_ratio_tracking() {
         nulltrack::tracking::Transmittance::Importance
     );
     let p = agreement(importance.film(), exact.film(), BLOCK);
-    assert_agrees(&p, &noise, "importance-sampled ratio tracking");
+    assert_agrees(
+        &p,
+        &noise,
+        BLOCK_Z2_FACTOR,
+        "importance-sampled ratio tracking",
+    );
 }
 
 #[test]
@@ -132,7 +125,7 @@ fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
         exact.film(),
         BLOCK,
     );
-    assert_agrees(&p, &noise, "coloured plume, passes of 4");
+    assert_agrees(&p, &noise, BLOCK_Z2_FACTOR, "coloured plume, passes of 4");
 }
 
 #[test]

@@ -11,10 +11,6 @@ use nulltrack::medium::blackbody;
 use nulltrack::render::Renderer;
 use nulltrack::scene::Scene;
 
-fn scene_from(text: &str) -> Scene {
-    Scene::parse(text, &scene("test.toml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
-}
-
 /// The cube seen along +y through (0.1, -0.2); `extra` adds tables (emission, render).
 fn emitting_cube(sigma: f32, albedo: f32, extra: &str) -> String {
     cube_scene(sigma, albedo, extra, [0.1, -0.2])

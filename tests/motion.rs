@@ -12,10 +12,6 @@ use nulltrack::measure::compare::{Agreement, agreement};
 use nulltrack::render::Renderer;
 use nulltrack::scene::Scene;
 
-fn scene_from(text: &str) -> Scene {
-    Scene::parse(text, &scene("test.toml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
-}
-
 /// A soft ball of radius 0.5 centred at `(cx, 0, 0)`, lit by a sun and a sky, seen along +y;
 /// `extra` adds tables, `majorant` is the `[render.majorant]` table's body.
 fn blob(cx: f32, extra: &str, majorant: &str, seed: u64) -> String {
@@ -117,24 +113,11 @@ fn frames_average(frames: u32, spp: u32, seed: u64) -> Film {
 /// deviation of about sqrt(2 / 144) = 0.12 for two unbiased renders.
 const BLOCK: u32 = 4;
 
-/// Asserts that `got` agrees with `reference` as well as two references do (`noise`): the
-/// mean within 0.1% plus 4 standard errors, and the block z^2 at most 1.7 times the pair's
-/// (the ratio of two such means has a relative standard deviation of about 0.17: 1.7 is
-/// about 4 of them).
+/// Asserts that `got` agrees with `reference` as well as two references do (`noise`), the
+/// block z^2 at most 1.7 times the pair's (the ratio of two such means has a relative
+/// standard deviation of about 0.17: 1.7 is about 4 of them).
 fn assert_within_noise(got: &Film, reference: &Film, noise: &Agreement, what: &str) {
-    let a = agreement(got, reference, BLOCK);
-    assert!(
-        (a.mean_ratio - 1.0).abs() <= 1e-3 + 4.0 * a.mean_ratio_se,
-        "{what}: mean ratio {} ± {}",
-        a.mean_ratio,
-        a.mean_ratio_se
-    );
-    assert!(
-        a.block_z2 <= 1.7 * noise.block_z2,
-        "{what}: block z^2 {} against {} between two references",
-        a.block_z2,
-        noise.block_z2
-    );
+    assert_agrees(&agreement(got, reference, BLOCK), noise, 1.7, what);
 }
 
 /// The blurred ball against the average of 16 still renders at the midpoints of 16 equal

@@ -13,10 +13,6 @@ use nulltrack::render::Renderer;
 use nulltrack::rng::Rng;
 use nulltrack::scene::Scene;
 
-fn scene_from(text: &str) -> Scene {
-    Scene::parse(text, &scene("test.toml"), &[]).unwrap_or_else(|e| panic!("{e:#}"))
-}
-
 fn render(scene: &Scene, spp: u32) -> Film {
     let mut r = Renderer::new(scene).unwrap_or_else(|e| panic!("{e:#}"));
     r.pass(spp);

@@ -185,13 +185,25 @@ impl Layer {
         }
     }
 
-    /// The values written from its sums over `count` samples.
-    pub fn values(self, sums: &[f64], count: u32) -> Vec<f32> {
+    /// How many channels it writes.
+    pub fn channel_count(self) -> usize {
+        match self {
+            Layer::Alpha | Layer::Depth => 1,
+            _ => 3,
+        }
+    }
+
+    /// Adds the values written from its sums over `count` samples to `out`, one per channel.
+    pub fn write_values(self, sums: &[f64], count: u32, out: &mut [Vec<f32>]) {
         let n = count.max(1) as f64;
         match self {
-            Layer::Depth if sums[1] > 0.0 => vec![(sums[0] / sums[1]) as f32],
-            Layer::Depth => vec![NO_DEPTH],
-            _ => sums.iter().map(|s| (s / n) as f32).collect(),
+            Layer::Depth if sums[1] > 0.0 => out[0].push((sums[0] / sums[1]) as f32),
+            Layer::Depth => out[0].push(NO_DEPTH),
+            _ => {
+                for (o, s) in out.iter_mut().zip(sums) {
+                    o.push((s / n) as f32);
+                }
+            }
         }
     }
 }
@@ -268,25 +280,29 @@ impl Layers {
 
     /// Adds a sample to a pixel's sums.
     #[inline]
-    pub fn accumulate(&self, s: &Sample, out: &mut [f64]) {
-        let mut at = 0;
+    pub fn accumulate(&self, s: &Sample, mut out: &mut [f64]) {
         for l in &self.0 {
-            let n = l.sums();
-            l.accumulate(s, &mut out[at..at + n]);
-            at += n;
+            let (mine, rest) = out.split_at_mut(l.sums());
+            l.accumulate(s, mine);
+            out = rest;
         }
     }
 
     /// Each layer with its slice of a pixel's sums.
-    pub fn split<'s>(&self, sums: &'s [f64]) -> Vec<(Layer, &'s [f64])> {
-        let mut at = 0;
+    pub fn split<'s>(&self, mut sums: &'s [f64]) -> impl Iterator<Item = (Layer, &'s [f64])> {
+        self.0.iter().map(move |l| {
+            let (mine, rest) = sums.split_at(l.sums());
+            sums = rest;
+            (*l, mine)
+        })
+    }
+
+    /// The name each of a pixel's sums is stored under in a partial, in their order
+    /// (`A.sum0`, ..., `depth.sum1`).
+    pub fn sum_names(&self) -> Vec<String> {
         self.0
             .iter()
-            .map(|l| {
-                let s = &sums[at..at + l.sums()];
-                at += l.sums();
-                (*l, s)
-            })
+            .flat_map(|l| (0..l.sums()).map(move |c| format!("{}.sum{c}", l.name())))
             .collect()
     }
 }

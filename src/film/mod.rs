@@ -89,23 +89,17 @@ impl Film {
     /// per pixel.
     pub fn layer_channels(&self) -> Vec<(String, Vec<f32>)> {
         let k = self.layers.sums().max(1);
-        let mut out: Vec<(String, Vec<f32>)> = self
-            .layers
-            .0
-            .iter()
-            .flat_map(|l| l.channels())
-            .map(|c| (c, Vec::with_capacity(self.pixels.len())))
-            .collect();
+        let names: Vec<String> = self.layers.0.iter().flat_map(|l| l.channels()).collect();
+        let mut values = vec![Vec::with_capacity(self.pixels.len()); names.len()];
         for (p, sums) in self.pixels.iter().zip(self.sums.chunks(k)) {
             let mut c = 0;
             for (layer, s) in self.layers.split(sums) {
-                for v in layer.values(s, p.count) {
-                    out[c].1.push(v);
-                    c += 1;
-                }
+                let n = layer.channel_count();
+                layer.write_values(s, p.count, &mut values[c..c + n]);
+                c += n;
             }
         }
-        out
+        names.into_iter().zip(values).collect()
     }
 
     pub fn mean(&self) -> Vec<Vec3> {

@@ -104,6 +104,19 @@ pub struct Partial {
     pub majorant: Option<Vec<u8>>,
 }
 
+/// Appends an f64 channel as its exact high and low words (`NAME.hi`, `NAME.lo`).
+fn push_wide(words: &mut Vec<(String, Vec<u32>)>, name: &str, values: impl Iterator<Item = f64>) {
+    let bits: Vec<u64> = values.map(f64::to_bits).collect();
+    words.push((
+        format!("{name}.hi"),
+        bits.iter().map(|b| (b >> 32) as u32).collect(),
+    ));
+    words.push((
+        format!("{name}.lo"),
+        bits.iter().map(|b| *b as u32).collect(),
+    ));
+}
+
 fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -136,37 +149,21 @@ impl Partial {
         let f = &self.film;
         let mut words = Vec::new();
         for (c, n) in ["R", "G", "B"].iter().enumerate() {
-            for (what, square) in [("sum", false), ("sum_sq", true)] {
-                let value = |p: &Pixel| if square { p.sum_sq[c] } else { p.sum[c] };
-                let bits: Vec<u64> = f.pixels.iter().map(|p| value(p).to_bits()).collect();
-                words.push((
-                    format!("{what}.{n}.hi"),
-                    bits.iter().map(|b| (b >> 32) as u32).collect(),
-                ));
-                words.push((
-                    format!("{what}.{n}.lo"),
-                    bits.iter().map(|b| *b as u32).collect(),
-                ));
-            }
+            push_wide(
+                &mut words,
+                &format!("sum.{n}"),
+                f.pixels.iter().map(|p| p.sum[c]),
+            );
+            push_wide(
+                &mut words,
+                &format!("sum_sq.{n}"),
+                f.pixels.iter().map(|p| p.sum_sq[c]),
+            );
         }
         words.push(("count".into(), f.pixels.iter().map(|p| p.count).collect()));
-        // The layers' sums, each as its two words.
         let k = f.layers.sums().max(1);
-        let mut at = 0;
-        for layer in &f.layers.0 {
-            for c in 0..layer.sums() {
-                let bits: Vec<u64> = f.sums.chunks(k).map(|s| s[at + c].to_bits()).collect();
-                let name = format!("{}.sum{c}", layer.name());
-                words.push((
-                    format!("{name}.hi"),
-                    bits.iter().map(|b| (b >> 32) as u32).collect(),
-                ));
-                words.push((
-                    format!("{name}.lo"),
-                    bits.iter().map(|b| *b as u32).collect(),
-                ));
-            }
-            at += layer.sums();
+        for (j, name) in f.layers.sum_names().iter().enumerate() {
+            push_wide(&mut words, name, f.sums.chunks(k).map(|s| s[j]));
         }
         let mut attributes: Vec<(String, String)> = self
             .keys
@@ -341,15 +338,10 @@ impl Partial {
         })?;
         let k = layers.sums();
         let mut sums = vec![0.0; n * k];
-        let mut at = 0;
-        for layer in &layers.0 {
-            for c in 0..layer.sums() {
-                let values = wide(&format!("{}.sum{c}", layer.name()))?;
-                for (i, v) in values.into_iter().enumerate() {
-                    sums[i * k + at + c] = v;
-                }
+        for (j, name) in layers.sum_names().iter().enumerate() {
+            for (i, v) in wide(name)?.into_iter().enumerate() {
+                sums[i * k + j] = v;
             }
-            at += layer.sums();
         }
         let limit = crate::render::MAX_SAMPLE as f64 * crate::scene::MAX_SPP as f64;
         if let Some(i) = sums

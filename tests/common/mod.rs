@@ -164,3 +164,33 @@ pub fn run_blender(script: &str, args: &[String]) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// A scene from its text, as if it were `scenes/test.toml` (relative paths from `scenes/`).
+pub fn scene_from(text: &str) -> nulltrack::scene::Scene {
+    nulltrack::scene::Scene::parse(text, &scene("test.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e:#}"))
+}
+
+/// Asserts that `p`, a film's agreement with an exact (or reference) one, is as good as that
+/// of a pair of such references (`noise`): its mean within 0.1% plus 4 standard errors of the
+/// measured ratio (a test of "the bias is at most 0.1%"), and its block z^2 at most `factor`
+/// times the pair's (`factor` about 4 standard deviations of the ratio of two block means).
+pub fn assert_agrees(
+    p: &nulltrack::measure::compare::Agreement,
+    noise: &nulltrack::measure::compare::Agreement,
+    factor: f64,
+    what: &str,
+) {
+    assert!(
+        (p.mean_ratio - 1.0).abs() <= 1e-3 + 4.0 * p.mean_ratio_se,
+        "{what}: mean ratio {} ± {}",
+        p.mean_ratio,
+        p.mean_ratio_se
+    );
+    assert!(
+        p.block_z2 <= factor * noise.block_z2,
+        "{what}: block z^2 {} against {} between references",
+        p.block_z2,
+        noise.block_z2
+    );
+}
