@@ -14,12 +14,8 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 const SPP: u32 = 64;
-/// 8x8-pixel blocks of a 128x128 image: 256 blocks, whose mean z^2 has a relative standard
-/// deviation of about sqrt(2 / 256) = 0.09 for an unbiased render.
+/// 8x8-pixel blocks of a 128x128 image: 256 blocks.
 const BLOCK: u32 = 8;
-/// The block z^2 a render may reach against the exact pair's: the ratio of two such means has
-/// a relative standard deviation of about 0.13 here, so 1.5 is about 4 of them.
-const BLOCK_Z2_FACTOR: f64 = 1.5;
 
 fn render(name: &str, method: Method, seed: u64, pass_spp: u32) -> Renderer {
     render_with(name, method, seed, pass_spp, &[])
@@ -53,12 +49,7 @@ fn assert_within_noise(name: &str) {
             exact.film(),
             BLOCK,
         );
-        assert_agrees(
-            &p,
-            &noise,
-            BLOCK_Z2_FACTOR,
-            &format!("{name}, passes of {pass_spp}"),
-        );
+        assert_agrees(&p, &noise, &format!("{name}, passes of {pass_spp}"));
     }
 }
 
@@ -97,12 +88,7 @@ fn importance_sampled_shadow_rays_render_within_noise_of_ratio_tracking() {
         nulltrack::tracking::Transmittance::Importance
     );
     let p = agreement(importance.film(), exact.film(), BLOCK);
-    assert_agrees(
-        &p,
-        &noise,
-        BLOCK_Z2_FACTOR,
-        "importance-sampled ratio tracking",
-    );
+    assert_agrees(&p, &noise, "importance-sampled ratio tracking");
 }
 
 #[test]
@@ -125,7 +111,7 @@ fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
         exact.film(),
         BLOCK,
     );
-    assert_agrees(&p, &noise, BLOCK_Z2_FACTOR, "coloured plume, passes of 4");
+    assert_agrees(&p, &noise, "coloured plume, passes of 4");
 }
 
 #[test]

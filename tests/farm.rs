@@ -15,8 +15,13 @@ const SCENE: &str = "plume_detail.toml";
 /// Renders the default scene small, 6 passes of 1 spp, with `args` (whose `--set` come
 /// later, so they win), into `dir/name`.
 fn render(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
+    render_scene(SCENE, dir, name, args)
+}
+
+/// As `render`, of the scene `file`.
+fn render_scene(file: &str, dir: &Path, name: &str, args: &[&str]) -> PathBuf {
     let out = dir.join(name);
-    let scene_path = scene(SCENE);
+    let scene_path = scene(file);
     let mut all = vec![
         "render",
         scene_path.to_str().unwrap(),
@@ -303,6 +308,51 @@ fn a_resumed_render_equals_an_uninterrupted_one() {
         d.join("x.exr").to_str().unwrap(),
     ]);
     assert_clean_failure(&out, &["late.exr", "resumes from passes 1..N"]);
+}
+
+/// A learning render whose guesses settle between passes (the procedural fireball, coarse
+/// cells) resumes exactly too: the settled cells travel in the partial's grid.
+#[test]
+fn a_resumed_render_whose_guesses_settle_equals_an_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let coarse = [
+        "--set",
+        "camera.resolution=[96, 108]",
+        "--set",
+        "render.majorant.resolution=16",
+        "--set",
+        "render.spp=12",
+        "--set",
+        "render.pass_spp=4",
+    ];
+    let fire = |name: &str, more: &[&str]| {
+        render_scene(
+            "procedural_fire.toml",
+            d,
+            name,
+            &[&coarse[..], more].concat(),
+        )
+    };
+    let whole = fire("whole.exr", &[]);
+    let first = fire("first.exr", &["--set", "render.spp=4"]);
+    let resumed = fire("resumed.exr", &["--resume", first.to_str().unwrap()]);
+    let (a, b) = (
+        Partial::read(&resumed).unwrap(),
+        Partial::read(&whole).unwrap(),
+    );
+    assert_same_sums(&a, &b);
+    assert_eq!(a.majorant, b.majorant, "the learned grids");
+    // The grid's values follow its magic, resolution and bounds (`Majorant::to_bytes`).
+    let grid = b
+        .majorant
+        .expect("a learning render's partial carries its grid");
+    let settled = nulltrack::majorant::learn::settled(0.01);
+    let n = grid[44..]
+        .chunks_exact(4)
+        .filter(|v| f32::from_le_bytes([v[0], v[1], v[2], v[3]]) == settled)
+        .count();
+    assert!(n > 100, "only {n} cells settled: the test shows nothing");
 }
 
 #[test]

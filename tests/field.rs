@@ -587,3 +587,89 @@ fn folds_of_more_than_64_inputs_are_refused_by_name() {
         "{e}"
     );
 }
+
+/// A lookup of several outputs at one point evaluates what they share once: nodes read by
+/// several parents or outputs (a grid among them), and two warps of one displacement noise (other amplitudes,
+/// other inputs). One evaluator interleaving the outputs, at repeated and new points, one-tap
+/// lookups included, gives the values a fresh evaluator gives each alone, bit for bit; and
+/// the graph finds the sharing (a warp of another seed shares nothing).
+#[test]
+fn outputs_sharing_nodes_evaluate_them_once_with_the_same_values() {
+    let spec: GraphSpec = toml::from_str(
+        r#"output = "smoke"
+[nodes.plume]
+kind = "vdb"
+file = "assets/smoke_plume_res64_f60_full.vdb"
+[nodes.billows]
+kind = "fbm"
+frequency = 3.0
+octaves = 4
+offset = 0.5
+[nodes.shape]
+kind = "warp"
+input = "plume"
+amplitude = 0.05
+frequency = 2.0
+seed = 7
+[nodes.hot]
+kind = "warp"
+input = "billows"
+amplitude = 0.2
+frequency = 2.0
+seed = 7
+[nodes.other]
+kind = "warp"
+input = "billows"
+amplitude = 0.2
+frequency = 2.0
+seed = 8
+[nodes.smoke]
+kind = "mul"
+inputs = ["shape", "billows"]
+[nodes.heat]
+kind = "add"
+inputs = ["hot", "billows", "other"]
+"#,
+    )
+    .unwrap();
+    let field = Field::compile_with(
+        &spec,
+        &scene(""),
+        &[("temperature", "heat"), ("strength", "plume")],
+    )
+    .unwrap_or_else(|e| panic!("{e:#}"));
+    assert_eq!(
+        field.shared(),
+        (2, 1),
+        "billows and plume shared; shape's and hot's displacement"
+    );
+    let support = field.support();
+    let mut shared = field.evaluator();
+    let mut rng = Rng::new(3, 0);
+    let mut p = support.center();
+    let mut nonzero = 0;
+    for i in 0..20_000 {
+        if i % 3 != 0 {
+            p = rng.in_box(support.min, support.max);
+        }
+        let k = rng.next_u32() as usize % 3;
+        let one_tap = rng.next_f32() < 0.3;
+        let alone = |e: &mut nulltrack::field::FieldEval| {
+            if one_tap {
+                e.one_tap(p, |e| e.output(k, p))
+            } else {
+                e.output(k, p)
+            }
+        };
+        let (got, expected) = (alone(&mut shared), alone(&mut field.evaluator()));
+        assert!(
+            got.to_bits() == expected.to_bits(),
+            "output {k} at {p} (one tap {one_tap}): {got} sharing, {expected} alone"
+        );
+        nonzero += (got != 0.0) as u32;
+    }
+    assert!(
+        nonzero > 5000,
+        "only {nonzero} non-zero values: the test shows nothing"
+    );
+}

@@ -363,12 +363,14 @@ fn an_initial_guess_of_zero_is_refused_and_one_far_above_is_kept() {
         lookups += report.stats.lookups - report.stats.learning;
     }
     let film = r.film().clone();
+    // Every cell at its guess, settled (probed enough, never exceeded) or empty.
+    let settled = nulltrack::majorant::learn::settled(1000.0);
     assert!(
         r.majorant
             .grid
             .values
             .iter()
-            .all(|v| *v == 1000.0 || *v == 0.0)
+            .all(|v| *v == 1000.0 || *v == settled || *v == 0.0)
     );
     let exact_scene = load(
         "plume_vdb.toml",
@@ -528,5 +530,100 @@ fn a_pure_vdb_gets_its_exact_reference_only_where_its_majorant_can_fall_short() 
     assert_eq!(
         pass(&[GRID, "render.majorant.source=\"progressive\"", exact]),
         Some(1.0)
+    );
+}
+
+/// The learner's settling rules, cell by cell: a guess whose probes (times the passes so
+/// far) reach `SETTLE_PROBES` without exceeding it is raised one float above `initial`, where
+/// it is probed no more; one that a probe exceeded is raised by the rule instead; too few
+/// probes settle nothing; a cell at its cap is never probed.
+#[test]
+fn probed_guesses_that_find_nothing_settle_and_are_probed_no_more() {
+    use nulltrack::majorant::learn::{Learner, Rule, SETTLE_PROBES, settled};
+    let initial = 0.01;
+    let cap = vec![10.0, 10.0, 10.0, 10.0, 0.005];
+    let mut l = Learner::new(Rule::Relative(0.1), 0.25, initial, false, 1.0, cap);
+    let mut values = vec![initial, initial, initial, initial, 0.005];
+    let probe = |l: &Learner, cell: u32, sigma: f32| {
+        assert!(l.probes(cell, initial), "cell {cell} is a guess");
+        l.probed(cell);
+        l.record(cell, sigma);
+    };
+    for _ in 0..SETTLE_PROBES {
+        probe(&l, 0, 0.0);
+        probe(&l, 1, 0.001);
+    }
+    probe(&l, 1, 0.5);
+    for _ in 0..SETTLE_PROBES / 4 {
+        probe(&l, 2, 0.0);
+    }
+    assert!(
+        !l.probes(4, 0.005),
+        "a cell at its cap has nothing to learn"
+    );
+    l.update(&mut values, UVec3::new(5, 1, 1), 1);
+    assert_eq!(values[0], settled(initial), "found nothing in 64 probes");
+    assert!(settled(initial) > initial && !l.probes(0, values[0]));
+    assert_eq!(values[1], 0.5 * 1.1, "exceeded: raised by the rule");
+    assert_eq!(
+        values[2], initial,
+        "a quarter of the probes in the first pass"
+    );
+    assert_eq!(values[3], initial, "never probed");
+    // In the fourth pass the same quarter stands for the whole count.
+    for _ in 0..SETTLE_PROBES / 4 {
+        probe(&l, 2, 0.0);
+    }
+    l.update(&mut values, UVec3::new(5, 1, 1), 4);
+    assert_eq!(values[2], settled(initial));
+    assert_eq!(values[3], initial);
+}
+
+/// On the procedural fireball, whose box holds space the bound cannot prove empty: guesses
+/// settle, the learning lookups fall to a small share of the first pass's, the majorant
+/// never decreases, and the render agrees with the render under the exact bound majorant.
+#[test]
+fn a_fireball_s_guesses_settle_and_its_render_stays_exact() {
+    use nulltrack::majorant::learn::settled;
+    // Coarse cells, so that a small render probes each guess often enough to settle it.
+    let res = [48, 40];
+    let sets = ["render.max_depth=4", "render.majorant.resolution=16"];
+    let mut r = Renderer::new(&load("procedural_fire.toml", res, &sets)).unwrap();
+    let initial = 0.01;
+    let mut learning = Vec::new();
+    let mut before = r.majorant.grid.values.clone();
+    for _ in 0..24 {
+        let report = r.pass(4);
+        learning.push(report.stats.learning as f64 / report.stats.paths as f64);
+        let after = &r.majorant.grid.values;
+        assert!(
+            before.iter().zip(after).all(|(a, b)| b >= a),
+            "a cell decreased"
+        );
+        before = after.clone();
+    }
+    let settled_cells = before.iter().filter(|v| **v == settled(initial)).count();
+    assert!(settled_cells > 100, "{settled_cells} cells settled");
+    let late = learning[16..].iter().sum::<f64>() / 8.0;
+    assert!(
+        late < 0.25 * learning[0],
+        "learning lookups per path: {} in the first pass, {late} in the last eight",
+        learning[0]
+    );
+    let film = r.film().clone();
+    let exact = [
+        sets[0],
+        sets[1],
+        "render.majorant.source=\"bound\"",
+        "render.seed=99",
+    ];
+    let mut e = Renderer::new(&load("procedural_fire.toml", res, &exact)).unwrap();
+    for _ in 0..12 {
+        e.pass(8);
+    }
+    let (z2, expected, tol) = mean_z2(&film, e.film());
+    assert!(
+        (z2 - expected).abs() < tol,
+        "mean z^2 {z2}, expected {expected} +- {tol}"
     );
 }

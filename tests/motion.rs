@@ -109,15 +109,13 @@ fn frames_average(frames: u32, spp: u32, seed: u64) -> Film {
     film
 }
 
-/// 4x4-pixel blocks of the 48x48 image: 144 blocks, whose mean z^2 has a relative standard
-/// deviation of about sqrt(2 / 144) = 0.12 for two unbiased renders.
+/// 4x4-pixel blocks of the 48x48 image: 144 blocks.
 const BLOCK: u32 = 4;
 
-/// Asserts that `got` agrees with `reference` as well as two references do (`noise`), the
-/// block z^2 at most 1.7 times the pair's (the ratio of two such means has a relative
-/// standard deviation of about 0.17: 1.7 is about 4 of them).
+/// Asserts that `got` agrees with `reference` as well as two references do (`noise`: see
+/// `assert_agrees`).
 fn assert_within_noise(got: &Film, reference: &Film, noise: &Agreement, what: &str) {
-    assert_agrees(&agreement(got, reference, BLOCK), noise, 1.7, what);
+    assert_agrees(&agreement(got, reference, BLOCK), noise, what);
 }
 
 /// The blurred ball against the average of 16 still renders at the midpoints of 16 equal

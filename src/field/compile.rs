@@ -138,6 +138,7 @@ impl Field {
             outputs: Vec::new(),
             grids: Vec::new(),
             finest_voxel: None,
+            displacements: 0,
         };
         for name in order {
             let node_spec = &spec.nodes[name];
@@ -149,9 +150,11 @@ impl Field {
                 name: name.to_string(),
                 op,
                 support,
+                shared: false,
             });
         }
         field.outputs = outputs.iter().map(|(_, name)| index[name]).collect();
+        field.share();
         (field.grids, field.finest_voxel) = loader.finish();
         // Sums and differences learn their later inputs' range over the medium's box, where
         // a map above them may skip those inputs (`arith::Map`).
@@ -170,6 +173,40 @@ impl Field {
             }
         }
         Ok(field)
+    }
+
+    /// Marks what a lookup of all outputs would evaluate more than once at one point: nodes
+    /// read by several parents or outputs, and warps of one displacement noise (same
+    /// frequency, octaves, lacunarity, gain and seed; amplitudes may differ), which then
+    /// share it.
+    fn share(&mut self) {
+        let mut readers = vec![0u32; self.nodes.len()];
+        for i in (0..self.nodes.len()).flat_map(|i| self.inputs_of(i)) {
+            readers[i] += 1;
+        }
+        for &o in &self.outputs {
+            readers[o] += 1;
+        }
+        let mut keys = Vec::new();
+        for (n, r) in self.nodes.iter_mut().zip(&readers) {
+            n.shared = *r > 1;
+            if let Op::Warp(w) = &n.op {
+                keys.push(w.displacement_key());
+            }
+        }
+        let mut classes: Vec<[u64; 3]> = Vec::new();
+        for n in &mut self.nodes {
+            let Op::Warp(w) = &mut n.op else { continue };
+            let key = w.displacement_key();
+            if keys.iter().filter(|k| **k == key).count() > 1 {
+                let k = classes.iter().position(|c| *c == key).unwrap_or_else(|| {
+                    classes.push(key);
+                    classes.len() - 1
+                });
+                w.shared = Some(k);
+            }
+        }
+        self.displacements = classes.len();
     }
 
     /// Fails unless the density is zero outside a finite box (a medium must be bounded).

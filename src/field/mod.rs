@@ -80,6 +80,9 @@ struct NodeEntry {
     name: String,
     op: Op,
     support: Aabb,
+    /// Read by more than one parent or output: a lookup evaluates it once (the evaluator
+    /// keeps its value at the last point).
+    shared: bool,
 }
 
 /// A compiled density graph, shared (read-only) by every thread.
@@ -90,12 +93,18 @@ pub struct Field {
     grids: Vec<ScalarGrid>,
     /// The finest voxel size among the VDB inputs, if any.
     finest_voxel: Option<f32>,
+    /// Warp displacements read by more than one warp node (`Warp::shared`).
+    displacements: usize,
 }
 
-/// One thread's evaluator: the field plus a sampler per grid.
+/// One thread's evaluator: the field plus a sampler per grid, and the last point and value
+/// of each shared node and shared warp displacement (a lookup of several outputs, the
+/// density's and the emission's, at one point evaluates what they share once).
 pub struct FieldEval<'a> {
     field: &'a Field,
     samplers: Vec<Sampler>,
+    memo: Vec<(Vec3, f32)>,
+    displacements: Vec<(Vec3, Vec3)>,
     /// While set, each grid lookup reads one voxel of its trilinear stencil, picked with its
     /// weight by this generator (see [`FieldEval::one_tap`]).
     picks: Option<Rng>,
@@ -141,6 +150,13 @@ impl Field {
 
     pub fn node_count(&self) -> usize {
         self.nodes.len()
+    }
+
+    /// What a lookup of all outputs at one point evaluates once: the nodes read by more
+    /// than one parent or output, and the warp displacements more than one warp reads.
+    pub fn shared(&self) -> (usize, usize) {
+        let nodes = self.nodes.iter().filter(|n| n.shared).count();
+        (nodes, self.displacements)
     }
 
     /// The box outside of which the density is zero.
@@ -202,6 +218,9 @@ impl Field {
         FieldEval {
             field: self,
             samplers: self.grids.iter().map(ScalarGrid::sampler).collect(),
+            // NaN points: no point equals them, so the first lookup computes.
+            memo: vec![(Vec3::NAN, 0.0); self.nodes.len()],
+            displacements: vec![(Vec3::NAN, Vec3::ZERO); self.displacements],
             picks: None,
         }
     }
@@ -248,7 +267,26 @@ impl FieldEval<'_> {
     /// The value of node `i` at `p`.
     pub(crate) fn node(&mut self, i: usize, p: Vec3) -> f32 {
         let field = self.field;
-        with_node!(&field.nodes[i].op, n => n.eval(self, p))
+        let entry = &field.nodes[i];
+        // One-tap lookups pick voxels at random: they neither read nor keep values.
+        if !entry.shared || self.picks.is_some() {
+            return with_node!(&entry.op, n => n.eval(self, p));
+        }
+        if self.memo[i].0 == p {
+            return self.memo[i].1;
+        }
+        let v = with_node!(&entry.op, n => n.eval(self, p));
+        self.memo[i] = (p, v);
+        v
+    }
+
+    /// Shared warp displacement `k`'s value at `p`: `f(p)`, computed once per point.
+    #[inline]
+    pub(crate) fn displacement(&mut self, k: usize, p: Vec3, f: impl FnOnce(Vec3) -> Vec3) -> Vec3 {
+        if self.displacements[k].0 != p {
+            self.displacements[k] = (p, f(p));
+        }
+        self.displacements[k].1
     }
 
     /// Runs `f` with one-tap grid lookups: every grid `f` reads reads one voxel of the 8 its

@@ -187,6 +187,12 @@ impl WarpSpec {
             input,
             amplitude: self.amplitude,
             noise: Box::new([axis(0), axis(1), axis(2)]),
+            key: [
+                (self.frequency.to_bits() as u64) << 32 | self.lacunarity.to_bits() as u64,
+                (self.gain.to_bits() as u64) << 32 | self.octaves as u64,
+                self.seed,
+            ],
+            shared: None,
         }
     }
 }
@@ -196,9 +202,19 @@ pub struct Warp {
     input: usize,
     amplitude: f32,
     noise: Box<[FractalNoise; 3]>,
+    /// What makes its displacement noise: frequency, lacunarity, gain, octaves and seed.
+    key: [u64; 3],
+    /// The evaluator's slot of a displacement other warps share (`Field::share`).
+    pub(super) shared: Option<usize>,
 }
 
 impl Warp {
+    /// What makes its displacement (warps of equal keys displace every point alike, up to
+    /// their amplitudes).
+    pub(super) fn displacement_key(&self) -> [u64; 3] {
+        self.key
+    }
+
     /// Its displacement's finest wavelength.
     pub(super) fn finest_wavelength(&self) -> f32 {
         self.noise[0].finest_wavelength()
@@ -222,7 +238,11 @@ impl Node for Warp {
     }
     fn eval(&self, ev: &mut FieldEval, p: Vec3) -> f32 {
         let n = &self.noise;
-        let d = Vec3::new(n[0].eval(p), n[1].eval(p), n[2].eval(p));
+        let noise = |p| Vec3::new(n[0].eval(p), n[1].eval(p), n[2].eval(p));
+        let d = match self.shared {
+            Some(k) => ev.displacement(k, p, noise),
+            None => noise(p),
+        };
         ev.node(self.input, p + self.amplitude * d)
     }
     fn range(&self, f: &Field, b: &Aabb) -> Result<Interval> {

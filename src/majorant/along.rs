@@ -1,7 +1,7 @@
 //! What tracking sees of the medium along one ray under this majorant: every lookup counted
 //! and recorded into the learner (learning majorants), compared with the segment's majorant,
 //! and clamped to it where the estimator asks; and, as the walk enters a cell still at its
-//! initial guess, a learning lookup with probability `learn_rate` (see `learn`).
+//! initial guess (not settled), a learning lookup with probability `learn_rate` (see `learn`).
 
 use super::Majorant;
 use crate::medium::MediumSampler;
@@ -91,9 +91,21 @@ impl Extinction for Along<'_, '_> {
         let Some(l) = &self.majorant.learner else {
             return;
         };
-        if l.learn_rate > 0.0 && seg.maj <= l.initial && rng.next_f32() < l.learn_rate {
-            self.stats.learning += 1;
-            self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
+        if l.probes(seg.cell, seg.maj) && rng.next_f32() < l.learn_rate {
+            self.probe(seg, rng);
         }
+    }
+}
+
+impl Along<'_, '_> {
+    /// A learning lookup at a random point of `seg` (out of line: the walk's check of every
+    /// cell it enters stays small).
+    #[inline(never)]
+    fn probe(&mut self, seg: &Segment, rng: &mut Rng) {
+        self.stats.learning += 1;
+        if let Some(l) = &self.majorant.learner {
+            l.probed(seg.cell);
+        }
+        self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
     }
 }

@@ -106,7 +106,6 @@ impl MajorantGrid {
     pub fn walk(&self, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Dda<'_> {
         let cell = self.cell_of(o + t0 * d);
         let inv = d.recip();
-        let step = d.signum().as_ivec3();
         // Distance along the ray to the next boundary on each axis, and between boundaries.
         let next_edge = self.bounds.min
             + (cell.as_vec3() + Vec3::select(d.cmpgt(Vec3::ZERO), Vec3::ONE, Vec3::ZERO))
@@ -117,27 +116,39 @@ impl MajorantGrid {
             Vec3::INFINITY,
             (self.cell_size * inv).abs(),
         );
+        let strides = [1, self.res.x as i64, (self.res.x * self.res.y) as i64];
+        let (mut stride, mut left) = ([0i64; 3], [0u32; 3]);
+        for a in 0..3 {
+            (stride[a], left[a]) = if d[a] > 0.0 {
+                (strides[a], self.res[a] - 1 - cell[a])
+            } else {
+                (-strides[a], cell[a])
+            };
+        }
         Dda {
-            grid: self,
-            cell: cell.as_ivec3(),
-            step,
+            values: &self.values,
+            index: self.index(cell) as i64,
+            stride,
+            left,
             t: t0,
             t1,
-            t_next,
-            delta,
+            t_next: t_next.to_array(),
+            delta: delta.to_array(),
         }
     }
 }
 
-/// The state of one DDA walk.
+/// The state of one DDA walk: the cell's index, stepped by each axis's stride, and the cells
+/// left along each axis before the walk leaves the grid.
 pub struct Dda<'a> {
-    grid: &'a MajorantGrid,
-    cell: glam::IVec3,
-    step: glam::IVec3,
+    values: &'a [f32],
+    index: i64,
+    stride: [i64; 3],
+    left: [u32; 3],
     t: f32,
     t1: f32,
-    t_next: Vec3,
-    delta: Vec3,
+    t_next: [f32; 3],
+    delta: [f32; 3],
 }
 
 impl Iterator for Dda<'_> {
@@ -145,30 +156,30 @@ impl Iterator for Dda<'_> {
 
     #[inline]
     fn next(&mut self) -> Option<Segment> {
-        let res = self.grid.res.as_ivec3();
-        while self.t < self.t1
-            && self.cell.cmpge(glam::IVec3::ZERO).all()
-            && self.cell.cmplt(res).all()
-        {
-            let axis = if self.t_next.x < self.t_next.y {
-                if self.t_next.x < self.t_next.z { 0 } else { 2 }
-            } else if self.t_next.y < self.t_next.z {
+        while self.t < self.t1 {
+            let [x, y, z] = self.t_next;
+            let axis = if x < y {
+                if x < z { 0 } else { 2 }
+            } else if y < z {
                 1
             } else {
                 2
             };
-            let index = self.grid.index(self.cell.as_uvec3());
-            let seg = Segment {
-                t0: self.t,
-                t1: self.t_next[axis].min(self.t1),
-                maj: self.grid.values[index as usize],
-                cell: index,
-            };
-            self.t = self.t_next[axis];
-            self.t_next[axis] += self.delta[axis];
-            self.cell[axis] += self.step[axis];
-            if seg.maj > 0.0 && seg.t1 > seg.t0 {
-                return Some(seg);
+            let (t0, exit) = (self.t, self.t_next[axis]);
+            let (maj, cell) = (self.values[self.index as usize], self.index as u32);
+            if self.left[axis] == 0 {
+                // The last cell along this axis: the walk ends with it.
+                self.t = f32::INFINITY;
+            } else {
+                self.t = exit;
+                self.t_next[axis] += self.delta[axis];
+                self.left[axis] -= 1;
+                self.index += self.stride[axis];
+            }
+            // (Not `min`: the distances are never NaN, and its NaN rule cost a spill a cell.)
+            let t1 = if exit < self.t1 { exit } else { self.t1 };
+            if maj > 0.0 && t1 > t0 {
+                return Some(Segment { t0, t1, maj, cell });
             }
         }
         None

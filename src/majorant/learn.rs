@@ -9,6 +9,17 @@
 //!   collisions) still learn in the first pass; once raised, a cell's own tentative
 //!   collisions teach it, and it pays nothing more (measured on the 128-cube plume: probing
 //!   every traversed cell kept 40% of all lookups learning lookups, pass after pass);
+//! - settled guesses: a cell still at its guess whose probes found nothing above it is
+//!   *settled* once they are about `SETTLE_PROBES` (its probes in the pass times the passes
+//!   so far: a pass's count tells the rate, and a count kept from pass to pass would be
+//!   state that resumed and split renders do not carry); it is probed no more (its own
+//!   tentative collisions still teach it). Empty space the bound cannot prove empty (the
+//!   corners of a procedural fireball's box, where its noise's interval does not reach 0)
+//!   otherwise paid learning lookups on every ray in every pass: 13 of the fireball's 14
+//!   lookups per path. Settling raises the cell to `settled(initial)`, the float just above
+//!   `initial`, where no cell is probed: the grid itself carries the mark (saved grids,
+//!   partials, merges), and the majorant never decreases. (No learned cell is below
+//!   `initial`, unless its cap is: the pilot's start and every raise are floored there.);
 //! - growth (optional): a raised cell raises its 26 neighbours to at least its observed
 //!   value. It spreads a dense region's majorant in one pass, but leaves sparse neighbours
 //!   loose for good (measured: 1.8x the null collisions on the plume scene), so it is off
@@ -19,6 +30,15 @@
 //!   tight, and the peaks that lookups rarely reach are then bounded too.
 
 use std::sync::atomic::{AtomicU32, Ordering};
+
+/// Learning lookups in one pass, all below a cell's guess, that settle it (see the notes):
+/// where density fills a twentieth of a cell, 64 random probes miss it with probability 4%.
+pub const SETTLE_PROBES: u32 = 64;
+
+/// The value of a settled cell whose learning starts at `initial`: the float just above it.
+pub fn settled(initial: f32) -> f32 {
+    initial.next_up()
+}
 
 /// How an exceeded cell is raised from its observed maximum.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,6 +69,8 @@ pub struct Learner {
     /// Per cell: 0 if no lookup landed there this pass, else `1 + max sigma_t bits` (the bit
     /// patterns of non-negative floats order like the floats).
     observed: Vec<AtomicU32>,
+    /// Per cell: the learning lookups of this pass.
+    probes: Vec<AtomicU32>,
     /// Per cell: the highest value learning may set.
     cap: Vec<f32>,
 }
@@ -76,6 +98,7 @@ impl Learner {
             grow,
             snap,
             observed: (0..cap.len()).map(|_| AtomicU32::new(0)).collect(),
+            probes: (0..cap.len()).map(|_| AtomicU32::new(0)).collect(),
             cap,
         }
     }
@@ -88,6 +111,19 @@ impl Learner {
         if bits > slot.load(Ordering::Relaxed) {
             slot.fetch_max(bits, Ordering::Relaxed);
         }
+    }
+
+    /// Whether a traversed cell of majorant `maj` is still a guess to probe: at most
+    /// `initial` (so not settled), below its cap.
+    #[inline]
+    pub fn probes(&self, cell: u32, maj: f32) -> bool {
+        self.learn_rate > 0.0 && maj <= self.initial && maj < self.cap[cell as usize]
+    }
+
+    /// Records a learning lookup of `cell` (before its `record`).
+    #[inline]
+    pub fn probed(&self, cell: u32) {
+        self.probes[cell as usize].fetch_add(1, Ordering::Relaxed);
     }
 
     /// The highest value each cell may learn.
@@ -103,11 +139,22 @@ impl Learner {
             .collect()
     }
 
-    /// Raises the cells of `values` (a grid of resolution `res`) that were exceeded, and
-    /// clears the observations for the next pass.
-    pub fn update(&mut self, values: &mut [f32], res: glam::UVec3) -> Update {
+    /// Raises the cells of `values` (a grid of resolution `res`) that were exceeded, settles
+    /// the guesses probed enough, and clears the observations for the next pass; `passes`:
+    /// the passes rendered so far, this one included.
+    pub fn update(&mut self, values: &mut [f32], res: glam::UVec3, passes: u32) -> Update {
         let observed = self.observed();
         let mut u = Update::default();
+        // Guesses probed enough and not exceeded are settled (after the raises).
+        let settle: Vec<usize> = (0..values.len())
+            .filter(|&c| {
+                let probes = self.probes[c].swap(0, Ordering::Relaxed);
+                probes as u64 * passes as u64 >= SETTLE_PROBES as u64
+                    && self.probes(c as u32, values[c])
+                    && observed[c].is_none_or(|o| o <= values[c])
+                    && settled(self.initial) <= self.cap[c]
+            })
+            .collect();
         let raised: Vec<(usize, f32)> = observed
             .iter()
             .enumerate()
@@ -115,7 +162,7 @@ impl Learner {
             .collect();
         u.visited = observed.iter().filter(|o| o.is_some()).count() as u64;
         for &(c, o) in &raised {
-            let mut v = self.rule.raise(o).min(self.cap[c]);
+            let mut v = self.rule.raise(o).max(self.initial).min(self.cap[c]);
             if v >= self.snap * self.cap[c] {
                 v = self.cap[c];
             }
@@ -135,6 +182,12 @@ impl Learner {
                         values[i] = values[i].max(o.min(self.cap[i]));
                     }
                 }
+            }
+        }
+        for &c in &settle {
+            // Unless growth raised it meanwhile.
+            if values[c] <= self.initial {
+                values[c] = settled(self.initial);
             }
         }
         for o in &self.observed {

@@ -323,12 +323,9 @@ fn start(
         .iter()
         .zip(cap)
         .map(|(p, c)| {
-            let v = if *p > 0.0 {
-                rule.raise(*p)
-            } else {
-                spec.initial
-            };
-            v.min(*c)
+            // No learned cell starts below `initial`: one that did would learn its way up
+            // by 10% a pass, probed on every pass (see `learn`'s settled guesses).
+            rule.raise(*p).max(spec.initial).min(*c)
         })
         .collect()
 }
@@ -493,8 +490,9 @@ impl Majorant {
         }
     }
 
-    /// Between passes: compares with the reference and raises exceeded cells.
-    pub fn end_pass(&mut self) -> PassUpdate {
+    /// Between passes: compares with the reference, raises exceeded cells and settles
+    /// guesses (`learn`); `passes`: the passes rendered so far.
+    pub fn end_pass(&mut self, passes: u32) -> PassUpdate {
         let Some(learner) = &mut self.learner else {
             return PassUpdate::default();
         };
@@ -509,7 +507,7 @@ impl Majorant {
                 .count();
             ok as f64 / visited.len().max(1) as f64
         });
-        let u = learner.update(&mut self.grid.values, self.grid.res);
+        let u = learner.update(&mut self.grid.values, self.grid.res, passes);
         PassUpdate {
             visited: u.visited,
             raised: u.raised,

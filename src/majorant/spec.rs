@@ -23,8 +23,10 @@
 //!   - `bound`: an interval bound per cell;
 //!   - `bake`: per-cell maxima of the density baked at `voxel_size` [the field's default bake
 //!     voxel size, `Field::bake_voxel`], widened by one voxel;
-//!   - `progressive`: learned. `initial`: the start of a cell where the pilot finds nothing
-//!     (> 0: a cell at 0 is never sampled and never learns) [0.01]; `pilot`: density lookups
+//!   - `progressive`: learned. `initial`: the start of a cell where the pilot finds nothing,
+//!     and the least value of any learned cell below its cap (> 0: a cell at 0 is never
+//!     sampled and never learns; cells still at it are probed until they settle, see
+//!     `learn`) [0.01]; `pilot`: density lookups
 //!     per cell at random points before the first pass, whose maximum, raised by the rule
 //!     and capped, is the cell's start; 0: every cell starts at `initial`, as in the paper [a
 //!     pure VDB medium starts from its tree's range (exact); a graph with an axis-aligned VDB

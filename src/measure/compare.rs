@@ -112,10 +112,18 @@ pub fn heat_map(a: &RgbImage, b: &RgbImage, scale: f32) -> RgbImage {
     }
 }
 
+/// A block's difference of this fraction of its radiance counts as one standard deviation
+/// in [`agreement`]'s z-scores, whatever the blocks' variances: below it two images look the
+/// same. Without it a block of sky behind the thinnest fringe of a medium, where one render
+/// happened to sample nothing in 64 samples (a variance of 0) and the other a little (the
+/// fireball's faint glow: differences of 3e-8 on 0.015), scored a z^2 of thousands.
+const INVISIBLE: f64 = 1e-3;
+
 /// How two films of the same scene agree, beyond their noise: the ratio of their mean
 /// radiance (with its standard error), and over `block`-pixel square blocks (which average
 /// away most of the per-pixel noise and leave bias visible) the relMSE of the block means
-/// and their mean squared z-score (about 1 for two unbiased renders).
+/// and their mean squared z-score (about 1 for two unbiased renders; the variance floored
+/// at `INVISIBLE` of the block's radiance).
 #[derive(Clone, Copy, Debug)]
 pub struct Agreement {
     pub mean_ratio: f64,
@@ -123,6 +131,8 @@ pub struct Agreement {
     pub mean_ratio_se: f64,
     pub block_rel_mse: f64,
     pub block_z2: f64,
+    /// The standard error of `block_z2`, from the spread of the blocks' z^2.
+    pub block_z2_se: f64,
 }
 
 /// The mean radiance over the pixels `(x, y)` with `x < w`, `y < h` that `block_of` maps
@@ -161,17 +171,20 @@ pub fn agreement(a: &Film, b: &Film, block: u32) -> Agreement {
     };
     let ((ma, va), (mb, vb)) = (whole(a), whole(b));
     let (ba, bb) = (blocks(a), blocks(b));
-    let (mut rel, mut z2) = (0.0, 0.0);
+    let (mut rel, mut z2, mut z4) = (0.0, 0.0, 0.0);
     for ((ma, va), (mb, vb)) in ba.iter().zip(&bb) {
         let d = ma - mb;
         rel += d * d / (mb * mb + REL_EPS);
-        z2 += d * d / (va + vb).max(1e-30);
+        let z = d * d / (va + vb + (INVISIBLE * mb).powi(2)).max(1e-30);
+        (z2, z4) = (z2 + z, z4 + z * z);
     }
     let n = ba.len().max(1) as f64;
+    let var = (z4 / n - (z2 / n).powi(2)).max(0.0) * n / (n - 1.0).max(1.0);
     Agreement {
         mean_ratio: ma / mb,
         mean_ratio_se: (va / (mb * mb) + vb * ma * ma / mb.powi(4)).sqrt(),
         block_rel_mse: rel / n,
         block_z2: z2 / n,
+        block_z2_se: (var / n).sqrt(),
     }
 }

@@ -238,7 +238,7 @@ impl Renderer {
     /// Learns what a frozen render's passes observed (nothing to do for a learning one).
     pub fn finish_learning(&mut self) {
         if self.frozen {
-            self.majorant.end_pass();
+            self.majorant.end_pass(self.passes_done);
         }
     }
 
@@ -254,7 +254,7 @@ impl Renderer {
         let update = if self.frozen {
             PassUpdate::default()
         } else {
-            self.majorant.end_pass()
+            self.majorant.end_pass(self.passes_done + 1)
         };
         let report = PassReport {
             pass: self.passes_done,

@@ -173,12 +173,14 @@ pub fn scene_from(text: &str) -> nulltrack::scene::Scene {
 
 /// Asserts that `p`, a film's agreement with an exact (or reference) one, is as good as that
 /// of a pair of such references (`noise`): its mean within 0.1% plus 4 standard errors of the
-/// measured ratio (a test of "the bias is at most 0.1%"), and its block z^2 at most `factor`
-/// times the pair's (`factor` about 4 standard deviations of the ratio of two block means).
+/// measured ratio (a test of "the bias is at most 0.1%"), and its block z^2 at most the pair's
+/// plus 4 standard errors of the difference of two such means, as they would be without bias:
+/// the pair's standard error, measured from the spread of its blocks, times sqrt(2) (the
+/// blocks' z^2 have heavier tails than a chi-square, since each pixel's variance is itself
+/// estimated; a biased render's own spread would widen the test with its bias).
 pub fn assert_agrees(
     p: &nulltrack::measure::compare::Agreement,
     noise: &nulltrack::measure::compare::Agreement,
-    factor: f64,
     what: &str,
 ) {
     assert!(
@@ -187,9 +189,10 @@ pub fn assert_agrees(
         p.mean_ratio,
         p.mean_ratio_se
     );
+    let tol = 4.0 * std::f64::consts::SQRT_2 * noise.block_z2_se;
     assert!(
-        p.block_z2 <= factor * noise.block_z2,
-        "{what}: block z^2 {} against {} between references",
+        p.block_z2 <= noise.block_z2 + tol,
+        "{what}: block z^2 {} against {} between references (+ {tol})",
         p.block_z2,
         noise.block_z2
     );
