@@ -533,10 +533,11 @@ fn a_pure_vdb_gets_its_exact_reference_only_where_its_majorant_can_fall_short() 
     );
 }
 
-/// The learner's settling rules, cell by cell: a guess whose probes (times the passes so
-/// far) reach `SETTLE_PROBES` without exceeding it is raised one float above `initial`, where
-/// it is probed no more; one that a probe exceeded is raised by the rule instead; too few
-/// probes settle nothing; a cell at its cap is never probed.
+/// The learner's settling rules, cell by cell: a guess whose probes (in a pass, times the
+/// passes so far) reach `SETTLE_PROBES` without exceeding it is raised one float above
+/// `initial`, where it is probed no more; one that a probe exceeded is raised by the rule
+/// instead; too few probes settle nothing, nor a count too small to tell a rate; a frozen
+/// range's counts are per pass of the range; a cell at its cap is never probed.
 #[test]
 fn probed_guesses_that_find_nothing_settle_and_are_probed_no_more() {
     use nulltrack::majorant::learn::{Learner, Rule, SETTLE_PROBES, settled};
@@ -545,7 +546,7 @@ fn probed_guesses_that_find_nothing_settle_and_are_probed_no_more() {
     let mut l = Learner::new(Rule::Relative(0.1), 0.25, initial, false, 1.0, cap);
     let mut values = vec![initial, initial, initial, initial, 0.005];
     let probe = |l: &Learner, cell: u32, sigma: f32| {
-        assert!(l.probes(cell, initial), "cell {cell} is a guess");
+        assert!(l.is_guess(cell, initial), "cell {cell} is a guess");
         l.probed(cell);
         l.record(cell, sigma);
     };
@@ -558,12 +559,12 @@ fn probed_guesses_that_find_nothing_settle_and_are_probed_no_more() {
         probe(&l, 2, 0.0);
     }
     assert!(
-        !l.probes(4, 0.005),
+        !l.is_guess(4, 0.005),
         "a cell at its cap has nothing to learn"
     );
-    l.update(&mut values, UVec3::new(5, 1, 1), 1);
+    l.update(&mut values, UVec3::new(5, 1, 1), 1, 1);
     assert_eq!(values[0], settled(initial), "found nothing in 64 probes");
-    assert!(settled(initial) > initial && !l.probes(0, values[0]));
+    assert!(settled(initial) > initial && !l.is_guess(0, values[0]));
     assert_eq!(values[1], 0.5 * 1.1, "exceeded: raised by the rule");
     assert_eq!(
         values[2], initial,
@@ -574,9 +575,31 @@ fn probed_guesses_that_find_nothing_settle_and_are_probed_no_more() {
     for _ in 0..SETTLE_PROBES / 4 {
         probe(&l, 2, 0.0);
     }
-    l.update(&mut values, UVec3::new(5, 1, 1), 4);
+    l.update(&mut values, UVec3::new(5, 1, 1), 4, 1);
     assert_eq!(values[2], settled(initial));
     assert_eq!(values[3], initial);
+    // Late passes: a count times the passes reaches 64, but 3 probes in the pass are too few
+    // to tell the rate.
+    for _ in 0..3 {
+        probe(&l, 3, 0.0);
+    }
+    l.update(&mut values, UVec3::new(5, 1, 1), 40, 1);
+    assert_eq!(values[3], initial);
+    // A frozen range's counts stand for its length: 64 probes over 8 passes are 8 a pass.
+    for _ in 0..SETTLE_PROBES / 2 {
+        probe(&l, 3, 0.0);
+    }
+    l.update(&mut values, UVec3::new(5, 1, 1), 8, 8);
+    assert_eq!(values[3], initial, "4 a pass over the first 8 passes: 32");
+    for _ in 0..SETTLE_PROBES {
+        probe(&l, 3, 0.0);
+    }
+    l.update(&mut values, UVec3::new(5, 1, 1), 8, 8);
+    assert_eq!(
+        values[3],
+        settled(initial),
+        "8 a pass over the first 8 passes: 64"
+    );
 }
 
 /// On the procedural fireball, whose box holds space the bound cannot prove empty: guesses
@@ -626,4 +649,36 @@ fn a_fireball_s_guesses_settle_and_its_render_stays_exact() {
         (z2 - expected).abs() < tol,
         "mean z^2 {z2}, expected {expected} +- {tol}"
     );
+}
+
+/// A sequence's next frame starts warm from the previous frame's grid, but not from its
+/// settled marks: what one frame found empty may hold the next frame's density, so those
+/// cells are guesses again (probed), while the cells the frame learned start high.
+#[test]
+fn a_warm_start_takes_learned_cells_but_not_settled_ones() {
+    use nulltrack::majorant::learn::settled;
+    let sets = ["render.max_depth=4", "render.majorant.resolution=16"];
+    let mut r = Renderer::new(&load("procedural_fire.toml", [48, 40], &sets)).unwrap();
+    for _ in 0..12 {
+        r.pass(4);
+    }
+    let prev = r.majorant.to_bytes();
+    let learned = r.majorant.grid.values.clone();
+    let mut next = Renderer::new(&load("procedural_fire.toml", [48, 40], &sets)).unwrap();
+    let start = next.majorant.grid.values.clone();
+    next.majorant
+        .warm_start(&prev, "the previous frame")
+        .unwrap();
+    let warm = &next.majorant.grid.values;
+    let initial = 0.01;
+    let was_settled = learned.iter().filter(|v| **v == settled(initial)).count();
+    assert!(was_settled > 100, "{was_settled} cells settled");
+    for ((l, s), w) in learned.iter().zip(&start).zip(warm) {
+        if *l == settled(initial) {
+            assert_eq!(w, s, "a settled cell keeps its own start");
+        } else {
+            assert_eq!(*w, s.max(*l), "a learned cell starts at the larger of both");
+        }
+    }
+    assert!(warm.iter().all(|v| *v != settled(initial)));
 }

@@ -272,6 +272,8 @@ impl FieldEval<'_> {
         if !entry.shared || self.picks.is_some() {
             return with_node!(&entry.op, n => n.eval(self, p));
         }
+        // Points compare as floats: 0 and -0 alike (no node tells them apart); a NaN point
+        // never matches, nor does the NaN a fresh evaluator starts with.
         if self.memo[i].0 == p {
             return self.memo[i].1;
         }

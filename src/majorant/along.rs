@@ -91,7 +91,8 @@ impl Extinction for Along<'_, '_> {
         let Some(l) = &self.majorant.learner else {
             return;
         };
-        if l.probes(seg.cell, seg.maj) && rng.next_f32() < l.learn_rate {
+        if l.is_guess(seg.cell, seg.maj) && rng.next_f32() < l.learn_rate {
+            l.probed(seg.cell);
             self.probe(seg, rng);
         }
     }
@@ -103,9 +104,6 @@ impl Along<'_, '_> {
     #[inline(never)]
     fn probe(&mut self, seg: &Segment, rng: &mut Rng) {
         self.stats.learning += 1;
-        if let Some(l) = &self.majorant.learner {
-            l.probed(seg.cell);
-        }
         self.lookup(seg.t0 + rng.next_f32() * (seg.t1 - seg.t0), seg);
     }
 }

@@ -176,7 +176,8 @@ impl Iterator for Dda<'_> {
                 self.left[axis] -= 1;
                 self.index += self.stride[axis];
             }
-            // (Not `min`: the distances are never NaN, and its NaN rule cost a spill a cell.)
+            // (Not `min`, whose NaN rule cost a spill a cell: where a distance is NaN, a
+            // subnormal direction from a cell's face, `<` picks `t1` as `min` would.)
             let t1 = if exit < self.t1 { exit } else { self.t1 };
             if maj > 0.0 && t1 > t0 {
                 return Some(Segment { t0, t1, maj, cell });

@@ -11,9 +11,11 @@
 //!   every traversed cell kept 40% of all lookups learning lookups, pass after pass);
 //! - settled guesses: a cell still at its guess whose probes found nothing above it is
 //!   *settled* once they are about `SETTLE_PROBES` (its probes in the pass times the passes
-//!   so far: a pass's count tells the rate, and a count kept from pass to pass would be
-//!   state that resumed and split renders do not carry); it is probed no more (its own
-//!   tentative collisions still teach it). Empty space the bound cannot prove empty (the
+//!   so far, with at least 4 in the pass: a pass's count tells the rate, and a count kept
+//!   from pass to pass would be state that resumed and split renders do not carry; a frozen
+//!   render's counts over its range are divided by its length); it is probed no more (its own
+//!   tentative collisions still teach it). A warm start from the previous frame does not
+//!   carry settled marks: the density moves. Empty space the bound cannot prove empty (the
 //!   corners of a procedural fireball's box, where its noise's interval does not reach 0)
 //!   otherwise paid learning lookups on every ray in every pass: 13 of the fireball's 14
 //!   lookups per path. Settling raises the cell to `settled(initial)`, the float just above
@@ -31,8 +33,10 @@
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
-/// Learning lookups in one pass, all below a cell's guess, that settle it (see the notes):
-/// where density fills a twentieth of a cell, 64 random probes miss it with probability 4%.
+/// Learning lookups, all below a cell's guess, that settle it (counted as its probes in a
+/// pass times the passes so far, and at least a sixteenth of them in that pass; see the
+/// notes): where density fills a twentieth of a cell, 64 random probes miss it with
+/// probability 4%.
 pub const SETTLE_PROBES: u32 = 64;
 
 /// The value of a settled cell whose learning starts at `initial`: the float just above it.
@@ -116,7 +120,7 @@ impl Learner {
     /// Whether a traversed cell of majorant `maj` is still a guess to probe: at most
     /// `initial` (so not settled), below its cap.
     #[inline]
-    pub fn probes(&self, cell: u32, maj: f32) -> bool {
+    pub fn is_guess(&self, cell: u32, maj: f32) -> bool {
         self.learn_rate > 0.0 && maj <= self.initial && maj < self.cap[cell as usize]
     }
 
@@ -141,16 +145,24 @@ impl Learner {
 
     /// Raises the cells of `values` (a grid of resolution `res`) that were exceeded, settles
     /// the guesses probed enough, and clears the observations for the next pass; `passes`:
-    /// the passes rendered so far, this one included.
-    pub fn update(&mut self, values: &mut [f32], res: glam::UVec3, passes: u32) -> Update {
+    /// the passes rendered so far, of which the observations cover the last `covered`.
+    pub fn update(
+        &mut self,
+        values: &mut [f32],
+        res: glam::UVec3,
+        passes: u32,
+        covered: u32,
+    ) -> Update {
+        let covered = covered.max(1) as u64;
         let observed = self.observed();
         let mut u = Update::default();
         // Guesses probed enough and not exceeded are settled (after the raises).
         let settle: Vec<usize> = (0..values.len())
             .filter(|&c| {
-                let probes = self.probes[c].swap(0, Ordering::Relaxed);
-                probes as u64 * passes as u64 >= SETTLE_PROBES as u64
-                    && self.probes(c as u32, values[c])
+                let probes = self.probes[c].swap(0, Ordering::Relaxed) as u64;
+                probes * passes as u64 >= SETTLE_PROBES as u64 * covered
+                    && probes * 16 >= SETTLE_PROBES as u64 * covered
+                    && self.is_guess(c as u32, values[c])
                     && observed[c].is_none_or(|o| o <= values[c])
                     && settled(self.initial) <= self.cap[c]
             })

@@ -325,7 +325,12 @@ fn start(
         .map(|(p, c)| {
             // No learned cell starts below `initial`: one that did would learn its way up
             // by 10% a pass, probed on every pass (see `learn`'s settled guesses).
-            rule.raise(*p).max(spec.initial).min(*c)
+            let v = if *p > 0.0 {
+                rule.raise(*p).max(spec.initial)
+            } else {
+                spec.initial
+            };
+            v.min(*c)
         })
         .collect()
 }
@@ -491,8 +496,9 @@ impl Majorant {
     }
 
     /// Between passes: compares with the reference, raises exceeded cells and settles
-    /// guesses (`learn`); `passes`: the passes rendered so far.
-    pub fn end_pass(&mut self, passes: u32) -> PassUpdate {
+    /// guesses (`learn`); `passes`: the passes rendered so far, of which the observations
+    /// cover the last `covered` (1, or a frozen render's whole range).
+    pub fn end_pass(&mut self, passes: u32, covered: u32) -> PassUpdate {
         let Some(learner) = &mut self.learner else {
             return PassUpdate::default();
         };
@@ -507,7 +513,7 @@ impl Majorant {
                 .count();
             ok as f64 / visited.len().max(1) as f64
         });
-        let u = learner.update(&mut self.grid.values, self.grid.res, passes);
+        let u = learner.update(&mut self.grid.values, self.grid.res, passes, covered);
         PassUpdate {
             visited: u.visited,
             raised: u.raised,
@@ -613,6 +619,12 @@ impl Majorant {
                 old.values[old.index(old.cell_of(centre)) as usize]
             } else {
                 0.0
+            };
+            // What the previous frame settled may hold this frame's density: a guess again.
+            let warm = if warm <= learn::settled(learner.initial) {
+                0.0
+            } else {
+                warm
             };
             if warm.min(*cap) > self.grid.values[i] {
                 self.grid.values[i] = warm.min(*cap);

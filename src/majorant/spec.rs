@@ -35,10 +35,10 @@
 //!     that budget, at least 4]; `rule`: `relative` (`observed * (1 + eps)`) or `margin`
 //!     (`observed + margin`) [`relative`], `eps` [0.1], `margin` [0.2]; `learn_rate`: the
 //!     probability of a learning lookup per traversed cell still at its initial guess
-//!     [0.25]; `grow`: raised cells raise their neighbours [false]; `cap`: learning never
-//!     exceeds the bound [true]; `snap`: a raised value within this factor of the cap goes
-//!     to the cap (1: never) [0.25 for a pure VDB medium, whose bound is tight; 1
-//!     otherwise, where a loose bound would cost null collisions];
+//!     (until it settles) [0.25]; `grow`: raised cells raise their neighbours [false];
+//!     `cap`: learning never exceeds the bound [true]; `snap`: a raised value within this
+//!     factor of the cap goes to the cap (1: never) [0.25 for a pure VDB medium, whose bound
+//!     is tight; 1 otherwise, where a loose bound would cost null collisions];
 //!   - `fixed`: every cell at `initial` [0.01], never learned (the clamped baseline), no
 //!     higher than the bound where `cap` [true].
 

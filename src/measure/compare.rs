@@ -171,20 +171,21 @@ pub fn agreement(a: &Film, b: &Film, block: u32) -> Agreement {
     };
     let ((ma, va), (mb, vb)) = (whole(a), whole(b));
     let (ba, bb) = (blocks(a), blocks(b));
-    let (mut rel, mut z2, mut z4) = (0.0, 0.0, 0.0);
+    let mut rel = 0.0;
+    let mut z2s = Vec::with_capacity(ba.len());
     for ((ma, va), (mb, vb)) in ba.iter().zip(&bb) {
         let d = ma - mb;
         rel += d * d / (mb * mb + REL_EPS);
-        let z = d * d / (va + vb + (INVISIBLE * mb).powi(2)).max(1e-30);
-        (z2, z4) = (z2 + z, z4 + z * z);
+        z2s.push(d * d / (va + vb + (INVISIBLE * mb).powi(2)).max(1e-30));
     }
     let n = ba.len().max(1) as f64;
-    let var = (z4 / n - (z2 / n).powi(2)).max(0.0) * n / (n - 1.0).max(1.0);
+    let z2 = z2s.iter().sum::<f64>() / n;
+    let var = z2s.iter().map(|z| (z - z2).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
     Agreement {
         mean_ratio: ma / mb,
         mean_ratio_se: (va / (mb * mb) + vb * ma * ma / mb.powi(4)).sqrt(),
         block_rel_mse: rel / n,
-        block_z2: z2 / n,
+        block_z2: z2,
         block_z2_se: (var / n).sqrt(),
     }
 }

@@ -68,6 +68,8 @@ pub struct Renderer {
     /// The majorant stays as it started for every pass (a range of passes: see
     /// `job::partial`); what the passes observe is learned once, by `finish_learning`.
     frozen: bool,
+    /// Passes rendered while frozen (what `finish_learning` learns from).
+    passes_frozen: u32,
 }
 
 /// Per-pass report.
@@ -169,6 +171,7 @@ impl Renderer {
             film: Film::with_layers(camera.width, camera.height, layers),
             passes_done: 0,
             frozen: false,
+            passes_frozen: 0,
             camera,
         })
     }
@@ -238,7 +241,8 @@ impl Renderer {
     /// Learns what a frozen render's passes observed (nothing to do for a learning one).
     pub fn finish_learning(&mut self) {
         if self.frozen {
-            self.majorant.end_pass(self.passes_done);
+            self.majorant
+                .end_pass(self.passes_done, self.passes_frozen.max(1));
         }
     }
 
@@ -254,8 +258,9 @@ impl Renderer {
         let update = if self.frozen {
             PassUpdate::default()
         } else {
-            self.majorant.end_pass(self.passes_done + 1)
+            self.majorant.end_pass(self.passes_done + 1, 1)
         };
+        self.passes_frozen += self.frozen as u32;
         let report = PassReport {
             pass: self.passes_done,
             spp_total: self.film.samples_per_pixel(),

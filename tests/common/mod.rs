@@ -189,6 +189,14 @@ pub fn assert_agrees(
         p.mean_ratio,
         p.mean_ratio_se
     );
+    // A pair whose mean is this uncertain (3x a chi-square's spread over 256 blocks, where
+    // the shipped scenes measure 1.5-2x) has an outlier block: no test against it.
+    assert!(
+        noise.block_z2_se <= 0.25 * noise.block_z2,
+        "{what}: the reference pair's block z^2 {} ± {} is too heavy-tailed to test against",
+        noise.block_z2,
+        noise.block_z2_se
+    );
     let tol = 4.0 * std::f64::consts::SQRT_2 * noise.block_z2_se;
     assert!(
         p.block_z2 <= noise.block_z2 + tol,
