@@ -191,13 +191,13 @@ impl Field {
         for (n, r) in self.nodes.iter_mut().zip(&readers) {
             n.shared = *r > 1;
             if let Op::Warp(w) = &n.op {
-                keys.push(w.displacement_key());
+                keys.push(w.key);
             }
         }
         let mut classes: Vec<[u64; 3]> = Vec::new();
         for n in &mut self.nodes {
             let Op::Warp(w) = &mut n.op else { continue };
-            let key = w.displacement_key();
+            let key = w.key;
             if keys.iter().filter(|k| **k == key).count() > 1 {
                 let k = classes.iter().position(|c| *c == key).unwrap_or_else(|| {
                     classes.push(key);

@@ -202,19 +202,14 @@ pub struct Warp {
     input: usize,
     amplitude: f32,
     noise: Box<[FractalNoise; 3]>,
-    /// What makes its displacement noise: frequency, lacunarity, gain, octaves and seed.
-    key: [u64; 3],
+    /// What makes its displacement noise: frequency, lacunarity, gain, octaves and seed
+    /// (warps of equal keys displace every point alike, up to their amplitudes).
+    pub(super) key: [u64; 3],
     /// The evaluator's slot of a displacement other warps share (`Field::share`).
     pub(super) shared: Option<usize>,
 }
 
 impl Warp {
-    /// What makes its displacement (warps of equal keys displace every point alike, up to
-    /// their amplitudes).
-    pub(super) fn displacement_key(&self) -> [u64; 3] {
-        self.key
-    }
-
     /// Its displacement's finest wavelength.
     pub(super) fn finest_wavelength(&self) -> f32 {
         self.noise[0].finest_wavelength()

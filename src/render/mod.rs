@@ -241,8 +241,7 @@ impl Renderer {
     /// Learns what a frozen render's passes observed (nothing to do for a learning one).
     pub fn finish_learning(&mut self) {
         if self.frozen {
-            self.majorant
-                .end_pass(self.passes_done, self.passes_frozen.max(1));
+            self.majorant.end_pass(self.passes_done, self.passes_frozen);
         }
     }
 
