@@ -10,8 +10,12 @@
 #include <openvdb/io/GridDescriptor.h>
 #include <openvdb/tools/Count.h>
 #include <openvdb/tools/Interpolation.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <fcntl.h>
+#include <unistd.h>
 #include <cstring>
 #include <fstream>
 #include <set>
@@ -25,6 +29,8 @@ using openvdb::Coord;
 using openvdb::CoordBBox;
 using openvdb::FloatGrid;
 using openvdb::GridBase;
+using openvdb::VersionId;
+namespace io = openvdb::io;
 
 namespace {
 
@@ -53,7 +59,7 @@ rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
     return out;
 }
 
-GridInfo info_of(const GridBase& grid) {
+GridInfo info_of(const GridBase& grid, bool ranges) {
     GridInfo g;
     g.name = text(grid.getName());
     g.value_type = text(grid.valueType());
@@ -80,11 +86,11 @@ GridInfo info_of(const GridBase& grid) {
     }
     g.has_range = false;
     g.range = ValueRange{0.0, 0.0};
-    if (!g.empty && grid.isType<FloatGrid>()) {
+    if (ranges && !g.empty && grid.isType<FloatGrid>()) {
         const auto mm = openvdb::tools::minMax(static_cast<const FloatGrid&>(grid).tree());
         g.has_range = true;
         g.range = ValueRange{mm.min(), mm.max()};
-    } else if (!g.empty && grid.isType<openvdb::DoubleGrid>()) {
+    } else if (ranges && !g.empty && grid.isType<openvdb::DoubleGrid>()) {
         const auto mm =
             openvdb::tools::minMax(static_cast<const openvdb::DoubleGrid&>(grid).tree());
         g.has_range = true;
@@ -108,14 +114,27 @@ struct RangeOverBox {
         hi = std::max(hi, v);
     }
 
+    // Row by row along z (contiguous in the buffer), in a loop the compiler vectorises:
+    // comparisons are false for NaN, and infinities are kept out by the bounds.
     void visit(const FloatGrid::TreeType::LeafNodeType& leaf) {
         CoordBBox b = leaf.getNodeBoundingBox();
         b.intersect(box);
+        if (b.empty()) return;
         const float* data = leaf.buffer().data();
+        const float big = std::numeric_limits<float>::max();
+        float l = lo, h = hi;
+        const int z0 = b.min().z() & 7, n = b.max().z() - b.min().z() + 1;
         for (int x = b.min().x(); x <= b.max().x(); ++x)
-            for (int y = b.min().y(); y <= b.max().y(); ++y)
-                for (int z = b.min().z(); z <= b.max().z(); ++z)
-                    add(data[leaf.coordToOffset(Coord(x, y, z))]);
+            for (int y = b.min().y(); y <= b.max().y(); ++y) {
+                const float* row = data + (((x & 7) << 6) | ((y & 7) << 3) | z0);
+                for (int i = 0; i < n; ++i) {
+                    const float v = row[i];
+                    l = (v < l && v >= -big) ? v : l;
+                    h = (v > h && v <= big) ? v : h;
+                }
+            }
+        lo = l;
+        hi = h;
     }
 
     // Only the child slots that overlap the box: iterating every tile of a 32^3 node
@@ -224,15 +243,199 @@ void initialize() { openvdb::initialize(); }
 
 namespace {
 
+// One leaf's record in a grid's data section: the leaf, and where its value mask starts.
+template <typename LeafT> struct LeafRecord {
+    LeafT* leaf;
+    std::streamoff at;
+};
+
+// How a grid's leaf records are laid out: the file's format version and the grid's
+// compression flags, half storage and value size, and where its data section ends.
+struct Layout {
+    VersionId library;
+    uint32_t file_version;
+    uint32_t compression;
+    bool half;
+    std::streamoff end;
+};
+
+// A file read forwards through a large buffer, skipping without a system call where the
+// skip lands in the buffer (an ifstream's seek discards its buffer: a call per leaf).
+class Window {
+public:
+    Window(int fd, std::streamoff at) : fd_(fd), start_(at), buf_(1 << 20) {}
+    std::streamoff pos() const { return start_ + std::streamoff(next_); }
+    void skip(std::streamoff n) {
+        if (std::streamoff(next_) + n <= std::streamoff(have_)) {
+            next_ += size_t(n);
+        } else {
+            start_ = pos() + n;
+            next_ = have_ = 0;
+        }
+    }
+    void read(void* out, size_t n) {
+        if (next_ + n > have_) fill();
+        if (next_ + n > have_)
+            throw std::ios_base::failure("file ends early");
+        std::memcpy(out, buf_.data() + next_, n);
+        next_ += n;
+    }
+
+private:
+    void fill() {
+        start_ = pos();
+        next_ = 0;
+        const ssize_t got = ::pread(fd_, buf_.data(), buf_.size(), start_);
+        have_ = got > 0 ? size_t(got) : 0;
+    }
+    int fd_;
+    std::streamoff start_;
+    size_t next_ = 0, have_ = 0;
+    std::vector<char> buf_;
+};
+
+// Walks a grid's data section, leaf by leaf in the order OpenVDB wrote them (its leaf
+// iterator's), reading only each record's headers — the value mask, the mask-compression
+// flag, the inactive values' and selection mask's sizes, a compressed chunk's stored size —
+// and skipping the values. A record that could not have been written (a mask unlike the
+// topology's, an uncompressed chunk of another size than its values, a chunk running past
+// the grid's end) is refused: those are what make OpenVDB's own reader copy past its
+// buffers. Mirrors io::readCompressedValues (OpenVDB 10) for file versions with node-mask
+// compression.
+template <typename GridT>
+std::vector<LeafRecord<typename GridT::TreeType::LeafNodeType>> walk(GridT& grid, Window& w,
+                                                                     const Layout& l) {
+    using LeafT = typename GridT::TreeType::LeafNodeType;
+    using ValueT = typename GridT::ValueType;
+    using io::RealToHalf;
+    constexpr bool real = RealToHalf<ValueT>::isReal;
+    const int64_t value_bytes =
+        (l.half && real) ? sizeof(typename RealToHalf<ValueT>::HalfT) : sizeof(ValueT);
+    const bool mask_compressed = l.compression & io::COMPRESS_ACTIVE_MASK;
+    const bool chunked = l.compression & (io::COMPRESS_BLOSC | io::COMPRESS_ZIP);
+    std::vector<LeafRecord<LeafT>> out;
+    out.reserve(grid.tree().leafCount());
+    for (auto it = grid.tree().beginLeaf(); it; ++it) {
+        const std::streamoff at = w.pos();
+        auto refuse = [&](const std::string& what) {
+            const Coord o = it->origin();
+            throw Refusal("corrupt VDB file: grid '" + grid.getName() + "', leaf at (" +
+                          std::to_string(o.x()) + ", " + std::to_string(o.y()) + ", " +
+                          std::to_string(o.z()) + "): " + what);
+        };
+        typename LeafT::NodeMaskType mask;
+        static_assert(sizeof(mask) == LeafT::NodeMaskType::WORD_COUNT * 8);
+        w.read(&mask, sizeof(mask));
+        if (mask != it->getValueMask())
+            refuse("its value mask in the data differs from the one in the topology");
+        int8_t meta = 0;
+        w.read(&meta, 1);
+        if (meta == io::NO_MASK_AND_ONE_INACTIVE_VAL || meta == io::MASK_AND_ONE_INACTIVE_VAL)
+            w.skip(sizeof(ValueT));
+        if (meta == io::MASK_AND_TWO_INACTIVE_VALS) w.skip(2 * sizeof(ValueT));
+        if (meta == io::MASK_AND_NO_INACTIVE_VALS || meta == io::MASK_AND_ONE_INACTIVE_VAL ||
+            meta == io::MASK_AND_TWO_INACTIVE_VALS)
+            w.skip(sizeof(mask));
+        const int64_t count = (mask_compressed && meta != io::NO_MASK_AND_ALL_VALS)
+                                  ? int64_t(mask.countOn())
+                                  : int64_t(LeafT::SIZE);
+        const int64_t bytes = count * value_bytes;
+        // A half reader reads nothing for no values; every other reader reads a chunk.
+        if (!(l.half && real && count < 1)) {
+            if (chunked) {
+                int64_t stored = 0;
+                w.read(&stored, 8);
+                if (stored <= 0 && -stored != bytes)
+                    refuse("an uncompressed chunk of " + std::to_string(-stored) +
+                           " bytes where its values take " + std::to_string(bytes));
+                if (stored > 0 && stored > l.end - w.pos())
+                    refuse("a compressed chunk of " + std::to_string(stored) +
+                           " bytes runs past the grid's end");
+                w.skip(stored > 0 ? stored : -stored);
+            } else {
+                w.skip(bytes);
+            }
+        }
+        if (w.pos() > l.end) refuse("its values run past the grid's end");
+        out.push_back({&*it, at});
+    }
+    return out;
+}
+
+// A read-only stream buffer over bytes in memory, seekable within them.
+struct Bytes : std::streambuf {
+    Bytes(char* b, size_t n) { setg(b, b, b + n); }
+    pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
+        char* base = dir == std::ios_base::beg ? eback() : dir == std::ios_base::cur ? gptr() : egptr();
+        return seekpos(pos_type(base - eback() + off), std::ios_base::in);
+    }
+    pos_type seekpos(pos_type p, std::ios_base::openmode) override {
+        if (p < 0 || p > egptr() - eback()) return pos_type(off_type(-1));
+        setg(eback(), eback() + off_type(p), egptr());
+        return p;
+    }
+};
+
+// Reads the leaves' values in parallel, in runs of consecutive records each read with one
+// call and decoded from memory by OpenVDB's decoder: every record was walked (and its sizes
+// checked) first, so the decoder reads it safely.
+template <typename LeafT>
+void decode(int fd, const std::vector<LeafRecord<LeafT>>& records, const Layout& l,
+            std::streamoff data_end, const typename LeafT::ValueType& background) {
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, records.size(), 256),
+        [&](const tbb::blocked_range<size_t>& r) {
+            const std::streamoff from = records[r.begin()].at;
+            const std::streamoff to =
+                r.end() < records.size() ? records[r.end()].at : data_end;
+            std::vector<char> bytes(size_t(to - from));
+            for (size_t done = 0; done < bytes.size();) {
+                const ssize_t got =
+                    ::pread(fd, bytes.data() + done, bytes.size() - done, from + done);
+                if (got <= 0) throw std::ios_base::failure("file ends early");
+                done += size_t(got);
+            }
+            Bytes buf(bytes.data(), bytes.size());
+            std::istream in(&buf);
+            in.exceptions(std::ios::failbit | std::ios::badbit);
+            auto meta = std::make_shared<io::StreamMetadata>();
+            meta->setHalfFloat(l.half);
+            io::setStreamMetadataPtr(in, meta, /*transfer=*/false);
+            io::setVersion(in, l.library, l.file_version);
+            io::setDataCompression(in, l.compression);
+            io::setGridBackgroundValuePtr(in, &background);
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                LeafT& leaf = *records[i].leaf;
+                in.seekg(records[i].at - from + std::streamoff(leaf.getValueMask().memUsage()));
+                leaf.buffer().allocate();
+                io::readCompressedValues(in, leaf.buffer().data(), LeafT::SIZE,
+                                         leaf.getValueMask(), l.half);
+            }
+        });
+}
+
+// The grid types whose leaves are OpenVDB's generic LeafNode<T> (values in chunks): the
+// walk and the parallel reader know their layout. Others (bool, mask, points) are read by
+// OpenVDB, whole.
+using Chunked = openvdb::TypeList<FloatGrid, openvdb::DoubleGrid, openvdb::Vec3SGrid,
+                                  openvdb::Vec3DGrid, openvdb::Int32Grid, openvdb::Int64Grid,
+                                  openvdb::Vec3IGrid>;
+
 // OpenVDB's stream reader (io::Stream's loop), reading only the grids asked for: the others
 // are skipped by seeking past them where the file says where they end (files written by
 // io::File do), so their trees are never in memory. An instance whose parent was skipped
 // has the parent read after all. A name asked for twice counts once.
 struct GridReader : openvdb::io::Archive {
+    ReadMode mode;
+    std::string path;
+    // The file-level stream metadata: the stream holds the address of this pointer.
+    io::StreamMetadata::Ptr file_meta = std::make_shared<io::StreamMetadata>();
+
+    GridReader(ReadMode m, std::string p) : mode(m), path(std::move(p)) {}
+
     void read(std::istream& is, const std::set<std::string>* wanted, VdbFile::Impl& out) {
         readHeader(is);
-        auto stream_meta = std::make_shared<openvdb::io::StreamMetadata>();
-        openvdb::io::setStreamMetadataPtr(is, stream_meta, /*transfer=*/false);
+        openvdb::io::setStreamMetadataPtr(is, file_meta, /*transfer=*/false);
         openvdb::io::setVersion(is, libraryVersion(), fileVersion());
         openvdb::io::setDataCompression(is, compression());
         out.version = version();
@@ -270,16 +473,82 @@ struct GridReader : openvdb::io::Archive {
         for (const auto& gd : read) connectInstance(gd, named);
     }
 
-    static GridBase::Ptr load(const openvdb::io::GridDescriptor& gd, std::istream& is,
-                              VdbFile::Impl& out) {
+    GridBase::Ptr load(const openvdb::io::GridDescriptor& gd, std::istream& is,
+                       VdbFile::Impl& out) {
         if (!GridBase::isRegistered(gd.gridType()))
             throw std::runtime_error("grid '" + gd.gridName() + "' has type " + gd.gridType() +
                                      ", which this OpenVDB does not know");
         GridBase::Ptr grid = GridBase::createGrid(gd.gridType());
         grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
-        readGrid(grid, gd, is);
+        if (mode == ReadMode::OpenVdb) readGrid(grid, gd, is);
+        else read_own(grid, gd, is);
         out.grids->push_back(grid);
         return grid;
+    }
+
+    // Archive::readGrid's steps (OpenVDB 10), with the data section read by `walk` (and,
+    // unless only checking, `decode`) where the grid's type and the file's version allow.
+    void read_own(const GridBase::Ptr& grid, const openvdb::io::GridDescriptor& gd,
+                  std::istream& is) {
+        // The grid's metadata for its read, the file's again after it (on errors too).
+        struct Restore {
+            std::istream& is;
+            io::StreamMetadata::Ptr& file;
+            ~Restore() { io::setStreamMetadataPtr(is, file, /*transfer=*/false); }
+        } restore{is, file_meta};
+        readGridCompression(is);
+        auto meta = std::make_shared<io::StreamMetadata>(*file_meta);
+        meta->setHalfFloat(grid->saveFloatAsHalf());
+        io::setStreamMetadataPtr(is, meta, /*transfer=*/false);
+        io::setGridClass(is, openvdb::GRID_UNKNOWN);
+        io::setGridBackgroundValuePtr(is, nullptr);
+        grid->readMeta(is);
+        meta->gridMetadata() = static_cast<openvdb::MetaMap&>(*grid);
+        io::setGridClass(is, grid->getGridClass());
+        const uint32_t version = io::getFormatVersion(is);
+        if (version >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) {
+            grid->readTransform(is);
+            if (!gd.isInstance()) {
+                grid->readTopology(is);
+                read_data(*grid, gd, is);
+            }
+        } else {
+            grid->readTopology(is);
+            grid->readTransform(is);
+            read_data(*grid, gd, is);
+        }
+        if (version < openvdb::OPENVDB_FILE_VERSION_NO_GRIDMAP && grid->getName().empty())
+            grid->setName(gd.gridName());
+    }
+
+    void read_data(GridBase& grid, const openvdb::io::GridDescriptor& gd,
+                   std::istream& is) const {
+        const Layout l{libraryVersion(), io::getFormatVersion(is), io::getDataCompression(is),
+                       grid.saveFloatAsHalf(),
+                       gd.getEndPos() > 0 ? std::streamoff(gd.getEndPos())
+                                          : std::numeric_limits<std::streamoff>::max()};
+        struct Fd {
+            int fd;
+            ~Fd() { if (fd >= 0) ::close(fd); }
+        } file{-1};
+        const bool own =
+            l.file_version >= openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION &&
+            grid.apply<Chunked>([&](auto& g) {
+                file.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+                if (file.fd < 0) throw Refusal("cannot open file");
+                Window w(file.fd, is.tellg());
+                const auto records = walk(g, w, l);
+                if (gd.getEndPos() > 0 && w.pos() != l.end)
+                    throw Refusal("corrupt VDB file: grid '" + g.getName() +
+                                  "': its leaves' data ends at byte " +
+                                  std::to_string(w.pos()) + ", its descriptor says " +
+                                  std::to_string(l.end));
+                if (mode == ReadMode::Parallel)
+                    decode(file.fd, records, l, w.pos(), g.tree().background());
+                is.seekg(w.pos());
+            });
+        // Other types and old files: OpenVDB's own reader (in the checking child first).
+        if (!own) grid.readBuffers(is);
     }
 
     openvdb::io::Archive::Ptr copy() const override {
@@ -290,7 +559,7 @@ struct GridReader : openvdb::io::Archive {
 } // namespace
 
 std::unique_ptr<VdbFile> open_vdb(rust::Str path_str, rust::Slice<const rust::String> only,
-                                  bool all) {
+                                  bool all, ReadMode mode) {
     const std::string path = str(path_str);
     const char* too_big =
         ": corrupt VDB file: it declares more data than memory holds (a damaged count or size)";
@@ -309,7 +578,7 @@ std::unique_ptr<VdbFile> open_vdb(rust::Str path_str, rust::Slice<const rust::St
         for (const auto& name : only) wanted.insert(std::string(name));
         auto impl = std::make_unique<VdbFile::Impl>();
         impl->path = path;
-        GridReader().read(in, all ? nullptr : &wanted, *impl);
+        GridReader(mode, path).read(in, all ? nullptr : &wanted, *impl);
         return std::make_unique<VdbFile>(std::move(impl));
     } catch (const Refusal& e) {
         fail(path, e);
@@ -334,14 +603,14 @@ rust::Vec<rust::String> VdbFile::resident_grids() const {
     return out;
 }
 
-FileInfo VdbFile::info() const {
+FileInfo VdbFile::info(bool ranges) const {
     try {
         FileInfo f;
         f.path = text(impl->path);
         f.version = text(impl->version);
         if (impl->meta) f.metadata = metadata_of(*impl->meta);
         for (const auto& g : *impl->grids)
-            if (g) f.grids.push_back(info_of(*g));
+            if (g) f.grids.push_back(info_of(*g, ranges));
         return f;
     } catch (const std::exception& e) {
         fail(impl->path, e);

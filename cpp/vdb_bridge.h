@@ -11,6 +11,7 @@ struct FileInfo;
 struct Vec3d;
 struct ValueRange;
 struct TreeInventory;
+enum class ReadMode : uint8_t;
 
 // An opened .vdb file: every grid loaded, or only those asked for.
 class VdbFile {
@@ -18,7 +19,7 @@ public:
     struct Impl;
     explicit VdbFile(std::unique_ptr<Impl> impl);
     ~VdbFile();
-    FileInfo info() const;
+    FileInfo info(bool ranges) const;
     rust::Vec<rust::String> resident_grids() const;
     std::unique_ptr<class ScalarGrid> scalar_grid(rust::Str name) const;
     std::unique_ptr<class ScalarGrid> component_grid(rust::Str name, uint8_t component) const;
@@ -65,7 +66,8 @@ public:
 };
 
 void initialize();
-std::unique_ptr<VdbFile> open_vdb(rust::Str path, rust::Slice<const rust::String> only, bool all);
+std::unique_ptr<VdbFile> open_vdb(rust::Str path, rust::Slice<const rust::String> only, bool all,
+                                  ReadMode mode);
 std::unique_ptr<VdbWriter> new_vdb_writer();
 
 } // namespace nulltrack

@@ -5,7 +5,7 @@ mod common;
 use common::*;
 use glam::{DMat4, DVec3, IVec3, Vec3};
 use nulltrack::rng::Rng;
-use nulltrack::vdb::{GridInfo, ScalarGrid, Storage, VdbFile, VdbWriter};
+use nulltrack::vdb::{GridInfo, Reader, ScalarGrid, Storage, VdbFile, VdbWriter};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -547,17 +547,25 @@ fn blosc_chunk_sizes(bytes: &[u8]) -> Vec<usize> {
 }
 
 #[test]
-fn a_file_whose_chunk_sizes_crash_openvdb_is_refused_and_the_process_lives() {
-    // A stored chunk size patched to -1 MiB makes OpenVDB copy a megabyte into a small
-    // buffer: glibc aborts or the read segfaults. Each such file is an error naming it.
+fn a_file_whose_chunk_sizes_would_crash_openvdb_is_refused_before_its_values_are_read() {
+    // A stored chunk size patched to -1 MiB makes OpenVDB 10 copy a megabyte into a small
+    // buffer (glibc aborts or the read segfaults); one patched to 1 GiB makes it allocate a
+    // gigabyte and read past the grid. The walk over the leaf records refuses both, naming
+    // the file, the grid and the leaf, before any value is read. (The file's last chunks are
+    // its last grid's leaves; its first ones can be internal nodes' tiles, which OpenVDB
+    // reads with the topology, in the checking child.)
     let bytes = std::fs::read(asset(SMOKE)).unwrap();
     let chunks = blosc_chunk_sizes(&bytes);
     assert!(chunks.len() > 10, "found {} chunks", chunks.len());
     let dir = tempfile::tempdir().unwrap();
-    let mut refused = 0;
-    for (k, at) in chunks.iter().take(6).enumerate() {
+    for (k, at) in chunks.iter().rev().take(6).enumerate() {
+        let (size, says) = if k % 2 == 0 {
+            (-(1i64 << 20), "uncompressed chunk of 1048576 bytes")
+        } else {
+            (1i64 << 30, "runs past the grid's end")
+        };
         let mut b = bytes.clone();
-        b[*at..*at + 8].copy_from_slice(&(-(1i64 << 20)).to_le_bytes());
+        b[*at..*at + 8].copy_from_slice(&size.to_le_bytes());
         let path = dir.path().join(format!("patched{k}.vdb"));
         std::fs::write(&path, &b).unwrap();
         let p = path.to_str().unwrap();
@@ -565,15 +573,112 @@ fn a_file_whose_chunk_sizes_crash_openvdb_is_refused_and_the_process_lives() {
             vec!["info", p],
             vec!["render", p, "--res", "8x8", "--spp", "1"],
         ] {
-            let out = nulltrack(&args);
-            let err = assert_clean_failure(&out, &[p]);
-            refused += err.contains("the file is corrupted") as u32;
+            let err = assert_clean_failure(&nulltrack(&args), &[p]);
+            for part in ["', leaf at (", says] {
+                assert!(err.contains(part), "{args:?}: {err}");
+            }
         }
     }
-    assert!(
-        refused >= 2,
-        "some patched files crash OpenVDB: {refused} refused as such"
-    );
+}
+
+/// Every value of every float, double, half and vec3 grid of `path` (each voxel of its
+/// active box and a voxel beyond, sampled at the voxel centres), bit for bit.
+fn all_values(path: &std::path::Path, reader: Reader) -> Vec<(String, u8, Vec<u32>)> {
+    let file = VdbFile::open_unchecked(path, None, reader).unwrap();
+    let mut out = Vec::new();
+    for g in file.info().unwrap().grids {
+        let name = g.name.clone();
+        let grids: Vec<ScalarGrid> = if g.is_vec3() {
+            (0..3)
+                .map(|c| file.component_grid(&g.name, c).unwrap())
+                .collect()
+        } else if g.is_scalar() && g.grid_class != "level set" {
+            vec![file.scalar_grid(&g.name).unwrap()]
+        } else {
+            continue;
+        };
+        let m = g.index_to_world();
+        let (lo, hi) = (g.index_min, g.index_max);
+        for (c, grid) in (0u8..).zip(&grids) {
+            let mut s = grid.sampler();
+            let mut values = Vec::new();
+            for i in lo.x - 1..=hi.x + 1 {
+                for j in lo.y - 1..=hi.y + 1 {
+                    for k in lo.z - 1..=hi.z + 1 {
+                        let p = m.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
+                        values.push(s.sample(p.as_vec3()).to_bits());
+                    }
+                }
+            }
+            out.push((name.clone(), c, values));
+        }
+    }
+    out
+}
+
+#[test]
+fn nulltrack_s_reader_reads_every_value_openvdb_s_reader_does() {
+    // Every record layout OpenVDB writes (tests/data/make_layouts.cc: inactive values of
+    // every kind, leaves with no active voxel) under blosc, zip and no compression, as float,
+    // half, double and vec3; pyopenvdb's half grid under a rotated transform, its NaN and
+    // infinite values, its vec3; and the shipped assets.
+    let files = [
+        test_data("layouts_blosc.vdb"),
+        test_data("layouts_zip.vdb"),
+        test_data("layouts_none.vdb"),
+        test_data("pyopenvdb_fixtures.vdb"),
+        asset(SMOKE),
+        asset(CLOUD),
+    ];
+    for path in files {
+        let ours = all_values(&path, Reader::Nulltrack);
+        let theirs = all_values(&path, Reader::OpenVdb);
+        assert_eq!(ours.len(), theirs.len(), "{}", path.display());
+        assert!(!ours.is_empty(), "{}", path.display());
+        for ((name, c, a), (_, _, b)) in ours.iter().zip(&theirs) {
+            let differ = a.iter().zip(b).filter(|(x, y)| x != y).count();
+            assert_eq!(
+                differ,
+                0,
+                "{}, {name}.{c}: {differ} values differ",
+                path.display()
+            );
+        }
+        // Not all background: a reader that read nothing would fail.
+        assert!(
+            ours.iter().any(|(_, _, v)| v.iter().any(|x| *x != v[0])),
+            "{}",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn the_check_reads_no_values_and_accepts_what_opens() {
+    // Checking walks the records without decoding: every fixture passes it, and a file whose
+    // values cannot be decoded (a blosc chunk's payload zeroed, its sizes intact) passes the
+    // check yet fails to open, as an error naming the file.
+    for path in [
+        test_data("layouts_blosc.vdb"),
+        test_data("layouts_zip.vdb"),
+        test_data("layouts_none.vdb"),
+        test_data("pyopenvdb_fixtures.vdb"),
+        asset(SMOKE),
+    ] {
+        VdbFile::check(&path, None).unwrap();
+    }
+    let bytes = std::fs::read(asset(SMOKE)).unwrap();
+    let at = blosc_chunk_sizes(&bytes)[3];
+    let mut b = bytes.clone();
+    // The blosc header's first 16 bytes stay; the payload after them is zeroed.
+    let n = i64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
+    b[at + 8 + 16..at + 8 + n].fill(0);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("zeroed.vdb");
+    std::fs::write(&path, &b).unwrap();
+    VdbFile::check(&path, None).unwrap();
+    let p = path.to_str().unwrap();
+    assert_clean_failure(&nulltrack(&["info", p]), &[p]);
 }
 
 #[test]

@@ -50,6 +50,17 @@ pub enum BenchWhat {
         #[arg(long, default_value_t = 4_000_000)]
         lookups: usize,
     },
+    /// What opening a file costs: the checking child's work, nulltrack's read and OpenVDB's
+    /// own read of the same grids, with peak memory.
+    Load {
+        /// A .vdb file (default: scenes/assets/cloud_geonodes_vox0.02.vdb, from a checkout).
+        file: Option<PathBuf>,
+        /// The grids to read (default: every grid).
+        #[arg(long)]
+        grid: Vec<String>,
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
     /// Each majorant kind on one scene: build time, time to first image, time per pass,
     /// lookups per path; against bake-then-render.
     Majorants {
@@ -148,6 +159,11 @@ pub fn bench(what: BenchWhat) -> Result<()> {
             &shipped(file, "scenes/assets/smoke_plume_res64_f60_full.vdb"),
             &grid,
             lookups,
+        ),
+        BenchWhat::Load { file, grid, runs } => bench::load::run(
+            &shipped(file, "scenes/assets/cloud_geonodes_vox0.02.vdb"),
+            &grid,
+            runs,
         ),
         BenchWhat::Majorants {
             scene,

@@ -32,12 +32,7 @@ pub struct CompareArgs {
 }
 
 pub fn check_vdb(file: &Path, grids: &[String]) -> Result<()> {
-    if grids.is_empty() {
-        VdbFile::open(file)?;
-    } else {
-        VdbFile::open_grids(file, grids)?;
-    }
-    Ok(())
+    VdbFile::check(file, (!grids.is_empty()).then_some(grids))
 }
 
 pub fn info(file: &Path, json: bool) -> Result<()> {

@@ -47,6 +47,16 @@ pub(super) mod bridge {
         tiles: Vec<TileRef>,
     }
 
+    /// How a file's grids are read: by OpenVDB's own reader; checked only (topology, and
+    /// each leaf's record walked for its sizes, no values read: what the checking child
+    /// does); or walked, then the values read in parallel by OpenVDB's decoder.
+    #[repr(u8)]
+    enum ReadMode {
+        OpenVdb,
+        Check,
+        Parallel,
+    }
+
     #[derive(Clone, Debug)]
     struct MetaEntry {
         key: String,
@@ -93,8 +103,14 @@ pub(super) mod bridge {
 
         fn initialize();
         /// Every grid if `all`, else only the grids named in `only`.
-        fn open_vdb(path: &str, only: &[String], all: bool) -> Result<UniquePtr<VdbFile>>;
-        fn info(self: &VdbFile) -> Result<FileInfo>;
+        fn open_vdb(
+            path: &str,
+            only: &[String],
+            all: bool,
+            mode: ReadMode,
+        ) -> Result<UniquePtr<VdbFile>>;
+        /// The listing; each float or double grid's value range only if `ranges`.
+        fn info(self: &VdbFile, ranges: bool) -> Result<FileInfo>;
         /// The names of the grids read into memory.
         fn resident_grids(self: &VdbFile) -> Vec<String>;
         fn scalar_grid(self: &VdbFile, name: &str) -> Result<UniquePtr<ScalarGrid>>;

@@ -122,6 +122,25 @@ impl Drop for StdoutSwap {
     }
 }
 
+/// Which reader reads a file's values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reader {
+    /// Ours: every leaf's record walked and its sizes checked, then the values decoded in
+    /// parallel (OpenVDB's decoder, a stream per thread).
+    Nulltrack,
+    /// OpenVDB's own reader (serial): the baseline of `bench load` and of the tests.
+    OpenVdb,
+}
+
+impl Reader {
+    fn mode(self) -> bridge::ReadMode {
+        match self {
+            Reader::Nulltrack => bridge::ReadMode::Parallel,
+            Reader::OpenVdb => bridge::ReadMode::OpenVdb,
+        }
+    }
+}
+
 impl VdbFile {
     /// Opens the file and reads every grid.
     pub fn open(path: &Path) -> Result<Self> {
@@ -134,7 +153,28 @@ impl VdbFile {
         Self::read(path, Some(grids))
     }
 
-    fn read(path: &Path, grids: Option<&[String]>) -> Result<Self> {
+    /// As [`open_grids`](Self::open_grids) (every grid if `grids` is `None`), by `reader`,
+    /// and without the checking child: for benchmarks and tests, of files known to be sound.
+    pub fn open_unchecked(path: &Path, grids: Option<&[String]>, reader: Reader) -> Result<Self> {
+        Self::refuse_non_files(path)?;
+        initialize();
+        Ok(Self {
+            path: path.to_path_buf(),
+            inner: Self::bridge_open(path, grids, reader.mode())?,
+        })
+    }
+
+    /// What the checking child does (`check-vdb`): reads the grids' structure and walks
+    /// every leaf's record for its sizes, reading no values (grids whose leaves are not of
+    /// the chunked kind, and files older than OpenVDB's node-mask compression, are read
+    /// whole). Fails as the file would fail to open.
+    pub fn check(path: &Path, grids: Option<&[String]>) -> Result<()> {
+        Self::refuse_non_files(path)?;
+        initialize();
+        Self::bridge_open(path, grids, bridge::ReadMode::Check).map(drop)
+    }
+
+    fn refuse_non_files(path: &Path) -> Result<()> {
         if !path.exists() {
             bail!("{}: no such file", path.display());
         }
@@ -148,16 +188,27 @@ impl VdbFile {
                 path.display()
             );
         }
+        Ok(())
+    }
+
+    fn read(path: &Path, grids: Option<&[String]>) -> Result<Self> {
+        Self::refuse_non_files(path)?;
         initialize();
         guard::check_in_child(path, grids)?;
-        let name = path_str(path)?;
-        let inner =
-            warnings_to_stderr(|| bridge::open_vdb(name, grids.unwrap_or(&[]), grids.is_none()))
-                .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(Self {
             path: path.to_path_buf(),
-            inner,
+            inner: Self::bridge_open(path, grids, Reader::Nulltrack.mode())?,
         })
+    }
+
+    fn bridge_open(
+        path: &Path,
+        grids: Option<&[String]>,
+        mode: bridge::ReadMode,
+    ) -> Result<UniquePtr<bridge::VdbFile>> {
+        let name = path_str(path)?;
+        warnings_to_stderr(|| bridge::open_vdb(name, grids.unwrap_or(&[]), grids.is_none(), mode))
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))
     }
 
     /// The names of the grids read into memory.
@@ -169,15 +220,19 @@ impl VdbFile {
         &self.path
     }
 
+    /// The file's listing, with each float or double grid's value range (a pass over its
+    /// values).
     pub fn info(&self) -> Result<FileInfo> {
         self.inner
-            .info()
+            .info(true)
             .map_err(|e| anyhow::anyhow!("{}", e.what()))
     }
 
-    /// The listing of one grid, by name.
+    /// The listing of one grid, by name, without its value range (`has_range` false).
     pub fn grid_info(&self, name: &str) -> Result<GridInfo> {
-        self.info()?
+        self.inner
+            .info(false)
+            .map_err(|e| anyhow::anyhow!("{}", e.what()))?
             .grids
             .into_iter()
             .find(|g| g.name == name)

@@ -4,6 +4,7 @@
 pub mod accuracy;
 pub mod graph;
 pub mod ladder;
+pub mod load;
 pub mod lookups;
 pub mod majorants;
 pub mod scaling;

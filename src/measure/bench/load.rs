@@ -1,0 +1,67 @@
+//! `bench load`: what opening a file costs, in this process: the checking child's work (the
+//! grids' structure and every leaf record's sizes), nulltrack's read and OpenVDB's own read
+//! of the same grids, each with its peak memory.
+
+use super::{peak_rss_bytes, reset_peak_rss};
+use crate::vdb::{Reader, VdbFile};
+use anyhow::Result;
+use std::path::Path;
+use std::time::Instant;
+
+/// Medians of `runs` runs of each step over `grids` of `file` (all grids if none named).
+pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
+    if runs == 0 {
+        anyhow::bail!("the load benchmark needs at least one run");
+    }
+    let grids = (!grids.is_empty()).then_some(grids);
+    let size = std::fs::metadata(file)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?
+        .len();
+    println!(
+        "{} ({:.1} MiB), {}; medians of {runs} runs, {} threads",
+        file.display(),
+        size as f64 / (1 << 20) as f64,
+        grids.map_or("every grid".into(), |g| format!("grids {}", g.join(", "))),
+        rayon::current_num_threads()
+    );
+    println!("{:<44} {:>9} {:>12}", "step", "seconds", "peak MiB");
+    type Step<'a> = (&'a str, Box<dyn Fn() -> Result<()> + 'a>);
+    let steps: [Step; 3] = [
+        (
+            "check (the child's: structure, record sizes)",
+            Box::new(|| VdbFile::check(file, grids)),
+        ),
+        (
+            "nulltrack's read (walk, parallel decode)",
+            Box::new(|| VdbFile::open_unchecked(file, grids, Reader::Nulltrack).map(drop)),
+        ),
+        (
+            "OpenVDB's read",
+            Box::new(|| VdbFile::open_unchecked(file, grids, Reader::OpenVdb).map(drop)),
+        ),
+    ];
+    let mut seconds = [0.0; 3];
+    for (i, (label, step)) in steps.iter().enumerate() {
+        let (mut times, mut peaks) = (Vec::new(), Vec::new());
+        for _ in 0..runs {
+            reset_peak_rss();
+            let t = Instant::now();
+            step()?;
+            times.push(t.elapsed().as_secs_f64());
+            peaks.push(peak_rss_bytes());
+        }
+        times.sort_by(f64::total_cmp);
+        peaks.sort_unstable();
+        seconds[i] = times[runs / 2];
+        println!(
+            "{label:<44} {:>9.3} {:>12.0}",
+            seconds[i],
+            peaks[runs / 2] as f64 / (1 << 20) as f64
+        );
+    }
+    println!(
+        "opening as the renderer does (check + read): {:.2}x OpenVDB's read",
+        (seconds[0] + seconds[1]) / seconds[2]
+    );
+    Ok(())
+}
