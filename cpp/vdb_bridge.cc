@@ -345,7 +345,8 @@ std::vector<LeafRecord<typename GridT::TreeType::LeafNodeType>> walk(GridT& grid
             if (chunked) {
                 int64_t stored = 0;
                 w.read(&stored, 8);
-                if (stored <= 0 && -stored != bytes)
+                // (stored against -bytes: negating a damaged stored size could overflow)
+                if (stored <= 0 && stored != -bytes)
                     refuse("an uncompressed chunk of " + std::to_string(-stored) +
                            " bytes where its values take " + std::to_string(bytes));
                 if (stored > 0 && stored > l.end - w.pos())
@@ -538,7 +539,7 @@ struct GridReader : openvdb::io::Archive {
                 if (file.fd < 0) throw Refusal("cannot open file");
                 Window w(file.fd, is.tellg());
                 const auto records = walk(g, w, l);
-                if (gd.getEndPos() > 0 && w.pos() != l.end)
+                if (l.end != std::numeric_limits<std::streamoff>::max() && w.pos() != l.end)
                     throw Refusal("corrupt VDB file: grid '" + g.getName() +
                                   "': its leaves' data ends at byte " +
                                   std::to_string(w.pos()) + ", its descriptor says " +

@@ -126,7 +126,7 @@ impl Drop for StdoutSwap {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Reader {
     /// Ours: every leaf's record walked and its sizes checked, then the values decoded in
-    /// parallel (OpenVDB's decoder, a stream per thread).
+    /// parallel (OpenVDB's decoder, each thread a run of records read with one call).
     Nulltrack,
     /// OpenVDB's own reader (serial): the baseline of `bench load` and of the tests.
     OpenVdb,
@@ -144,24 +144,19 @@ impl Reader {
 impl VdbFile {
     /// Opens the file and reads every grid.
     pub fn open(path: &Path) -> Result<Self> {
-        Self::read(path, None)
+        Self::read(path, None, bridge::ReadMode::Parallel, true)
     }
 
     /// Opens the file and reads only the grids named (OpenVDB's other grids are skipped on
     /// disk, never in memory); the rest are known by name.
     pub fn open_grids(path: &Path, grids: &[String]) -> Result<Self> {
-        Self::read(path, Some(grids))
+        Self::read(path, Some(grids), bridge::ReadMode::Parallel, true)
     }
 
     /// As [`open_grids`](Self::open_grids) (every grid if `grids` is `None`), by `reader`,
     /// and without the checking child: for benchmarks and tests, of files known to be sound.
     pub fn open_unchecked(path: &Path, grids: Option<&[String]>, reader: Reader) -> Result<Self> {
-        Self::refuse_non_files(path)?;
-        initialize();
-        Ok(Self {
-            path: path.to_path_buf(),
-            inner: Self::bridge_open(path, grids, reader.mode())?,
-        })
+        Self::read(path, grids, reader.mode(), false)
     }
 
     /// What the checking child does (`check-vdb`): reads the grids' structure and walks
@@ -169,12 +164,16 @@ impl VdbFile {
     /// the chunked kind, and files older than OpenVDB's node-mask compression, are read
     /// whole). Fails as the file would fail to open.
     pub fn check(path: &Path, grids: Option<&[String]>) -> Result<()> {
-        Self::refuse_non_files(path)?;
-        initialize();
-        Self::bridge_open(path, grids, bridge::ReadMode::Check).map(drop)
+        Self::read(path, grids, bridge::ReadMode::Check, false).map(drop)
     }
 
-    fn refuse_non_files(path: &Path) -> Result<()> {
+    /// Reads `grids` (all if `None`) in `mode`, after the checking child where `checked`.
+    fn read(
+        path: &Path,
+        grids: Option<&[String]>,
+        mode: bridge::ReadMode,
+        checked: bool,
+    ) -> Result<Self> {
         if !path.exists() {
             bail!("{}: no such file", path.display());
         }
@@ -188,27 +187,19 @@ impl VdbFile {
                 path.display()
             );
         }
-        Ok(())
-    }
-
-    fn read(path: &Path, grids: Option<&[String]>) -> Result<Self> {
-        Self::refuse_non_files(path)?;
         initialize();
-        guard::check_in_child(path, grids)?;
+        if checked {
+            guard::check_in_child(path, grids)?;
+        }
+        let name = path_str(path)?;
+        let inner = warnings_to_stderr(|| {
+            bridge::open_vdb(name, grids.unwrap_or(&[]), grids.is_none(), mode)
+        })
+        .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(Self {
             path: path.to_path_buf(),
-            inner: Self::bridge_open(path, grids, Reader::Nulltrack.mode())?,
+            inner,
         })
-    }
-
-    fn bridge_open(
-        path: &Path,
-        grids: Option<&[String]>,
-        mode: bridge::ReadMode,
-    ) -> Result<UniquePtr<bridge::VdbFile>> {
-        let name = path_str(path)?;
-        warnings_to_stderr(|| bridge::open_vdb(name, grids.unwrap_or(&[]), grids.is_none(), mode))
-            .map_err(|e| anyhow::anyhow!("{}", e.what()))
     }
 
     /// The names of the grids read into memory.
