@@ -12,8 +12,11 @@
 #include <openvdb/tools/Interpolation.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <atomic>
+#include <map>
 #include <fcntl.h>
 #include <unistd.h>
 #include <cstring>
@@ -59,7 +62,103 @@ rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
     return out;
 }
 
-GridInfo info_of(const GridBase& grid, bool ranges) {
+// A float grid's leaf values held by nulltrack rather than in OpenVDB's leaf buffers, which
+// stay unallocated (the tree holds the topology, the tiles and the transform): leaf i's 512
+// values (z fastest) at full or half precision, i being the leaf's transient data (its place
+// in the file's leaf order), with the range of its finite values as held.
+struct LeafStore {
+    struct Range {
+        float lo, hi;
+    };
+    bool half = false;
+    // Uninitialised until decoded: the decoding threads fill the pages, not one thread
+    // zeroing them first.
+    std::unique_ptr<float[]> full;
+    std::unique_ptr<uint16_t[]> halves;
+    std::unique_ptr<Range[]> ranges;
+    // Set when a finite value became infinite in half precision.
+    std::atomic<bool> overflow{false};
+
+    void allocate(size_t leaves, bool h) {
+        half = h;
+        full.reset(h ? nullptr : new float[leaves * 512]);
+        halves.reset(h ? new uint16_t[leaves * 512] : nullptr);
+        ranges.reset(new Range[leaves]);
+        overflow = false;
+    }
+    const void* data(openvdb::Index32 i) const {
+        return half ? static_cast<const void*>(halves.get() + size_t(i) * 512)
+                    : static_cast<const void*>(full.get() + size_t(i) * 512);
+    }
+    // A value as this store holds it (a tile's, the background).
+    float held(float v) const { return half ? float(openvdb::math::half(v)) : v; }
+    static float value(float v) { return v; }
+    static float value(uint16_t bits) {
+        openvdb::math::half h;
+        h.setBits(bits);
+        return float(h);
+    }
+    // Leaf i's decoded values, converted to the store's precision, and their range.
+    void put(size_t i, const float* v) {
+        const float big = std::numeric_limits<float>::max();
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+        auto add = [&](float f) {
+            lo = (f < lo && f >= -big) ? f : lo;
+            hi = (f > hi && f <= big) ? f : hi;
+        };
+        if (half) {
+            uint16_t* out = halves.get() + i * 512;
+            bool over = false;
+            for (int n = 0; n < 512; ++n) {
+                const openvdb::math::half h(v[n]);
+                out[n] = h.bits();
+                const float f = float(h);
+                over |= std::isfinite(v[n]) && !std::isfinite(f);
+                add(f);
+            }
+            if (over) overflow = true;
+        } else {
+            for (int n = 0; n < 512; ++n) add(v[n]);
+        }
+        ranges[i] = Range{lo, hi};
+    }
+    // Leaf i's value n as a float.
+    float at(size_t i, int n) const {
+        return half ? value(halves[i * 512 + n]) : full[i * 512 + n];
+    }
+};
+
+// The range of a store-held float tree's active values (voxels and tiles), in parallel.
+ValueRange active_range(const FloatGrid::TreeType& tree, const LeafStore& store) {
+    std::vector<const FloatGrid::TreeType::LeafNodeType*> leaves;
+    leaves.reserve(tree.leafCount());
+    for (auto it = tree.cbeginLeaf(); it; ++it) leaves.push_back(&*it);
+    using Pair = std::pair<float, float>;
+    const float inf = std::numeric_limits<float>::infinity();
+    auto merge = [](Pair a, Pair b) {
+        return Pair{std::min(a.first, b.first), std::max(a.second, b.second)};
+    };
+    auto add = [](Pair& r, float v) {
+        if (std::isfinite(v)) r = Pair{std::min(r.first, v), std::max(r.second, v)};
+    };
+    Pair r = tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, leaves.size()), Pair{inf, -inf},
+        [&](const tbb::blocked_range<size_t>& b, Pair r) {
+            for (size_t k = b.begin(); k != b.end(); ++k) {
+                const size_t i = leaves[k]->transientData();
+                for (auto on = leaves[k]->getValueMask().beginOn(); on; ++on)
+                    add(r, store.at(i, int(on.pos())));
+            }
+            return r;
+        },
+        merge);
+    auto tile = tree.cbeginValueOn();
+    tile.setMaxDepth(tile.getLeafDepth() - 1);
+    for (; tile; ++tile) add(r, store.held(*tile));
+    return r.first <= r.second ? ValueRange{r.first, r.second} : ValueRange{0.0, 0.0};
+}
+
+GridInfo info_of(const GridBase& grid, bool ranges, const LeafStore* store) {
     GridInfo g;
     g.name = text(grid.getName());
     g.value_type = text(grid.valueType());
@@ -86,7 +185,10 @@ GridInfo info_of(const GridBase& grid, bool ranges) {
     }
     g.has_range = false;
     g.range = ValueRange{0.0, 0.0};
-    if (ranges && !g.empty && grid.isType<FloatGrid>()) {
+    if (ranges && !g.empty && store) {
+        g.has_range = true;
+        g.range = active_range(static_cast<const FloatGrid&>(grid).tree(), *store);
+    } else if (ranges && !g.empty && grid.isType<FloatGrid>()) {
         const auto mm = openvdb::tools::minMax(static_cast<const FloatGrid&>(grid).tree());
         g.has_range = true;
         g.range = ValueRange{mm.min(), mm.max()};
@@ -104,6 +206,8 @@ GridInfo info_of(const GridBase& grid, bool ranges) {
 // tree's nodes that overlap it: leaves voxel by voxel, tiles as one value, no densifying.
 struct RangeOverBox {
     CoordBBox box;
+    // Where a float grid's leaf values are, if not in its leaves.
+    const LeafStore* store = nullptr;
     float lo = std::numeric_limits<float>::infinity();
     float hi = -std::numeric_limits<float>::infinity();
 
@@ -114,21 +218,38 @@ struct RangeOverBox {
         hi = std::max(hi, v);
     }
 
-    // Row by row along z (contiguous in the buffer), in a loop the compiler vectorises:
-    // comparisons are false for NaN, and infinities are kept out by the bounds.
+    // A tile's value or the background, as the grid's values are held.
+    void add_held(float v) { add(store ? store->held(v) : v); }
+
+    // A leaf wholly inside the box by its stored range; otherwise the voxels inside.
     void visit(const FloatGrid::TreeType::LeafNodeType& leaf) {
         CoordBBox b = leaf.getNodeBoundingBox();
+        const CoordBBox whole = b;
         b.intersect(box);
         if (b.empty()) return;
-        const float* data = leaf.buffer().data();
+        if (!store) return scan(leaf.buffer().data(), b);
+        const size_t i = leaf.transientData();
+        if (b == whole) {
+            lo = std::min(lo, store->ranges[i].lo);
+            hi = std::max(hi, store->ranges[i].hi);
+        } else if (store->half) {
+            scan(store->halves.get() + i * 512, b);
+        } else {
+            scan(store->full.get() + i * 512, b);
+        }
+    }
+
+    // Row by row along z (contiguous in the buffer), in a loop the compiler vectorises:
+    // comparisons are false for NaN, and infinities are kept out by the bounds.
+    template <typename T> void scan(const T* data, const CoordBBox& b) {
         const float big = std::numeric_limits<float>::max();
         float l = lo, h = hi;
         const int z0 = b.min().z() & 7, n = b.max().z() - b.min().z() + 1;
         for (int x = b.min().x(); x <= b.max().x(); ++x)
             for (int y = b.min().y(); y <= b.max().y(); ++y) {
-                const float* row = data + (((x & 7) << 6) | ((y & 7) << 3) | z0);
+                const T* row = data + (((x & 7) << 6) | ((y & 7) << 3) | z0);
                 for (int i = 0; i < n; ++i) {
-                    const float v = row[i];
+                    const float v = LeafStore::value(row[i]);
                     l = (v < l && v >= -big) ? v : l;
                     h = (v > h && v <= big) ? v : h;
                 }
@@ -152,7 +273,7 @@ struct RangeOverBox {
                     const openvdb::Index n =
                         (x << (2 * NodeT::LOG2DIM)) | (y << NodeT::LOG2DIM) | z;
                     if (node.isChildMaskOn(n)) visit(*node.getTable()[n].getChild());
-                    else add(node.getTable()[n].getValue());
+                    else add_held(node.getTable()[n].getValue());
                 }
     }
 
@@ -172,7 +293,7 @@ struct RangeOverBox {
                         const int d = int(Child::DIM);
                         const Coord origin(x * d, y * d, z * d);
                         if (auto* child = root.probeConstNode<Child>(origin)) visit(*child);
-                        else add(root.getValue(origin)); // a tile's value, or the background
+                        else add_held(root.getValue(origin)); // a tile's value, or the background
                     }
             return;
         }
@@ -190,9 +311,9 @@ struct RangeOverBox {
             const CoordBBox tile = CoordBBox::createCube(it.getCoord(), Child::DIM);
             if (!tile.hasOverlap(box)) continue;
             overlap(tile);
-            add(*it);
+            add_held(*it);
         }
-        if (covered < box.volume()) add(root.background());
+        if (covered < box.volume()) add_held(root.background());
     }
 };
 
@@ -206,10 +327,19 @@ struct VdbFile::Impl {
     openvdb::GridPtrVecPtr grids;
     std::vector<std::string> names;
     openvdb::MetaMap::Ptr meta;
+    // The float grids' values held by nulltrack, by tree (an instance shares its parent's).
+    std::map<const openvdb::TreeBase*, std::shared_ptr<const LeafStore>> stores;
+
+    const LeafStore* store_of(const GridBase& g) const {
+        const auto it = stores.find(&g.baseTree());
+        return it == stores.end() ? nullptr : it->second.get();
+    }
 };
 
 struct ScalarGrid::Impl {
     FloatGrid::ConstPtr grid;
+    // Its leaf values, if nulltrack holds them (then its leaves have no buffers).
+    std::shared_ptr<const LeafStore> store;
     std::string where;
 };
 
@@ -379,10 +509,12 @@ struct Bytes : std::streambuf {
 
 // Reads the leaves' values in parallel, in runs of consecutive records each read with one
 // call and decoded from memory by OpenVDB's decoder: every record was walked (and its sizes
-// checked) first, so the decoder reads it safely.
+// checked) first, so the decoder reads it safely. A float grid's values go to `store` where
+// one is given (each leaf's transient data set to its index there), others to the leaves.
 template <typename LeafT>
 void decode(int fd, const std::vector<LeafRecord<LeafT>>& records, const Layout& l,
-            std::streamoff data_end, const typename LeafT::ValueType& background) {
+            std::streamoff data_end, const typename LeafT::ValueType& background,
+            LeafStore* store) {
     tbb::parallel_for(
         tbb::blocked_range<size_t>(0, records.size(), 256),
         [&](const tbb::blocked_range<size_t>& r) {
@@ -408,6 +540,17 @@ void decode(int fd, const std::vector<LeafRecord<LeafT>>& records, const Layout&
             for (size_t i = r.begin(); i != r.end(); ++i) {
                 LeafT& leaf = *records[i].leaf;
                 in.seekg(records[i].at - from + std::streamoff(leaf.getValueMask().memUsage()));
+                if constexpr (std::is_same_v<typename LeafT::ValueType, float>) {
+                    if (store) {
+                        float values[LeafT::SIZE];
+                        float* out = store->half ? values : store->full.get() + i * LeafT::SIZE;
+                        io::readCompressedValues(in, out, LeafT::SIZE, leaf.getValueMask(),
+                                                 l.half);
+                        leaf.setTransientData(openvdb::Index32(i));
+                        store->put(i, out);
+                        continue;
+                    }
+                }
                 leaf.buffer().allocate();
                 io::readCompressedValues(in, leaf.buffer().data(), LeafT::SIZE,
                                          leaf.getValueMask(), l.half);
@@ -428,11 +571,12 @@ using Chunked = openvdb::TypeList<FloatGrid, openvdb::DoubleGrid, openvdb::Vec3S
 // has the parent read after all. A name asked for twice counts once.
 struct GridReader : openvdb::io::Archive {
     ReadMode mode;
+    Precision precision;
     std::string path;
     // The file-level stream metadata: the stream holds the address of this pointer.
     io::StreamMetadata::Ptr file_meta = std::make_shared<io::StreamMetadata>();
 
-    GridReader(ReadMode m, std::string p) : mode(m), path(std::move(p)) {}
+    GridReader(ReadMode m, Precision h, std::string p) : mode(m), precision(h), path(std::move(p)) {}
 
     void read(std::istream& is, const std::set<std::string>* wanted, VdbFile::Impl& out) {
         readHeader(is);
@@ -482,7 +626,7 @@ struct GridReader : openvdb::io::Archive {
         GridBase::Ptr grid = GridBase::createGrid(gd.gridType());
         grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
         if (mode == ReadMode::OpenVdb) readGrid(grid, gd, is);
-        else read_own(grid, gd, is);
+        else read_own(grid, gd, is, out);
         out.grids->push_back(grid);
         return grid;
     }
@@ -490,7 +634,7 @@ struct GridReader : openvdb::io::Archive {
     // Archive::readGrid's steps (OpenVDB 10), with the data section read by `walk` (and,
     // unless only checking, `decode`) where the grid's type and the file's version allow.
     void read_own(const GridBase::Ptr& grid, const openvdb::io::GridDescriptor& gd,
-                  std::istream& is) {
+                  std::istream& is, VdbFile::Impl& out) {
         // The grid's metadata for its read, the file's again after it (on errors too).
         struct Restore {
             std::istream& is;
@@ -511,19 +655,19 @@ struct GridReader : openvdb::io::Archive {
             grid->readTransform(is);
             if (!gd.isInstance()) {
                 grid->readTopology(is);
-                read_data(*grid, gd, is);
+                read_data(*grid, gd, is, out);
             }
         } else {
             grid->readTopology(is);
             grid->readTransform(is);
-            read_data(*grid, gd, is);
+            read_data(*grid, gd, is, out);
         }
         if (version < openvdb::OPENVDB_FILE_VERSION_NO_GRIDMAP && grid->getName().empty())
             grid->setName(gd.gridName());
     }
 
-    void read_data(GridBase& grid, const openvdb::io::GridDescriptor& gd,
-                   std::istream& is) const {
+    void read_data(GridBase& grid, const openvdb::io::GridDescriptor& gd, std::istream& is,
+                   VdbFile::Impl& out) const {
         const Layout l{libraryVersion(), io::getFormatVersion(is), io::getDataCompression(is),
                        grid.saveFloatAsHalf(),
                        gd.getEndPos() > 0 ? std::streamoff(gd.getEndPos())
@@ -544,12 +688,50 @@ struct GridReader : openvdb::io::Archive {
                                   "': its leaves' data ends at byte " +
                                   std::to_string(w.pos()) + ", its descriptor says " +
                                   std::to_string(l.end));
-                if (mode == ReadMode::Parallel)
-                    decode(file.fd, records, l, w.pos(), g.tree().background());
+                if (mode != ReadMode::Parallel) {
+                } else if constexpr (std::is_same_v<std::decay_t<decltype(g)>, FloatGrid>) {
+                    out.stores[&g.baseTree()] = held(g, records, l, file.fd, w.pos());
+                } else {
+                    decode(file.fd, records, l, w.pos(), g.tree().background(), nullptr);
+                }
                 is.seekg(w.pos());
             });
         // Other types and old files: OpenVDB's own reader (in the checking child first).
         if (!own) grid.readBuffers(is);
+    }
+
+    // A float grid's values decoded into a store at the precision asked for: half where it
+    // holds them (`HalfIfFits`: no finite value beyond half's range, and the largest not
+    // below its smallest normal, 2^-14, so that every value is within 2^-11 of the largest),
+    // else full; `Half` refuses a grid half cannot hold.
+    std::shared_ptr<LeafStore> held(const FloatGrid& g,
+                                    const std::vector<LeafRecord<FloatGrid::TreeType::LeafNodeType>>& records,
+                                    const Layout& l, int fd, std::streamoff end) const {
+        auto store = std::make_shared<LeafStore>();
+        store->allocate(records.size(), precision != Precision::Full);
+        decode(fd, records, l, end, g.tree().background(), store.get());
+        if (!store->half) return store;
+        float largest = 0;
+        for (size_t i = 0; i < records.size(); ++i)
+            largest = std::max({largest, std::abs(store->ranges[i].lo), std::abs(store->ranges[i].hi)});
+        bool over = store->overflow;
+        auto tile = g.tree().cbeginValueAll();
+        tile.setMaxDepth(tile.getLeafDepth() - 1);
+        for (; tile; ++tile) {
+            const float v = *tile, h = store->held(v);
+            over |= std::isfinite(v) && !std::isfinite(h);
+            if (std::isfinite(h)) largest = std::max(largest, std::abs(h));
+        }
+        if (precision == Precision::Half && over)
+            throw Refusal("grid '" + g.getName() +
+                          "' holds values beyond half precision's range (65504): render it "
+                          "with render.precision = \"full\"");
+        const bool fits = !over && (largest == 0 || largest >= 0x1p-14f);
+        if (precision == Precision::HalfIfFits && !fits) {
+            store->allocate(records.size(), false);
+            decode(fd, records, l, end, g.tree().background(), store.get());
+        }
+        return store;
     }
 
     openvdb::io::Archive::Ptr copy() const override {
@@ -560,7 +742,7 @@ struct GridReader : openvdb::io::Archive {
 } // namespace
 
 std::unique_ptr<VdbFile> open_vdb(rust::Str path_str, rust::Slice<const rust::String> only,
-                                  bool all, ReadMode mode) {
+                                  bool all, ReadMode mode, Precision precision) {
     const std::string path = str(path_str);
     const char* too_big =
         ": corrupt VDB file: it declares more data than memory holds (a damaged count or size)";
@@ -579,7 +761,7 @@ std::unique_ptr<VdbFile> open_vdb(rust::Str path_str, rust::Slice<const rust::St
         for (const auto& name : only) wanted.insert(std::string(name));
         auto impl = std::make_unique<VdbFile::Impl>();
         impl->path = path;
-        GridReader(mode, path).read(in, all ? nullptr : &wanted, *impl);
+        GridReader(mode, precision, path).read(in, all ? nullptr : &wanted, *impl);
         return std::make_unique<VdbFile>(std::move(impl));
     } catch (const Refusal& e) {
         fail(path, e);
@@ -611,7 +793,7 @@ FileInfo VdbFile::info(bool ranges) const {
         f.version = text(impl->version);
         if (impl->meta) f.metadata = metadata_of(*impl->meta);
         for (const auto& g : *impl->grids)
-            if (g) f.grids.push_back(info_of(*g, ranges));
+            if (g) f.grids.push_back(info_of(*g, ranges, impl->store_of(*g)));
         return f;
     } catch (const std::exception& e) {
         fail(impl->path, e);
@@ -665,6 +847,8 @@ std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
     try {
         if (auto f = openvdb::GridBase::constGrid<FloatGrid>(found)) {
             impl_out->grid = f;
+            const auto it = impl->stores.find(&f->baseTree());
+            if (it != impl->stores.end()) impl_out->store = it->second;
         } else if (auto d = openvdb::GridBase::constGrid<openvdb::DoubleGrid>(found)) {
             // Densities are sampled in single precision: convert once, keeping sparsity.
             auto converted = FloatGrid::create(std::make_shared<FloatGrid::TreeType>(d->tree()));
@@ -711,14 +895,33 @@ std::unique_ptr<ScalarGrid> VdbFile::component_grid(rust::Str name_str, uint8_t 
 }
 
 std::unique_ptr<BoxSampler> ScalarGrid::box_sampler() const {
-    return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(impl->grid));
+    const LeafStore* store = impl->store.get();
+    if (!store) return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(impl->grid));
+    // OpenVDB's sampler reads leaf buffers: a copy of the grid with its values as held.
+    const FloatGrid::Ptr copy = impl->grid->deepCopy();
+    for (auto leaf = copy->tree().beginLeaf(); leaf; ++leaf) {
+        leaf->buffer().allocate();
+        float* d = leaf->buffer().data();
+        for (int n = 0; n < 512; ++n) d[n] = store->at(leaf->transientData(), n);
+    }
+    auto tile = copy->tree().beginValueAll();
+    tile.setMaxDepth(tile.getLeafDepth() - 1);
+    for (; tile; ++tile) tile.setValue(store->held(*tile));
+    copy->tree().root().setBackground(store->held(copy->background()), false);
+    return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(copy));
 }
 
 TreeInventory ScalarGrid::inventory() const {
     const FloatGrid& g = *impl->grid;
+    const LeafStore* store = impl->store.get();
     const float bg = g.background();
+    auto bits = [&](float v) -> uint16_t {
+        return store && store->half ? openvdb::math::half(v).bits() : 0;
+    };
     TreeInventory out;
-    out.background = bg;
+    out.half = store && store->half;
+    out.background = store ? store->held(bg) : bg;
+    out.background_bits = bits(bg);
     const auto& xf = g.transform();
     out.linear = xf.isLinear();
     if (out.linear) {
@@ -729,7 +932,9 @@ TreeInventory ScalarGrid::inventory() const {
     }
     auto tile = [&](const Coord& c, int edge, float v) {
         // NaN compares unequal, so a NaN tile is kept (and reads NaN, as OpenVDB's does).
-        if (v != bg) out.tiles.push_back(TileRef{Coord3{c.x(), c.y(), c.z()}, edge, v});
+        if (v != bg)
+            out.tiles.push_back(
+                TileRef{Coord3{c.x(), c.y(), c.z()}, edge, store ? store->held(v) : v, bits(v)});
     };
     using Root = FloatGrid::TreeType::RootNodeType;
     using Upper = Root::ChildNodeType;
@@ -743,8 +948,10 @@ TreeInventory ScalarGrid::inventory() const {
                 tile(t.getCoord(), Lower::ChildNodeType::DIM, *t);
             for (auto leaf = l->cbeginChildOn(); leaf; ++leaf) {
                 const Coord o = leaf->origin();
-                out.leaves.push_back(LeafRef{Coord3{o.x(), o.y(), o.z()},
-                                             reinterpret_cast<size_t>(leaf->buffer().data())});
+                const void* data = store ? store->data(leaf->transientData())
+                                         : static_cast<const void*>(leaf->buffer().data());
+                out.leaves.push_back(
+                    LeafRef{Coord3{o.x(), o.y(), o.z()}, reinterpret_cast<size_t>(data)});
             }
         }
     }
@@ -775,6 +982,7 @@ ValueRange ScalarGrid::range_over_box(Vec3d wmin, Vec3d wmax) const {
             hi[a] = std::min(hi[a], limit);
         }
         RangeOverBox r;
+        r.store = impl->store.get();
         r.box = CoordBBox(Coord::floor(lo), Coord::floor(hi).offsetBy(1));
         r.visit_root(impl->grid->tree().root());
         return ValueRange{r.lo, r.hi};

@@ -12,6 +12,7 @@ struct Vec3d;
 struct ValueRange;
 struct TreeInventory;
 enum class ReadMode : uint8_t;
+enum class Precision : uint8_t;
 
 // An opened .vdb file: every grid loaded, or only those asked for.
 class VdbFile {
@@ -26,7 +27,9 @@ public:
     std::unique_ptr<Impl> impl;
 };
 
-// A read-only float grid (double grids are converted on load), shared by all threads.
+// A read-only float grid (double grids are converted on load), shared by all threads; its
+// leaf values in OpenVDB's leaves or, for a float grid read by nulltrack, in a store of its
+// own at full or half precision.
 class ScalarGrid {
 public:
     struct Impl;
@@ -67,7 +70,7 @@ public:
 
 void initialize();
 std::unique_ptr<VdbFile> open_vdb(rust::Str path, rust::Slice<const rust::String> only, bool all,
-                                  ReadMode mode);
+                                  ReadMode mode, Precision precision);
 std::unique_ptr<VdbWriter> new_vdb_writer();
 
 } // namespace nulltrack

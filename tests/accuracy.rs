@@ -16,6 +16,8 @@ use std::sync::atomic::AtomicBool;
 const SPP: u32 = 64;
 /// 8x8-pixel blocks of a 128x128 image: 256 blocks.
 const BLOCK: u32 = 8;
+/// 4x4-pixel blocks: 1024.
+const SMALL_BLOCK: u32 = 4;
 
 fn render(name: &str, method: Method, seed: u64, pass_spp: u32) -> Renderer {
     render_with(name, method, seed, pass_spp, &[])
@@ -71,6 +73,25 @@ fn multi_grid_noise_renders_within_noise_of_the_exact_majorant_at_64_spp() {
 }
 
 #[test]
+fn grids_held_at_half_precision_render_within_noise_of_full_precision() {
+    // The Blender cloud and the multi-grid plume (three grids and noise) with every float
+    // grid held as halves, against exact full-precision renders: within noise as a second
+    // full-precision render is.
+    for name in ["cloud_vdb.toml", "plume_detail.toml"] {
+        let full = ["render.precision=\"full\""];
+        let exact = render_with(name, Method::Bound, 1, SPP, &full);
+        let noise = agreement(
+            render_with(name, Method::Bound, 2, SPP, &full).film(),
+            exact.film(),
+            BLOCK,
+        );
+        let half = render_with(name, Method::Bound, 2, SPP, &["render.precision=\"half\""]);
+        let p = agreement(half.film(), exact.film(), BLOCK);
+        assert_agrees(&p, &noise, &format!("{name} at half precision"));
+    }
+}
+
+#[test]
 fn importance_sampled_shadow_rays_render_within_noise_of_ratio_tracking() {
     // render.transmittance = "importance" changes every shadow ray's estimator: the image
     // agrees with the ratio-tracked exact render as a second ratio-tracked one does.
@@ -95,6 +116,9 @@ fn importance_sampled_shadow_rays_render_within_noise_of_ratio_tracking() {
 fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     // Chromatic extinction and albedo on the multi-grid + noise scene: the progressive,
     // learned majorant (of the largest channel) against the exact one, in passes of 4.
+    // In 4x4-pixel blocks (1024): in 8x8 blocks its reference pair's block z^2 has a
+    // standard error of 0.20-0.25 of its mean (full and half precision), at the limit
+    // `assert_agrees` tests against; in 4x4 blocks 0.10.
     let name = "plume_detail.toml";
     let sets = [
         "medium.extinction=[1.0, 0.7, 0.4]",
@@ -104,12 +128,12 @@ fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     let noise = agreement(
         render_with(name, Method::Bound, 2, SPP, &sets).film(),
         exact.film(),
-        BLOCK,
+        SMALL_BLOCK,
     );
     let p = agreement(
         render_with(name, Method::Progressive, 2, 4, &sets).film(),
         exact.film(),
-        BLOCK,
+        SMALL_BLOCK,
     );
     assert_agrees(&p, &noise, "coloured plume, passes of 4");
 }

@@ -636,6 +636,7 @@ inputs = ["hot", "billows", "other"]
         &spec,
         &scene(""),
         &[("temperature", "heat"), ("strength", "plume")],
+        nulltrack::vdb::Precision::Full,
     )
     .unwrap_or_else(|e| panic!("{e:#}"));
     assert_eq!(

@@ -5,7 +5,7 @@ mod common;
 use common::*;
 use glam::{DMat4, DVec3, IVec3, Vec3};
 use nulltrack::rng::Rng;
-use nulltrack::vdb::{GridInfo, Reader, ScalarGrid, Storage, VdbFile, VdbWriter};
+use nulltrack::vdb::{GridInfo, Precision, Reader, ScalarGrid, Storage, VdbFile, VdbWriter};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -232,10 +232,18 @@ fn brute_force_range(
 
 #[test]
 fn the_range_over_a_box_equals_a_brute_force_scan_of_its_voxels() {
-    // Power-of-two voxel sizes: voxel centres map to exact index coordinates.
-    let file = VdbFile::open(&asset(SMOKE)).unwrap();
+    // Power-of-two voxel sizes: voxel centres map to exact index coordinates. At half
+    // precision the range is of the values as held.
+    for precision in [Precision::Full, Precision::Half] {
+        let file =
+            VdbFile::open_unchecked(&asset(SMOKE), None, Reader::Nulltrack(precision)).unwrap();
+        assert_range_is_brute_force(&file, precision);
+    }
+}
+
+fn assert_range_is_brute_force(file: &VdbFile, precision: Precision) {
     for name in ["density", "shadow", "flame"] {
-        let info = grid_info(&file, name);
+        let info = grid_info(file, name);
         let m = info.index_to_world();
         let grid = file.scalar_grid(name).unwrap();
         let mut sampler = grid.sampler();
@@ -247,15 +255,19 @@ fn the_range_over_a_box_equals_a_brute_force_scan_of_its_voxels() {
             let (bmin, bmax) = (a, a + size);
             let ours = grid.range_over_box(bmin, bmax).unwrap();
             let brute = brute_force_range(m, &mut sampler, bmin, bmax);
-            assert_eq!(ours, brute, "{name} over {bmin}..{bmax}");
+            assert_eq!(ours, brute, "{name} ({precision:?}) over {bmin}..{bmax}");
         }
     }
 }
 
 #[test]
 fn the_range_over_a_box_bounds_dense_samples_inside_it() {
-    for asset_name in [SMOKE, CLOUD] {
-        let file = VdbFile::open(&asset(asset_name)).unwrap();
+    for (asset_name, precision) in [SMOKE, CLOUD]
+        .into_iter()
+        .flat_map(|a| [(a, Precision::Full), (a, Precision::Half)])
+    {
+        let file = VdbFile::open_unchecked(&asset(asset_name), None, Reader::Nulltrack(precision))
+            .unwrap();
         let (glo, ghi) = grid_info(&file, "density").world_bounds();
         let grid = file.scalar_grid("density").unwrap();
         let mut sampler = grid.sampler();
@@ -631,7 +643,7 @@ fn nulltrack_s_reader_reads_every_value_openvdb_s_reader_does() {
         asset(CLOUD),
     ];
     for path in files {
-        let ours = all_values(&path, Reader::Nulltrack);
+        let ours = all_values(&path, Reader::Nulltrack(Precision::Full));
         let theirs = all_values(&path, Reader::OpenVdb);
         assert_eq!(ours.len(), theirs.len(), "{}", path.display());
         assert!(!ours.is_empty(), "{}", path.display());
@@ -651,6 +663,141 @@ fn nulltrack_s_reader_reads_every_value_openvdb_s_reader_does() {
             path.display()
         );
     }
+}
+
+#[test]
+fn half_to_f32_widens_every_half_exactly() {
+    for bits in 0..=u16::MAX {
+        let (sign, exponent, mantissa) = (bits >> 15, (bits >> 10) & 31, bits & 1023);
+        let magnitude = match exponent {
+            0 => mantissa as f64 * 2f64.powi(-24),
+            31 if mantissa == 0 => f64::INFINITY,
+            31 => f64::NAN,
+            e => 2f64.powi(e as i32 - 15) * (1.0 + mantissa as f64 / 1024.0),
+        };
+        let expected = if sign == 1 { -magnitude } else { magnitude } as f32;
+        let got = nulltrack::vdb::half_to_f32(bits);
+        if expected.is_nan() {
+            assert!(got.is_nan(), "{bits:#06x}: {got}");
+        } else {
+            assert_eq!(
+                got.to_bits(),
+                expected.to_bits(),
+                "{bits:#06x}: {got} against {expected}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_float_grid_held_at_half_reads_each_value_rounded_to_the_nearest_half() {
+    // Every record layout, pyopenvdb's half grid (exact at half) with its NaN and infinite
+    // values, and the shipped assets: each value within half's rounding (2^-11 of it, or
+    // 2^-25 below its normals; 2^-22 more for the lookup's own float arithmetic), NaN where
+    // the value is NaN. Double and vec3 grids are held at full precision.
+    for path in [
+        test_data("layouts_blosc.vdb"),
+        test_data("pyopenvdb_fixtures.vdb"),
+        asset(SMOKE),
+        asset(CLOUD),
+    ] {
+        let full = all_values(&path, Reader::Nulltrack(Precision::Full));
+        let half = all_values(&path, Reader::Nulltrack(Precision::Half));
+        assert_eq!(full.len(), half.len());
+        let mut rounded = 0;
+        for ((name, c, f), (_, _, h)) in full.iter().zip(&half) {
+            for (f, h) in f
+                .iter()
+                .zip(h)
+                .map(|(f, h)| (f32::from_bits(*f), f32::from_bits(*h)))
+            {
+                let ok = if f.is_nan() || f.is_infinite() {
+                    h.to_bits() == f.to_bits() || (f.is_nan() && h.is_nan())
+                } else {
+                    (h - f).abs() <= f.abs() * (2f32.powi(-11) + 2f32.powi(-22)) + 2f32.powi(-25)
+                };
+                assert!(ok, "{} grid {name}[{c}]: {h} held for {f}", path.display());
+                rounded += usize::from(h != f);
+            }
+        }
+        let file =
+            VdbFile::open_unchecked(&path, None, Reader::Nulltrack(Precision::Half)).unwrap();
+        let floats: Vec<String> = (file.info().unwrap().grids.into_iter())
+            .filter(|g| g.value_type == "float" && g.grid_class != "level set")
+            .map(|g| g.name)
+            .collect();
+        assert!(!floats.is_empty(), "{}", path.display());
+        for name in &floats {
+            assert!(
+                file.scalar_grid(name).unwrap().is_half(),
+                "{name} of {}",
+                path.display()
+            );
+        }
+        if path.ends_with(SMOKE) {
+            assert!(
+                rounded > 1000,
+                "{}: only {rounded} values rounded",
+                path.display()
+            );
+        }
+    }
+}
+
+/// A file of one float grid holding `value` in a 4x4x4 block.
+fn file_of_value(dir: &std::path::Path, value: f32) -> std::path::PathBuf {
+    let path = dir.join(format!("value_{value}.vdb"));
+    let mut w = VdbWriter::default();
+    w.add_grid("density", DMat4::IDENTITY, Storage::Float)
+        .unwrap();
+    w.set_block(IVec3::ZERO, IVec3::splat(4), &[value; 64])
+        .unwrap();
+    w.write(&path).unwrap();
+    path
+}
+
+#[test]
+fn auto_holds_at_half_only_grids_half_holds_and_half_refuses_the_others() {
+    let dir = tempfile::tempdir().unwrap();
+    for (value, auto_half) in [(0.5, true), (60000.0, true), (1e5, false), (1e-5, false)] {
+        let path = file_of_value(dir.path(), value);
+        let open = |p| VdbFile::open_grids(&path, &["density".into()], p);
+        let grid = open(Precision::Auto)
+            .unwrap()
+            .scalar_grid("density")
+            .unwrap();
+        assert_eq!(grid.is_half(), auto_half, "auto for {value}");
+        assert!(
+            !open(Precision::Full)
+                .unwrap()
+                .scalar_grid("density")
+                .unwrap()
+                .is_half()
+        );
+        match open(Precision::Half) {
+            Ok(f) => {
+                assert!(value < 65504.0, "{value} held at half");
+                assert!(f.scalar_grid("density").unwrap().is_half());
+            }
+            Err(e) => {
+                let e = format!("{e:#}");
+                assert!(value > 65504.0, "{value}: {e}");
+                for part in [path.to_str().unwrap(), "'density'", "render.precision"] {
+                    assert!(e.contains(part), "{e}");
+                }
+            }
+        }
+    }
+    // A render: auto becomes full past the samples half's rounding would show at.
+    assert_eq!(
+        Precision::Auto.for_spp(Precision::AUTO_HALF_SPP),
+        Precision::Auto
+    );
+    assert_eq!(
+        Precision::Auto.for_spp(Precision::AUTO_HALF_SPP + 1),
+        Precision::Full
+    );
+    assert_eq!(Precision::Half.for_spp(u32::MAX), Precision::Half);
 }
 
 #[test]
@@ -689,9 +836,14 @@ fn a_file_opened_for_some_grids_reads_only_those_and_the_same_values() {
     let all = VdbFile::open(&path).unwrap();
     let names = ["velocity", "density", "shadow", "temperature", "flame"];
     assert_eq!(all.resident_grids(), names);
-    let one = VdbFile::open_grids(&path, &["density".into()]).unwrap();
+    let one = VdbFile::open_grids(&path, &["density".into()], Precision::Full).unwrap();
     assert_eq!(one.resident_grids(), ["density"]);
-    let two = VdbFile::open_grids(&path, &["temperature".into(), "density".into()]).unwrap();
+    let two = VdbFile::open_grids(
+        &path,
+        &["temperature".into(), "density".into()],
+        Precision::Full,
+    )
+    .unwrap();
     assert_eq!(two.resident_grids(), ["density", "temperature"]);
 
     let (lo, hi) = grid_info(&all, "density").world_bounds();
@@ -702,7 +854,7 @@ fn a_file_opened_for_some_grids_reads_only_those_and_the_same_values() {
     );
     assert!(pts.iter().all(|p| a.sample(*p) == b.sample(*p)));
     // A name that is not there lists the file's grids.
-    let none = VdbFile::open_grids(&path, &["heat".into()]).unwrap();
+    let none = VdbFile::open_grids(&path, &["heat".into()], Precision::Full).unwrap();
     assert!(none.resident_grids().is_empty());
     let err = format!("{:#}", none.scalar_grid("heat").err().unwrap());
     for n in names {

@@ -250,8 +250,14 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 eprintln!("resuming {} after {resumed} passes", p.display());
             }
             bar.reset();
+            let grids = match renderer.medium.field.half_grids() {
+                (_, 0) => String::new(),
+                (0, _) => ", grids at full precision".into(),
+                (h, n) if h == n => ", grids at half precision".into(),
+                (h, n) => format!(", {h} of {n} grids at half precision (the rest full)"),
+            };
             eprintln!(
-                "rendering {} at {}x{}, {spp} spp in passes of {pass_spp}, majorant {}, {threads} threads",
+                "rendering {} at {}x{}, {spp} spp in passes of {pass_spp}, majorant {}{grids}, {threads} threads",
                 args.input.display(),
                 renderer.camera.width,
                 renderer.camera.height,

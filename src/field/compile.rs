@@ -6,6 +6,7 @@ use super::spec::GraphSpec;
 use super::vdb::Loader;
 use super::{Field, NodeEntry, Op};
 use crate::bbox::Interval;
+use crate::vdb::Precision;
 use anyhow::{Result, bail};
 use std::collections::HashMap;
 use std::path::Path;
@@ -115,15 +116,21 @@ fn visit<'s>(
 
 impl Field {
     /// Compiles a graph's density; `base` is the directory that relative `file` paths start
-    /// from.
+    /// from. Grids are held at full precision.
     pub fn compile(spec: &GraphSpec, base: &Path) -> Result<Field> {
-        Field::compile_with(spec, base, &[])
+        Field::compile_with(spec, base, &[], Precision::Full)
     }
 
     /// Compiles the nodes that the density and the `extra` outputs reach (other values the
     /// medium reads from the same graph: emission's temperature); output `k` of the field is
-    /// `extra[k - 1]`. Only the grids those nodes name are read.
-    pub fn compile_with(spec: &GraphSpec, base: &Path, extra: &Outputs) -> Result<Field> {
+    /// `extra[k - 1]`. Only the grids those nodes name are read, float grids held at
+    /// `precision`.
+    pub fn compile_with(
+        spec: &GraphSpec,
+        base: &Path,
+        extra: &Outputs,
+        precision: Precision,
+    ) -> Result<Field> {
         spec.validate(extra)?;
         let outputs = spec.outputs(extra);
         let order = topological_order(spec, &outputs)?;
@@ -132,7 +139,7 @@ impl Field {
             super::spec::NodeSpec::Vdb(s) => Some(s),
             _ => None,
         });
-        let mut loader = Loader::new(base, vdb_nodes);
+        let mut loader = Loader::new(base, precision, vdb_nodes);
         let mut field = Field {
             nodes: Vec::new(),
             outputs: Vec::new(),

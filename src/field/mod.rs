@@ -148,6 +148,12 @@ impl Field {
         &self.grids[slot]
     }
 
+    /// How many of its grids hold their values as halves, of how many.
+    pub fn half_grids(&self) -> (usize, usize) {
+        let half = self.grids.iter().filter(|g| g.is_half()).count();
+        (half, self.grids.len())
+    }
+
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }

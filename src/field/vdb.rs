@@ -23,7 +23,7 @@
 use super::warp::{ScaleSpec, check_placement, placement};
 use super::{Field, FieldEval, Node, finite};
 use crate::bbox::{Aabb, Interval};
-use crate::vdb::{ScalarGrid, VdbFile};
+use crate::vdb::{Precision, ScalarGrid, VdbFile};
 use anyhow::{Context, Result};
 use glam::{Affine3A, Vec3};
 use serde::{Deserialize, Serialize};
@@ -213,10 +213,11 @@ impl Lattice {
     }
 }
 
-/// What compiling loads: files (once each, reading only the grids the graph's nodes name)
-/// and the grids the nodes sample.
+/// What compiling loads: files (once each, reading only the grids the graph's nodes name,
+/// float grids held at `precision`) and the grids the nodes sample.
 pub(super) struct Loader<'b> {
     base: &'b Path,
+    precision: Precision,
     /// Per file (relative to `base`), the grids nodes name in it.
     wanted: HashMap<PathBuf, Vec<String>>,
     files: HashMap<PathBuf, VdbFile>,
@@ -225,7 +226,11 @@ pub(super) struct Loader<'b> {
 }
 
 impl<'b> Loader<'b> {
-    pub fn new(base: &'b Path, nodes: impl Iterator<Item = &'b VdbSpec>) -> Loader<'b> {
+    pub fn new(
+        base: &'b Path,
+        precision: Precision,
+        nodes: impl Iterator<Item = &'b VdbSpec>,
+    ) -> Loader<'b> {
         let mut wanted: HashMap<PathBuf, Vec<String>> = HashMap::new();
         for n in nodes {
             wanted
@@ -235,6 +240,7 @@ impl<'b> Loader<'b> {
         }
         Loader {
             base,
+            precision,
             wanted,
             files: HashMap::new(),
             grids: Vec::new(),
@@ -253,7 +259,7 @@ impl<'b> Loader<'b> {
         let path = self.base.join(path);
         if !self.files.contains_key(&path) {
             let grids = self.wanted.get(&path).map_or(&[][..], Vec::as_slice);
-            let opened = VdbFile::open_grids(&path, grids)?;
+            let opened = VdbFile::open_grids(&path, grids, self.precision)?;
             self.files.insert(path.clone(), opened);
         }
         Ok(&self.files[&path])

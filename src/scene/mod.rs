@@ -98,6 +98,9 @@ pub struct RenderSpec {
     pub estimator: crate::tracking::Estimator,
     #[serde(default)]
     pub transmittance: crate::tracking::Transmittance,
+    /// How float grids hold their values: "auto", "full" or "half" (`vdb::Precision`).
+    #[serde(default)]
+    pub precision: crate::vdb::Precision,
 }
 
 impl Default for RenderSpec {
@@ -111,6 +114,7 @@ impl Default for RenderSpec {
             majorant: MajorantSpec::default(),
             estimator: Default::default(),
             transmittance: Default::default(),
+            precision: Default::default(),
         }
     }
 }
@@ -314,9 +318,12 @@ impl Scene {
     /// medium is bounded.
     pub fn field(&self) -> Result<crate::field::Field> {
         let outputs = self.file.graph_outputs();
-        let field = crate::field::Field::compile_with(&self.file.density, &self.base, &outputs)
-            .and_then(|f| f.check_bounded().map(|_| f))
-            .with_context(|| format!("scene {}", self.path.display()))?;
+        let render = &self.file.render;
+        let precision = render.precision.for_spp(render.spp);
+        let field =
+            crate::field::Field::compile_with(&self.file.density, &self.base, &outputs, precision)
+                .and_then(|f| f.check_bounded().map(|_| f))
+                .with_context(|| format!("scene {}", self.path.display()))?;
         Ok(field)
     }
 

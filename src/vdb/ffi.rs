@@ -22,7 +22,8 @@ pub(super) mod bridge {
         max: f64,
     }
 
-    /// A leaf node: its origin (index space) and the address of its 512 values (z fastest).
+    /// A leaf node: its origin (index space) and the address of its 512 values (z fastest):
+    /// floats, or the bits of halves where the tree's values are held at half precision.
     #[derive(Clone, Copy, Debug)]
     struct LeafRef {
         origin: Coord3,
@@ -34,12 +35,17 @@ pub(super) mod bridge {
     struct TileRef {
         min: Coord3,
         edge: i32,
+        /// As held (rounded to half where the tree is half), and its half's bits (0 if not).
         value: f32,
+        bits: u16,
     }
 
     #[derive(Clone, Debug)]
     struct TreeInventory {
+        /// The leaves hold halves.
+        half: bool,
         background: f32,
+        background_bits: u16,
         linear: bool,
         /// Rows of the 3x4 world-to-index matrix (column vectors); empty if not linear.
         world_to_index: Vec<f64>,
@@ -55,6 +61,15 @@ pub(super) mod bridge {
         OpenVdb,
         Check,
         Parallel,
+    }
+
+    /// How a float grid read by `ReadMode::Parallel` holds its values: full precision, half
+    /// (refused where a value would overflow), or half where every value fits (else full).
+    #[repr(u8)]
+    enum Precision {
+        Full,
+        Half,
+        HalfIfFits,
     }
 
     #[derive(Clone, Debug)]
@@ -108,6 +123,7 @@ pub(super) mod bridge {
             only: &[String],
             all: bool,
             mode: ReadMode,
+            precision: Precision,
         ) -> Result<UniquePtr<VdbFile>>;
         /// The listing; each float or double grid's value range only if `ranges`.
         fn info(self: &VdbFile, ranges: bool) -> Result<FileInfo>;

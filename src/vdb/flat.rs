@@ -9,7 +9,8 @@
 //! Layout: OpenVDB's lower internal nodes (128^3 voxels, 16^3 leaves) by their coordinates'
 //! high bits, in a sorted table; per node, 4096 leaf ids; per id, 512 values. Tiles become
 //! constant leaves (one per distinct value); a 128^3 tile is a node entry of its own, a root
-//! tile (4096^3) a box searched only where no node is.
+//! tile (4096^3) a box searched only where no node is. The values are floats, or halves
+//! (IEEE binary16, widened on each read) where the grid is held at half precision.
 
 use super::ffi::bridge;
 use glam::{DVec3, IVec3, Vec3};
@@ -41,10 +42,13 @@ pub(super) struct FlatTree {
     nodes: Vec<([i32; 3], Entry)>,
     /// Per node, 4096 leaf ids (x, y, z leaf bits, z fastest); id 0 is the background.
     slots: Vec<u32>,
-    /// Per leaf id, its 512 values (z fastest): OpenVDB's buffers, or `constants`.
-    leaves: Vec<*const f32>,
-    /// Leaves of one value each (tiles and the background), owned here; boxed, since
-    /// `leaves` points into them and the vector's growth must not move them.
+    /// The values are halves (`u16` bits), else floats.
+    half: bool,
+    /// Per leaf id, the address of its 512 values (z fastest): the grid's, or `constants`.
+    leaves: Vec<*const u8>,
+    /// Leaves of one value each (tiles and the background), owned here: 512 floats, or 512
+    /// halves in the box's first half. Boxed, since `leaves` points into them and the
+    /// vector's growth must not move them.
     #[allow(clippy::vec_box)]
     constants: Vec<Box<[f32; LEAF_VALUES]>>,
     /// Root tiles: (first voxel, edge, leaf id).
@@ -69,16 +73,17 @@ impl FlatTree {
             background: inv.background,
             nodes: Vec::new(),
             slots: Vec::new(),
+            half: inv.half,
             leaves: Vec::new(),
             constants: Vec::new(),
             root_tiles: Vec::new(),
             grid,
         };
         let mut build = Build::default();
-        build.constant(&mut tree, inv.background);
+        build.constant(&mut tree, inv.background, inv.background_bits);
         for t in &inv.tiles {
             let c = IVec3::new(t.min.x, t.min.y, t.min.z);
-            let id = build.constant(&mut tree, t.value);
+            let id = build.constant(&mut tree, t.value, t.bits);
             match t.edge {
                 8 => build.put(&mut tree, c, id),
                 128 => {
@@ -88,7 +93,7 @@ impl FlatTree {
             }
         }
         for l in &inv.leaves {
-            tree.leaves.push(l.data as *const f32);
+            tree.leaves.push(l.data as *const u8);
             let id = tree.leaves.len() as u32 - 1;
             build.put(
                 &mut tree,
@@ -124,8 +129,12 @@ impl FlatTree {
             .map(|i| self.nodes[i].1)
     }
 
+    pub fn is_half(&self) -> bool {
+        self.half
+    }
+
     /// The values of the leaf holding voxel `c`, given its node's entry.
-    fn leaf(&self, entry: Option<Entry>, c: IVec3) -> *const f32 {
+    fn leaf(&self, entry: Option<Entry>, c: IVec3) -> *const u8 {
         let id = match entry {
             Some(Entry::Node(b)) => self.slots[slot_index(b, c)],
             Some(Entry::Tile(id)) => id,
@@ -150,11 +159,18 @@ struct Build {
 }
 
 impl Build {
-    /// The id of a leaf holding `v` everywhere, made on first use.
-    fn constant(&mut self, tree: &mut FlatTree, v: f32) -> u32 {
+    /// The id of a leaf holding `v` everywhere (the bits of its half `h` in a half tree),
+    /// made on first use.
+    fn constant(&mut self, tree: &mut FlatTree, v: f32, h: u16) -> u32 {
         *self.by_value.entry(v.to_bits()).or_insert_with(|| {
-            let b = Box::new([v; LEAF_VALUES]);
-            tree.leaves.push(b.as_ptr());
+            let mut b = Box::new([v; LEAF_VALUES]);
+            if tree.half {
+                let halves = b.as_mut_ptr() as *mut u16;
+                // SAFETY: 512 halves fill the first half of the box's 512 floats (2048 bytes),
+                // whose alignment (4) exceeds a half's.
+                unsafe { std::slice::from_raw_parts_mut(halves, LEAF_VALUES).fill(h) };
+            }
+            tree.leaves.push(b.as_ptr() as *const u8);
             tree.constants.push(b);
             tree.leaves.len() as u32 - 1
         })
@@ -190,7 +206,7 @@ pub struct Sampler {
     /// The block's first leaf origin; `loaded` flags which of its 8 slots are found.
     block_origin: IVec3,
     loaded: u8,
-    slot: [*const f32; 8],
+    slot: [*const u8; 8],
     /// The last node searched for, and what was found.
     node: ([i32; 3], Option<Entry>),
 }
@@ -264,7 +280,7 @@ impl Sampler {
 
     /// The leaf in slot `sel` ((dx << 2) | (dy << 1) | dz) of the current block.
     #[inline]
-    fn leaf(&mut self, sel: usize) -> *const f32 {
+    fn leaf(&mut self, sel: usize) -> *const u8 {
         if self.loaded & (1 << sel) == 0 {
             self.loaded |= 1 << sel;
             let c = self.block_origin
@@ -281,6 +297,15 @@ impl Sampler {
     /// The 8 corner values of the cell at (i, j, k), ordered by (dx << 2) | (dy << 1) | dz.
     #[inline]
     fn corners(&mut self, i: i32, j: i32, k: i32) -> [f32; 8] {
+        if self.tree.half {
+            self.corners_of::<u16>(i, j, k)
+        } else {
+            self.corners_of::<f32>(i, j, k)
+        }
+    }
+
+    #[inline]
+    fn corners_of<T: Held>(&mut self, i: i32, j: i32, k: i32) -> [f32; 8] {
         let origin = IVec3::new(i & !7, j & !7, k & !7);
         if origin != self.block_origin {
             self.block_origin = origin;
@@ -290,9 +315,9 @@ impl Sampler {
         // SAFETY (both reads): a leaf has 512 values and every offset is below 512.
         if li != 7 && lj != 7 && lk != 7 {
             // The common case: all 8 corners in the first leaf.
-            let d = self.leaf(0);
+            let d = self.leaf(0) as *const T;
             let base = (li << 6) | (lj << 3) | lk;
-            let at = |o: usize| unsafe { *d.add(base + o) };
+            let at = |o: usize| unsafe { (*d.add(base + o)).widen() };
             return [at(0), at(1), at(8), at(9), at(64), at(65), at(72), at(73)];
         }
         // Straddling a leaf boundary: per axis, the second corner's leaf slot and offset.
@@ -304,8 +329,50 @@ impl Sampler {
         let oz = [lk, (lk + 1) & 7];
         std::array::from_fn(|n| {
             let (dx, dy, dz) = (n >> 2, (n >> 1) & 1, n & 1);
-            let d = self.leaf(sx[dx] | sy[dy] | sz[dz]);
-            unsafe { *d.add(ox[dx] | oy[dy] | oz[dz]) }
+            let d = self.leaf(sx[dx] | sy[dy] | sz[dz]) as *const T;
+            unsafe { (*d.add(ox[dx] | oy[dy] | oz[dz])).widen() }
         })
     }
+}
+
+/// A value as a leaf holds it: a float, or a half's bits.
+trait Held: Copy {
+    fn widen(self) -> f32;
+}
+
+impl Held for f32 {
+    #[inline]
+    fn widen(self) -> f32 {
+        self
+    }
+}
+
+impl Held for u16 {
+    #[inline]
+    fn widen(self) -> f32 {
+        half_to_f32(self)
+    }
+}
+
+/// An IEEE binary16 value (its bits) as a float, exactly, without branches: the exponent
+/// and mantissa moved into a float's place and rebiased (15 to 127); a half subnormal
+/// (exponent 0) by subtracting the float that the same bits would be with exponent 1, whose
+/// difference is exact; exponent 31 (infinity, NaN) to the float's 255.
+#[inline]
+pub fn half_to_f32(h: u16) -> f32 {
+    let h = h as u32;
+    let sign = (h & 0x8000) << 16;
+    let moved = (h & 0x7fff) << 13;
+    let exponent = moved & 0x0f80_0000;
+    let normal = moved + ((127 - 15) << 23);
+    let special = normal + ((128 - 16) << 23);
+    let subnormal = (f32::from_bits(normal + (1 << 23)) - f32::from_bits(113 << 23)).to_bits();
+    let bits = if exponent == 0x0f80_0000 {
+        special
+    } else if exponent == 0 {
+        subnormal
+    } else {
+        normal
+    };
+    f32::from_bits(bits | sign)
 }

@@ -19,7 +19,7 @@ use std::sync::{Arc, Once};
 use ffi::bridge;
 pub use ffi::bridge::{Coord3, FileInfo, GridInfo, MetaEntry};
 use flat::FlatTree;
-pub use flat::Sampler;
+pub use flat::{Sampler, half_to_f32};
 
 fn initialize() {
     static INIT: Once = Once::new();
@@ -126,31 +126,82 @@ impl Drop for StdoutSwap {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Reader {
     /// Ours: every leaf's record walked and its sizes checked, then the values decoded in
-    /// parallel (OpenVDB's decoder, each thread a run of records read with one call).
-    Nulltrack,
+    /// parallel (OpenVDB's decoder, each thread a run of records read with one call), a
+    /// float grid's into a store of ours at the precision given.
+    Nulltrack(Precision),
     /// OpenVDB's own reader (serial): the baseline of `bench load` and of the tests.
     OpenVdb,
 }
 
 impl Reader {
-    fn mode(self) -> bridge::ReadMode {
+    fn mode(self) -> (bridge::ReadMode, Precision) {
         match self {
-            Reader::Nulltrack => bridge::ReadMode::Parallel,
-            Reader::OpenVdb => bridge::ReadMode::OpenVdb,
+            Reader::Nulltrack(p) => (bridge::ReadMode::Parallel, p),
+            Reader::OpenVdb => (bridge::ReadMode::OpenVdb, Precision::Full),
+        }
+    }
+}
+
+/// How the float grids a render reads hold their values in memory (`render.precision`):
+/// 32-bit floats, or 16-bit halves (half the memory; each value rounded to within 2^-11 of
+/// itself). Double and vec3 grids, and grids of files older than 2013, are held at full
+/// precision.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// Half for a grid whose values half holds (none beyond 65504, the largest not below
+    /// 2^-14), in a render of at most [`Precision::AUTO_HALF_SPP`] samples per pixel; full
+    /// otherwise.
+    #[default]
+    Auto,
+    Full,
+    /// Half; a grid with a value beyond half's range is refused.
+    Half,
+}
+
+impl Precision {
+    /// Half's rounding moves a value by at most 2^-11 of it. A pixel of `spp` samples whose
+    /// samples spread as much as their mean (a transmittance estimate's spread) has a
+    /// relative standard error of 1/sqrt(spp); half stays a tenth of it or less up to
+    /// (2^11 / 10)^2 samples.
+    pub const AUTO_HALF_SPP: u32 = 41_943;
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Precision::Auto => "auto",
+            Precision::Full => "full",
+            Precision::Half => "half",
+        }
+    }
+
+    /// The precision a render of `spp` samples per pixel asks for: `auto` becomes full
+    /// beyond [`Precision::AUTO_HALF_SPP`].
+    pub fn for_spp(self, spp: u32) -> Precision {
+        match self {
+            Precision::Auto if spp > Self::AUTO_HALF_SPP => Precision::Full,
+            p => p,
+        }
+    }
+
+    fn bridge(self) -> bridge::Precision {
+        match self {
+            Precision::Auto => bridge::Precision::HalfIfFits,
+            Precision::Full => bridge::Precision::Full,
+            Precision::Half => bridge::Precision::Half,
         }
     }
 }
 
 impl VdbFile {
-    /// Opens the file and reads every grid.
+    /// Opens the file and reads every grid, at full precision.
     pub fn open(path: &Path) -> Result<Self> {
-        Self::read(path, None, bridge::ReadMode::Parallel, true)
+        Self::read(path, None, Reader::Nulltrack(Precision::Full).mode(), true)
     }
 
     /// Opens the file and reads only the grids named (OpenVDB's other grids are skipped on
-    /// disk, never in memory); the rest are known by name.
-    pub fn open_grids(path: &Path, grids: &[String]) -> Result<Self> {
-        Self::read(path, Some(grids), bridge::ReadMode::Parallel, true)
+    /// disk, never in memory), float grids at `precision`; the rest are known by name.
+    pub fn open_grids(path: &Path, grids: &[String], precision: Precision) -> Result<Self> {
+        Self::read(path, Some(grids), Reader::Nulltrack(precision).mode(), true)
     }
 
     /// As [`open_grids`](Self::open_grids) (every grid if `grids` is `None`), by `reader`,
@@ -164,14 +215,21 @@ impl VdbFile {
     /// the chunked kind, and files older than OpenVDB's node-mask compression, are read
     /// whole). Fails as the file would fail to open.
     pub fn check(path: &Path, grids: Option<&[String]>) -> Result<()> {
-        Self::read(path, grids, bridge::ReadMode::Check, false).map(drop)
+        Self::read(
+            path,
+            grids,
+            (bridge::ReadMode::Check, Precision::Full),
+            false,
+        )
+        .map(drop)
     }
 
-    /// Reads `grids` (all if `None`) in `mode`, after the checking child where `checked`.
+    /// Reads `grids` (all if `None`) in `mode`, float grids at `precision`, after the
+    /// checking child where `checked`.
     fn read(
         path: &Path,
         grids: Option<&[String]>,
-        mode: bridge::ReadMode,
+        (mode, precision): (bridge::ReadMode, Precision),
         checked: bool,
     ) -> Result<Self> {
         if !path.exists() {
@@ -193,7 +251,13 @@ impl VdbFile {
         }
         let name = path_str(path)?;
         let inner = warnings_to_stderr(|| {
-            bridge::open_vdb(name, grids.unwrap_or(&[]), grids.is_none(), mode)
+            bridge::open_vdb(
+                name,
+                grids.unwrap_or(&[]),
+                grids.is_none(),
+                mode,
+                precision.bridge(),
+            )
         })
         .map_err(|e| anyhow::anyhow!("{}", e.what()))?;
         Ok(Self {
@@ -264,6 +328,11 @@ impl ScalarGrid {
             flat: Arc::new(FlatTree::new(inner.clone())),
             inner,
         }
+    }
+
+    /// Whether its values are held as halves.
+    pub fn is_half(&self) -> bool {
+        self.flat.is_half()
     }
 
     /// A sampler over the grid's flat tree, for one thread.

@@ -1,9 +1,10 @@
 //! `bench load`: what opening a file costs, in this process: the checking child's work (the
-//! grids' structure and every leaf record's sizes), nulltrack's read and OpenVDB's own read
-//! of the same grids, each with its peak memory.
+//! grids' structure and every leaf record's sizes), nulltrack's read (float grids held at
+//! full precision, then at half) and OpenVDB's own read of the same grids, each with its
+//! peak memory.
 
 use super::{peak_rss_bytes, reset_peak_rss};
-use crate::vdb::{Reader, VdbFile};
+use crate::vdb::{Precision, Reader, VdbFile};
 use anyhow::Result;
 use std::path::Path;
 use std::time::Instant;
@@ -26,21 +27,26 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
     );
     println!("{:<44} {:>9} {:>12}", "step", "seconds", "peak MiB");
     type Step<'a> = (&'a str, Box<dyn Fn() -> Result<()> + 'a>);
-    let steps: [Step; 3] = [
+    let ours = |p| move || VdbFile::open_unchecked(file, grids, Reader::Nulltrack(p)).map(drop);
+    let steps: [Step; 4] = [
         (
             "check (the child's: structure, record sizes)",
             Box::new(|| VdbFile::check(file, grids)),
         ),
         (
             "nulltrack's read (walk, parallel decode)",
-            Box::new(|| VdbFile::open_unchecked(file, grids, Reader::Nulltrack).map(drop)),
+            Box::new(ours(Precision::Full)),
+        ),
+        (
+            "nulltrack's read at half precision",
+            Box::new(ours(Precision::Half)),
         ),
         (
             "OpenVDB's read",
             Box::new(|| VdbFile::open_unchecked(file, grids, Reader::OpenVdb).map(drop)),
         ),
     ];
-    let mut seconds = [0.0; 3];
+    let mut seconds = [0.0; 4];
     for (i, (label, step)) in steps.iter().enumerate() {
         let (mut times, mut peaks) = (Vec::new(), Vec::new());
         for _ in 0..runs {
@@ -61,7 +67,7 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
     }
     println!(
         "opening as the renderer does (check + read): {:.2}x OpenVDB's read",
-        (seconds[0] + seconds[1]) / seconds[2]
+        (seconds[0] + seconds[1]) / seconds[3]
     );
     Ok(())
 }
