@@ -15,6 +15,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <immintrin.h>
 #include <atomic>
 #include <map>
 #include <fcntl.h>
@@ -64,67 +65,161 @@ rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
 
 // A float grid's leaf values held by nulltrack rather than in OpenVDB's leaf buffers, which
 // stay unallocated (the tree holds the topology, the tiles and the transform): leaf i's 512
-// values (z fastest) at full or half precision, i being the leaf's transient data (its place
-// in the file's leaf order), with the range of its finite values as held.
+// values (z fastest), i being the leaf's transient data (its place in the file's leaf order),
+// with the range of its finite values as held. Held as floats (`Full`), halves (`Half`), or
+// NanoVDB's Fp8 (`Fp8`: per leaf an offset and a scale, then 512 codes of a byte, value =
+// offset + scale * code, the codes spanning the leaf's own range).
 struct LeafStore {
     struct Range {
         float lo, hi;
     };
-    bool half = false;
+    static constexpr size_t FP8_BYTES = 8 + 512;
+    Precision kind = Precision::Full;
     // Uninitialised until decoded: the decoding threads fill the pages, not one thread
     // zeroing them first.
     std::unique_ptr<float[]> full;
     std::unique_ptr<uint16_t[]> halves;
+    std::unique_ptr<unsigned char[]> fp8;
     std::unique_ptr<Range[]> ranges;
     // Set when a finite value became infinite in half precision.
     std::atomic<bool> overflow{false};
+    // Set when a leaf held a NaN or an infinity, which Fp8 cannot.
+    std::atomic<bool> nonfinite{false};
 
-    void allocate(size_t leaves, bool h) {
-        half = h;
-        full.reset(h ? nullptr : new float[leaves * 512]);
-        halves.reset(h ? new uint16_t[leaves * 512] : nullptr);
+    void allocate(size_t leaves, Precision k) {
+        kind = k;
+        full.reset(k == Precision::Full ? new float[leaves * 512] : nullptr);
+        halves.reset(k == Precision::Half ? new uint16_t[leaves * 512] : nullptr);
+        fp8.reset(k == Precision::Fp8 ? new unsigned char[leaves * FP8_BYTES] : nullptr);
         ranges.reset(new Range[leaves]);
-        overflow = false;
+        overflow = nonfinite = false;
     }
     const void* data(openvdb::Index32 i) const {
-        return half ? static_cast<const void*>(halves.get() + size_t(i) * 512)
-                    : static_cast<const void*>(full.get() + size_t(i) * 512);
+        switch (kind) {
+        case Precision::Half: return halves.get() + size_t(i) * 512;
+        case Precision::Fp8: return fp8.get() + size_t(i) * FP8_BYTES;
+        default: return full.get() + size_t(i) * 512;
+        }
     }
-    // A value as this store holds it (a tile's, the background).
-    float held(float v) const { return half ? float(openvdb::math::half(v)) : v; }
-    static float value(float v) { return v; }
-    static float value(uint16_t bits) {
-        openvdb::math::half h;
-        h.setBits(bits);
-        return float(h);
+    // A value as this store holds it (a tile's, the background: Fp8 holds those exactly).
+    float held(float v) const {
+        return kind == Precision::Half ? float(openvdb::math::half(v)) : v;
     }
-    // Leaf i's decoded values, converted to the store's precision, and their range.
+    // A half's bits as a float, exactly, as the renderer widens them (src/vdb/flat.rs,
+    // `half_to_f32`), without Imath's table.
+    static float widen(uint16_t h) {
+        auto f = [](uint32_t b) { float v; std::memcpy(&v, &b, 4); return v; };
+        auto b = [](float v) { uint32_t u; std::memcpy(&u, &v, 4); return u; };
+        const uint32_t sign = uint32_t(h & 0x8000u) << 16, moved = uint32_t(h & 0x7fffu) << 13;
+        const uint32_t exponent = moved & 0x0f800000u, normal = moved + (112u << 23);
+        const uint32_t subnormal = b(f(normal + (1u << 23)) - f(113u << 23));
+        const uint32_t bits = exponent == 0x0f800000u ? normal + (112u << 23)
+                              : exponent == 0         ? subnormal
+                                                      : normal;
+        return f(bits | sign);
+    }
+    static float fp8_value(float offset, float scale, unsigned char code) {
+        return offset + scale * float(code);
+    }
+    // An Fp8 leaf's offset and scale.
+    std::pair<float, float> fp8_header(size_t i) const {
+        float h[2];
+        std::memcpy(h, fp8.get() + i * FP8_BYTES, 8);
+        return {h[0], h[1]};
+    }
+    // Leaf i's value n as a float (for Fp8 in the order of operations the renderer uses).
+    float at(size_t i, int n) const {
+        switch (kind) {
+        case Precision::Half: return widen(halves[i * 512 + n]);
+        case Precision::Fp8: {
+            const auto [offset, scale] = fp8_header(i);
+            return fp8_value(offset, scale, fp8[i * FP8_BYTES + 8 + n]);
+        }
+        default: return full[i * 512 + n];
+        }
+    }
+    // Leaf i's decoded values, converted to the store's precision, and their range as held.
     void put(size_t i, const float* v) {
-        const float big = std::numeric_limits<float>::max();
-        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
-        auto add = [&](float f) {
-            lo = (f < lo && f >= -big) ? f : lo;
-            hi = (f > hi && f <= big) ? f : hi;
-        };
-        if (half) {
-            uint16_t* out = halves.get() + i * 512;
-            bool over = false;
-            for (int n = 0; n < 512; ++n) {
-                const openvdb::math::half h(v[n]);
-                out[n] = h.bits();
-                const float f = float(h);
-                over |= std::isfinite(v[n]) && !std::isfinite(f);
-                add(f);
+        const Finite f = finite_range(v);
+        float lo = f.lo, hi = f.hi;
+        if (kind == Precision::Half) {
+            to_half(v, halves.get() + i * 512);
+            // Rounding is monotonic: the held range is the range rounded, unless a value
+            // overflowed (the grid is then refused or read again at full precision).
+            if (lo <= hi) {
+                lo = float(openvdb::math::half(lo));
+                hi = float(openvdb::math::half(hi));
+                if (!std::isfinite(lo) || !std::isfinite(hi)) overflow = true;
             }
-            if (over) overflow = true;
-        } else {
-            for (int n = 0; n < 512; ++n) add(v[n]);
+        } else if (kind == Precision::Fp8) {
+            if (lo > hi) lo = hi = 0;  // nothing finite
+            const float scale = (hi - lo) / 255.0f;
+            if (!f.all || !std::isfinite(scale)) nonfinite = true;  // refused by the caller
+            const float offset = lo, inverse = scale > 0 ? 1.0f / scale : 0.0f;
+            unsigned char* leaf = fp8.get() + i * FP8_BYTES;
+            std::memcpy(leaf, &offset, 4);
+            std::memcpy(leaf + 4, &scale, 4);
+            unsigned char code_lo = 255, code_hi = 0;
+            for (int n = 0; n < 512; ++n) {
+                // To the nearest code (ties to even: adding 2^23 rounds in the default mode);
+                // a NaN (in a refused grid) to 0.
+                float c = (v[n] - offset) * inverse;
+                c = c >= 0.0f ? c : 0.0f;
+                c = c <= 255.0f ? c : 255.0f;
+                const auto code = static_cast<unsigned char>((c + 0x1p23f) - 0x1p23f);
+                leaf[8 + n] = code;
+                code_lo = std::min(code_lo, code);
+                code_hi = std::max(code_hi, code);
+            }
+            // offset + scale * code is monotonic in the code (scale >= 0).
+            lo = fp8_value(offset, scale, code_lo);
+            hi = fp8_value(offset, scale, code_hi);
         }
         ranges[i] = Range{lo, hi};
     }
-    // Leaf i's value n as a float.
-    float at(size_t i, int n) const {
-        return half ? value(halves[i * 512 + n]) : full[i * 512 + n];
+
+    // A leaf's range of finite values, and whether all are finite, in eight lanes the
+    // compiler vectorises (|f| <= max fails for NaN and infinities).
+    struct Finite {
+        float lo, hi;
+        bool all;
+    };
+    static Finite finite_range(const float* v) {
+        constexpr int L = 8;
+        const float big = std::numeric_limits<float>::max(), inf = std::numeric_limits<float>::infinity();
+        float lo[L], hi[L];
+        int bad[L];
+        for (int j = 0; j < L; ++j) lo[j] = inf, hi[j] = -inf, bad[j] = 0;
+        for (int n = 0; n < 512; n += L)
+            for (int j = 0; j < L; ++j) {
+                const float f = v[n + j];
+                const bool ok = std::fabs(f) <= big;
+                const float a = ok ? f : inf, b = ok ? f : -inf;
+                lo[j] = a < lo[j] ? a : lo[j];
+                hi[j] = b > hi[j] ? b : hi[j];
+                bad[j] |= !ok;
+            }
+        Finite r{inf, -inf, true};
+        for (int j = 0; j < L; ++j) {
+            r.lo = std::min(r.lo, lo[j]);
+            r.hi = std::max(r.hi, hi[j]);
+            r.all &= !bad[j];
+        }
+        return r;
+    }
+
+    // 512 floats as halves (to nearest, ties to even; overflow to infinity): by F16C where
+    // the processor has it, else Imath's conversion (the same halves).
+    __attribute__((target("avx,f16c"))) static void to_half_f16c(const float* v, uint16_t* out) {
+        for (int n = 0; n < 512; n += 8) {
+            const __m128i h = _mm256_cvtps_ph(_mm256_loadu_ps(v + n), _MM_FROUND_TO_NEAREST_INT);
+            _mm_storeu_si128(reinterpret_cast<__m128i*>(out + n), h);
+        }
+    }
+    static void to_half(const float* v, uint16_t* out) {
+        static const bool f16c = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+        if (f16c) return to_half_f16c(v, out);
+        for (int n = 0; n < 512; ++n) out[n] = openvdb::math::half(v[n]).bits();
     }
 };
 
@@ -232,24 +327,47 @@ struct RangeOverBox {
         if (b == whole) {
             lo = std::min(lo, store->ranges[i].lo);
             hi = std::max(hi, store->ranges[i].hi);
-        } else if (store->half) {
-            scan(store->halves.get() + i * 512, b);
-        } else {
+        } else if (store->kind == Precision::Full) {
             scan(store->full.get() + i * 512, b);
+        } else if (store->kind == Precision::Half) {
+            scan([&](int n) { return LeafStore::widen(store->halves[i * 512 + n]); }, b);
+        } else {
+            scan_fp8(i, b);
         }
     }
 
-    // Row by row along z (contiguous in the buffer), in a loop the compiler vectorises:
-    // comparisons are false for NaN, and infinities are kept out by the bounds.
-    template <typename T> void scan(const T* data, const CoordBBox& b) {
+    // An Fp8 leaf's smallest and largest codes in the box, as values (monotonic in the code).
+    void scan_fp8(size_t i, const CoordBBox& b) {
+        const unsigned char* codes = store->fp8.get() + i * LeafStore::FP8_BYTES + 8;
+        unsigned char cl = 255, ch = 0;
+        const int z0 = b.min().z() & 7, n = b.max().z() - b.min().z() + 1;
+        for (int x = b.min().x(); x <= b.max().x(); ++x)
+            for (int y = b.min().y(); y <= b.max().y(); ++y) {
+                const unsigned char* row = codes + (((x & 7) << 6) | ((y & 7) << 3) | z0);
+                for (int k = 0; k < n; ++k) {
+                    cl = std::min(cl, row[k]);
+                    ch = std::max(ch, row[k]);
+                }
+            }
+        const auto [offset, scale] = store->fp8_header(i);
+        lo = std::min(lo, LeafStore::fp8_value(offset, scale, cl));
+        hi = std::max(hi, LeafStore::fp8_value(offset, scale, ch));
+    }
+
+    // Row by row along z (contiguous in the buffer), in a loop the compiler vectorises for
+    // floats: comparisons are false for NaN, and infinities are kept out by the bounds.
+    // `values` is a leaf's floats, or its value n as a function of n.
+    template <typename T> static float get(T* const& d, int n) { return d[n]; }
+    template <typename F> static float get(const F& value, int n) { return value(n); }
+    template <typename Values> void scan(const Values& values, const CoordBBox& b) {
         const float big = std::numeric_limits<float>::max();
         float l = lo, h = hi;
         const int z0 = b.min().z() & 7, n = b.max().z() - b.min().z() + 1;
         for (int x = b.min().x(); x <= b.max().x(); ++x)
             for (int y = b.min().y(); y <= b.max().y(); ++y) {
-                const T* row = data + (((x & 7) << 6) | ((y & 7) << 3) | z0);
+                const int row = ((x & 7) << 6) | ((y & 7) << 3) | z0;
                 for (int i = 0; i < n; ++i) {
-                    const float v = LeafStore::value(row[i]);
+                    const float v = get(values, row + i);
                     l = (v < l && v >= -big) ? v : l;
                     h = (v > h && v <= big) ? v : h;
                 }
@@ -543,7 +661,9 @@ void decode(int fd, const std::vector<LeafRecord<LeafT>>& records, const Layout&
                 if constexpr (std::is_same_v<typename LeafT::ValueType, float>) {
                     if (store) {
                         float values[LeafT::SIZE];
-                        float* out = store->half ? values : store->full.get() + i * LeafT::SIZE;
+                        float* out = store->kind == Precision::Full
+                                         ? store->full.get() + i * LeafT::SIZE
+                                         : values;
                         io::readCompressedValues(in, out, LeafT::SIZE, leaf.getValueMask(),
                                                  l.half);
                         leaf.setTransientData(openvdb::Index32(i));
@@ -703,14 +823,19 @@ struct GridReader : openvdb::io::Archive {
     // A float grid's values decoded into a store at the precision asked for: half where it
     // holds them (`HalfIfFits`: no finite value beyond half's range, and the largest not
     // below its smallest normal, 2^-14, so that every value is within 2^-11 of the largest),
-    // else full; `Half` refuses a grid half cannot hold.
+    // else full; `Half` refuses a grid half cannot hold, `Fp8` one with a NaN or an infinity.
     std::shared_ptr<LeafStore> held(const FloatGrid& g,
                                     const std::vector<LeafRecord<FloatGrid::TreeType::LeafNodeType>>& records,
                                     const Layout& l, int fd, std::streamoff end) const {
         auto store = std::make_shared<LeafStore>();
-        store->allocate(records.size(), precision != Precision::Full);
+        const Precision kind = precision == Precision::HalfIfFits ? Precision::Half : precision;
+        store->allocate(records.size(), kind);
         decode(fd, records, l, end, g.tree().background(), store.get());
-        if (!store->half) return store;
+        if (kind == Precision::Fp8 && store->nonfinite)
+            throw Refusal("grid '" + g.getName() +
+                          "' holds NaN or infinite values, which 8-bit (fp8) leaves cannot: "
+                          "render it with render.precision = \"half\" or \"full\"");
+        if (kind != Precision::Half) return store;
         float largest = 0;
         for (size_t i = 0; i < records.size(); ++i)
             largest = std::max({largest, std::abs(store->ranges[i].lo), std::abs(store->ranges[i].hi)});
@@ -728,7 +853,7 @@ struct GridReader : openvdb::io::Archive {
                           "with render.precision = \"full\"");
         const bool fits = !over && (largest == 0 || largest >= 0x1p-14f);
         if (precision == Precision::HalfIfFits && !fits) {
-            store->allocate(records.size(), false);
+            store->allocate(records.size(), Precision::Full);
             decode(fd, records, l, end, g.tree().background(), store.get());
         }
         return store;
@@ -915,11 +1040,10 @@ TreeInventory ScalarGrid::inventory() const {
     const FloatGrid& g = *impl->grid;
     const LeafStore* store = impl->store.get();
     const float bg = g.background();
-    auto bits = [&](float v) -> uint16_t {
-        return store && store->half ? openvdb::math::half(v).bits() : 0;
-    };
+    const bool half = store && store->kind == Precision::Half;
+    auto bits = [&](float v) -> uint16_t { return half ? openvdb::math::half(v).bits() : 0; };
     TreeInventory out;
-    out.half = store && store->half;
+    out.held = store ? store->kind : Precision::Full;
     out.background = store ? store->held(bg) : bg;
     out.background_bits = bits(bg);
     const auto& xf = g.transform();

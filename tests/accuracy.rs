@@ -73,10 +73,10 @@ fn multi_grid_noise_renders_within_noise_of_the_exact_majorant_at_64_spp() {
 }
 
 #[test]
-fn grids_held_at_half_precision_render_within_noise_of_full_precision() {
+fn grids_held_at_half_and_fp8_precision_render_within_noise_of_full_precision() {
     // The Blender cloud and the multi-grid plume (three grids and noise) with every float
-    // grid held as halves, against exact full-precision renders: within noise as a second
-    // full-precision render is.
+    // grid held as halves, then as Fp8, against exact full-precision renders: within noise
+    // as a second full-precision render is.
     for name in ["cloud_vdb.toml", "plume_detail.toml"] {
         let full = ["render.precision=\"full\""];
         let exact = render_with(name, Method::Bound, 1, SPP, &full);
@@ -85,9 +85,12 @@ fn grids_held_at_half_precision_render_within_noise_of_full_precision() {
             exact.film(),
             BLOCK,
         );
-        let half = render_with(name, Method::Bound, 2, SPP, &["render.precision=\"half\""]);
-        let p = agreement(half.film(), exact.film(), BLOCK);
-        assert_agrees(&p, &noise, &format!("{name} at half precision"));
+        for precision in ["half", "fp8"] {
+            let set = format!("render.precision=\"{precision}\"");
+            let held = render_with(name, Method::Bound, 2, SPP, &[&set]);
+            let p = agreement(held.film(), exact.film(), BLOCK);
+            assert_agrees(&p, &noise, &format!("{name} at {precision} precision"));
+        }
     }
 }
 

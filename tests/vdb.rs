@@ -232,9 +232,9 @@ fn brute_force_range(
 
 #[test]
 fn the_range_over_a_box_equals_a_brute_force_scan_of_its_voxels() {
-    // Power-of-two voxel sizes: voxel centres map to exact index coordinates. At half
-    // precision the range is of the values as held.
-    for precision in [Precision::Full, Precision::Half] {
+    // Power-of-two voxel sizes: voxel centres map to exact index coordinates. At half and
+    // fp8 precision the range is of the values as held.
+    for precision in [Precision::Full, Precision::Half, Precision::Fp8] {
         let file =
             VdbFile::open_unchecked(&asset(SMOKE), None, Reader::Nulltrack(precision)).unwrap();
         assert_range_is_brute_force(&file, precision);
@@ -264,7 +264,7 @@ fn assert_range_is_brute_force(file: &VdbFile, precision: Precision) {
 fn the_range_over_a_box_bounds_dense_samples_inside_it() {
     for (asset_name, precision) in [SMOKE, CLOUD]
         .into_iter()
-        .flat_map(|a| [(a, Precision::Full), (a, Precision::Half)])
+        .flat_map(|a| [Precision::Full, Precision::Half, Precision::Fp8].map(|p| (a, p)))
     {
         let file = VdbFile::open_unchecked(&asset(asset_name), None, Reader::Nulltrack(precision))
             .unwrap();
@@ -729,7 +729,7 @@ fn a_float_grid_held_at_half_reads_each_value_rounded_to_the_nearest_half() {
         assert!(!floats.is_empty(), "{}", path.display());
         for name in &floats {
             assert!(
-                file.scalar_grid(name).unwrap().is_half(),
+                file.scalar_grid(name).unwrap().precision() == Precision::Half,
                 "{name} of {}",
                 path.display()
             );
@@ -741,6 +741,61 @@ fn a_float_grid_held_at_half_reads_each_value_rounded_to_the_nearest_half() {
                 path.display()
             );
         }
+    }
+}
+
+#[test]
+fn a_float_grid_held_at_fp8_reads_each_value_within_a_510th_of_its_leaf_s_range() {
+    // Every record layout and the shipped assets: each value of a float grid within half a
+    // step of its leaf's 255 (bounded here by the grid's whole range over 510, and 2^-20 of
+    // it for the float arithmetic), other grids' exact; a grid with NaN or infinite values
+    // is refused by name.
+    for path in [test_data("layouts_blosc.vdb"), asset(SMOKE), asset(CLOUD)] {
+        let full = all_values(&path, Reader::Nulltrack(Precision::Full));
+        let fp8 = all_values(&path, Reader::Nulltrack(Precision::Fp8));
+        let file = VdbFile::open_unchecked(&path, None, Reader::Nulltrack(Precision::Fp8)).unwrap();
+        let mut rounded = 0;
+        for ((name, c, f), (_, _, q)) in full.iter().zip(&fp8) {
+            let f: Vec<f32> = f.iter().map(|b| f32::from_bits(*b)).collect();
+            let q: Vec<f32> = q.iter().map(|b| f32::from_bits(*b)).collect();
+            let float = (file.info().unwrap().grids.iter())
+                .any(|g| g.name == *name && g.value_type == "float");
+            // Every value of the grid, inactive ones and tiles too, at full precision.
+            let (lo, hi) = if float {
+                let whole =
+                    VdbFile::open_unchecked(&path, None, Reader::Nulltrack(Precision::Full))
+                        .unwrap()
+                        .scalar_grid(name)
+                        .unwrap()
+                        .range_over_box(Vec3::splat(-1e6), Vec3::splat(1e6))
+                        .unwrap();
+                assert_eq!(file.scalar_grid(name).unwrap().precision(), Precision::Fp8);
+                whole
+            } else {
+                (0.0, 0.0)
+            };
+            let tol = (hi - lo) * (1.0 / 510.0 + 2f32.powi(-20));
+            for (f, q) in f.iter().zip(&q) {
+                assert!(
+                    (q - f).abs() <= tol,
+                    "{} grid {name}[{c}]: {q} held for {f}",
+                    path.display()
+                );
+                rounded += usize::from(q != f);
+            }
+        }
+        assert!(rounded > 0, "{}: no value rounded", path.display());
+    }
+    let path = test_data("pyopenvdb_fixtures.vdb");
+    let err = VdbFile::open_grids(&path, &["bad_values".into()], Precision::Fp8).err();
+    let err = format!("{:#}", err.expect("NaN values refused at fp8"));
+    for part in [
+        path.to_str().unwrap(),
+        "'bad_values'",
+        "NaN or infinite",
+        "render.precision",
+    ] {
+        assert!(err.contains(part), "{err}");
     }
 }
 
@@ -766,18 +821,24 @@ fn auto_holds_at_half_only_grids_half_holds_and_half_refuses_the_others() {
             .unwrap()
             .scalar_grid("density")
             .unwrap();
-        assert_eq!(grid.is_half(), auto_half, "auto for {value}");
-        assert!(
-            !open(Precision::Full)
-                .unwrap()
-                .scalar_grid("density")
-                .unwrap()
-                .is_half()
-        );
+        let held = if auto_half {
+            Precision::Half
+        } else {
+            Precision::Full
+        };
+        assert_eq!(grid.precision(), held, "auto for {value}");
+        let full = open(Precision::Full)
+            .unwrap()
+            .scalar_grid("density")
+            .unwrap();
+        assert_eq!(full.precision(), Precision::Full);
         match open(Precision::Half) {
             Ok(f) => {
                 assert!(value < 65504.0, "{value} held at half");
-                assert!(f.scalar_grid("density").unwrap().is_half());
+                assert_eq!(
+                    f.scalar_grid("density").unwrap().precision(),
+                    Precision::Half
+                );
             }
             Err(e) => {
                 let e = format!("{e:#}");

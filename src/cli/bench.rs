@@ -107,6 +107,10 @@ pub enum BenchWhat {
         /// Override scene values (e.g. camera.resolution=[256,160]).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// Add the asset baked at 1/10 of its voxel size (1000x the voxels: the Blender
+        /// cloud's 436M, 1.35 GB on disk, in a temporary folder), at half and full precision.
+        #[arg(long)]
+        big: bool,
     },
     /// Ratio tracking against importance-sampled ratio tracking on 1D extinctions: variance
     /// x lookups, and a chart of relMSE against lookups.
@@ -197,12 +201,14 @@ pub fn bench(what: BenchWhat) -> Result<()> {
             pass_spp,
             runs,
             overrides,
+            big,
         } => bench::scaling::run(
             &shipped(scene, "scenes/cloud_vdb.toml"),
             &overrides,
             passes,
             pass_spp,
             runs,
+            big,
         ),
         BenchWhat::Accuracy {
             scene,

@@ -250,11 +250,9 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 eprintln!("resuming {} after {resumed} passes", p.display());
             }
             bar.reset();
-            let grids = match renderer.medium.field.half_grids() {
-                (_, 0) => String::new(),
-                (0, _) => ", grids at full precision".into(),
-                (h, n) if h == n => ", grids at half precision".into(),
-                (h, n) => format!(", {h} of {n} grids at half precision (the rest full)"),
+            let grids = match renderer.medium.field.precisions() {
+                p if p.is_empty() => p,
+                p => format!(", {p}"),
             };
             eprintln!(
                 "rendering {} at {}x{}, {spp} spp in passes of {pass_spp}, majorant {}{grids}, {threads} threads",

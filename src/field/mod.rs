@@ -148,10 +148,29 @@ impl Field {
         &self.grids[slot]
     }
 
-    /// How many of its grids hold their values as halves, of how many.
-    pub fn half_grids(&self) -> (usize, usize) {
-        let half = self.grids.iter().filter(|g| g.is_half()).count();
-        (half, self.grids.len())
+    /// How its grids hold their values, for a render's first line: "grids at half
+    /// precision", or "grids at half precision (2), full (1)"; empty without grids.
+    pub fn precisions(&self) -> String {
+        use crate::vdb::Precision;
+        let counts: Vec<(Precision, usize)> = [Precision::Full, Precision::Half, Precision::Fp8]
+            .into_iter()
+            .map(|p| (p, self.grids.iter().filter(|g| g.precision() == p).count()))
+            .filter(|(_, n)| *n > 0)
+            .collect();
+        match counts.as_slice() {
+            [] => String::new(),
+            [(p, _)] => format!("grids at {} precision", p.as_str()),
+            [(p, n), rest @ ..] => {
+                let rest: Vec<String> = (rest.iter())
+                    .map(|(p, n)| format!("{} ({n})", p.as_str()))
+                    .collect();
+                format!(
+                    "grids at {} precision ({n}), {}",
+                    p.as_str(),
+                    rest.join(", ")
+                )
+            }
+        }
     }
 
     pub fn node_count(&self) -> usize {

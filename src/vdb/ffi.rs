@@ -23,7 +23,8 @@ pub(super) mod bridge {
     }
 
     /// A leaf node: its origin (index space) and the address of its 512 values (z fastest):
-    /// floats, or the bits of halves where the tree's values are held at half precision.
+    /// floats, the bits of halves, or an Fp8 leaf (offset and scale as two floats, then 512
+    /// codes of a byte), as the tree holds them.
     #[derive(Clone, Copy, Debug)]
     struct LeafRef {
         origin: Coord3,
@@ -42,8 +43,8 @@ pub(super) mod bridge {
 
     #[derive(Clone, Debug)]
     struct TreeInventory {
-        /// The leaves hold halves.
-        half: bool,
+        /// How the leaves hold their values: `Full` (floats), `Half` (halves' bits) or `Fp8`.
+        held: Precision,
         background: f32,
         background_bits: u16,
         linear: bool,
@@ -64,12 +65,16 @@ pub(super) mod bridge {
     }
 
     /// How a float grid read by `ReadMode::Parallel` holds its values: full precision, half
-    /// (refused where a value would overflow), or half where every value fits (else full).
+    /// (refused where a value would overflow), half where every value fits (else full), or
+    /// 8 bits a value over each leaf's range (NanoVDB's Fp8; refused where a value is not
+    /// finite).
+    #[derive(Debug)]
     #[repr(u8)]
     enum Precision {
         Full,
         Half,
         HalfIfFits,
+        Fp8,
     }
 
     #[derive(Clone, Debug)]

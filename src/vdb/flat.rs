@@ -9,9 +9,11 @@
 //! Layout: OpenVDB's lower internal nodes (128^3 voxels, 16^3 leaves) by their coordinates'
 //! high bits, in a sorted table; per node, 4096 leaf ids; per id, 512 values. Tiles become
 //! constant leaves (one per distinct value); a 128^3 tile is a node entry of its own, a root
-//! tile (4096^3) a box searched only where no node is. The values are floats, or halves
-//! (IEEE binary16, widened on each read) where the grid is held at half precision.
+//! tile (4096^3) a box searched only where no node is. The values are floats, halves (IEEE
+//! binary16, widened on each read) or Fp8 leaves (an offset and a scale, then a byte a
+//! value), as the grid holds them (`super::Precision`).
 
+use super::Precision;
 use super::ffi::bridge;
 use glam::{DVec3, IVec3, Vec3};
 use std::collections::HashMap;
@@ -42,13 +44,14 @@ pub(super) struct FlatTree {
     nodes: Vec<([i32; 3], Entry)>,
     /// Per node, 4096 leaf ids (x, y, z leaf bits, z fastest); id 0 is the background.
     slots: Vec<u32>,
-    /// The values are halves (`u16` bits), else floats.
-    half: bool,
+    /// How the leaves hold their values.
+    held: Precision,
     /// Per leaf id, the address of its 512 values (z fastest): the grid's, or `constants`.
     leaves: Vec<*const u8>,
-    /// Leaves of one value each (tiles and the background), owned here: 512 floats, or 512
-    /// halves in the box's first half. Boxed, since `leaves` points into them and the
-    /// vector's growth must not move them.
+    /// Leaves of one value each (tiles and the background), owned here, in the tree's
+    /// layout: 512 floats, 512 halves in the box's first half, or an Fp8 leaf of offset `v`,
+    /// scale 0 and codes 0. Boxed, since `leaves` points into them and the vector's growth
+    /// must not move them.
     #[allow(clippy::vec_box)]
     constants: Vec<Box<[f32; LEAF_VALUES]>>,
     /// Root tiles: (first voxel, edge, leaf id).
@@ -73,7 +76,11 @@ impl FlatTree {
             background: inv.background,
             nodes: Vec::new(),
             slots: Vec::new(),
-            half: inv.half,
+            held: match inv.held {
+                bridge::Precision::Half => Precision::Half,
+                bridge::Precision::Fp8 => Precision::Fp8,
+                _ => Precision::Full,
+            },
             leaves: Vec::new(),
             constants: Vec::new(),
             root_tiles: Vec::new(),
@@ -129,8 +136,8 @@ impl FlatTree {
             .map(|i| self.nodes[i].1)
     }
 
-    pub fn is_half(&self) -> bool {
-        self.half
+    pub fn precision(&self) -> Precision {
+        self.held
     }
 
     /// The values of the leaf holding voxel `c`, given its node's entry.
@@ -164,11 +171,19 @@ impl Build {
     fn constant(&mut self, tree: &mut FlatTree, v: f32, h: u16) -> u32 {
         *self.by_value.entry(v.to_bits()).or_insert_with(|| {
             let mut b = Box::new([v; LEAF_VALUES]);
-            if tree.half {
-                let halves = b.as_mut_ptr() as *mut u16;
-                // SAFETY: 512 halves fill the first half of the box's 512 floats (2048 bytes),
-                // whose alignment (4) exceeds a half's.
-                unsafe { std::slice::from_raw_parts_mut(halves, LEAF_VALUES).fill(h) };
+            match tree.held {
+                Precision::Half => {
+                    let halves = b.as_mut_ptr() as *mut u16;
+                    // SAFETY: 512 halves fill the first half of the box's 512 floats (2048
+                    // bytes), whose alignment (4) exceeds a half's.
+                    unsafe { std::slice::from_raw_parts_mut(halves, LEAF_VALUES).fill(h) };
+                }
+                Precision::Fp8 => {
+                    // Offset v, scale 0, and 512 codes of 0 in the next 128 floats' bytes.
+                    b.fill(0.0);
+                    b[0] = v;
+                }
+                _ => {}
             }
             tree.leaves.push(b.as_ptr() as *const u8);
             tree.constants.push(b);
@@ -297,10 +312,10 @@ impl Sampler {
     /// The 8 corner values of the cell at (i, j, k), ordered by (dx << 2) | (dy << 1) | dz.
     #[inline]
     fn corners(&mut self, i: i32, j: i32, k: i32) -> [f32; 8] {
-        if self.tree.half {
-            self.corners_of::<u16>(i, j, k)
-        } else {
-            self.corners_of::<f32>(i, j, k)
+        match self.tree.held {
+            Precision::Half => self.corners_of::<Half>(i, j, k),
+            Precision::Fp8 => self.corners_of::<Fp8>(i, j, k),
+            _ => self.corners_of::<Full>(i, j, k),
         }
     }
 
@@ -315,9 +330,9 @@ impl Sampler {
         // SAFETY (both reads): a leaf has 512 values and every offset is below 512.
         if li != 7 && lj != 7 && lk != 7 {
             // The common case: all 8 corners in the first leaf.
-            let d = self.leaf(0) as *const T;
+            let d = self.leaf(0);
             let base = (li << 6) | (lj << 3) | lk;
-            let at = |o: usize| unsafe { (*d.add(base + o)).widen() };
+            let at = |o: usize| unsafe { T::at(d, base + o) };
             return [at(0), at(1), at(8), at(9), at(64), at(65), at(72), at(73)];
         }
         // Straddling a leaf boundary: per axis, the second corner's leaf slot and offset.
@@ -329,28 +344,48 @@ impl Sampler {
         let oz = [lk, (lk + 1) & 7];
         std::array::from_fn(|n| {
             let (dx, dy, dz) = (n >> 2, (n >> 1) & 1, n & 1);
-            let d = self.leaf(sx[dx] | sy[dy] | sz[dz]) as *const T;
-            unsafe { (*d.add(ox[dx] | oy[dy] | oz[dz])).widen() }
+            let d = self.leaf(sx[dx] | sy[dy] | sz[dz]);
+            unsafe { T::at(d, ox[dx] | oy[dy] | oz[dz]) }
         })
     }
 }
 
-/// A value as a leaf holds it: a float, or a half's bits.
-trait Held: Copy {
-    fn widen(self) -> f32;
+/// How a leaf holds its values.
+trait Held {
+    /// Value `o` (below 512) of the leaf at `leaf`, as a float.
+    ///
+    /// # Safety
+    /// `leaf` is a leaf of this layout.
+    unsafe fn at(leaf: *const u8, o: usize) -> f32;
 }
 
-impl Held for f32 {
+/// 512 floats.
+struct Full;
+/// 512 halves.
+struct Half;
+/// An offset and a scale (floats), then 512 codes of a byte: offset + scale * code, in
+/// this order of operations (the bridge's range of the leaf computes them so).
+struct Fp8;
+
+impl Held for Full {
     #[inline]
-    fn widen(self) -> f32 {
-        self
+    unsafe fn at(leaf: *const u8, o: usize) -> f32 {
+        unsafe { *(leaf as *const f32).add(o) }
     }
 }
 
-impl Held for u16 {
+impl Held for Half {
     #[inline]
-    fn widen(self) -> f32 {
-        half_to_f32(self)
+    unsafe fn at(leaf: *const u8, o: usize) -> f32 {
+        half_to_f32(unsafe { *(leaf as *const u16).add(o) })
+    }
+}
+
+impl Held for Fp8 {
+    #[inline]
+    unsafe fn at(leaf: *const u8, o: usize) -> f32 {
+        let h = leaf as *const f32;
+        unsafe { *h + *h.add(1) * *leaf.add(8 + o) as f32 }
     }
 }
 

@@ -143,9 +143,10 @@ impl Reader {
 }
 
 /// How the float grids a render reads hold their values in memory (`render.precision`):
-/// 32-bit floats, or 16-bit halves (half the memory; each value rounded to within 2^-11 of
-/// itself). Double and vec3 grids, and grids of files older than 2013, are held at full
-/// precision.
+/// 32-bit floats; 16-bit halves (half the memory; each value rounded to within 2^-11 of
+/// itself); or 8 bits a value (a quarter; NanoVDB's Fp8: per leaf of 8^3 voxels an offset and
+/// a scale spanning its values, each value rounded to within 1/510 of the leaf's range).
+/// Double and vec3 grids, and grids of files older than 2013, are held at full precision.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
@@ -157,6 +158,8 @@ pub enum Precision {
     Full,
     /// Half; a grid with a value beyond half's range is refused.
     Half,
+    /// 8 bits a value; a grid with a NaN or infinite value is refused.
+    Fp8,
 }
 
 impl Precision {
@@ -171,6 +174,7 @@ impl Precision {
             Precision::Auto => "auto",
             Precision::Full => "full",
             Precision::Half => "half",
+            Precision::Fp8 => "fp8",
         }
     }
 
@@ -188,6 +192,7 @@ impl Precision {
             Precision::Auto => bridge::Precision::HalfIfFits,
             Precision::Full => bridge::Precision::Full,
             Precision::Half => bridge::Precision::Half,
+            Precision::Fp8 => bridge::Precision::Fp8,
         }
     }
 }
@@ -330,9 +335,9 @@ impl ScalarGrid {
         }
     }
 
-    /// Whether its values are held as halves.
-    pub fn is_half(&self) -> bool {
-        self.flat.is_half()
+    /// How its values are held: full, half or fp8 (`Auto` never).
+    pub fn precision(&self) -> Precision {
+        self.flat.precision()
     }
 
     /// A sampler over the grid's flat tree, for one thread.

@@ -1,18 +1,21 @@
-//! `bench accuracy`: the progressive render's bias at finite samples, against renders under
-//! a bounding majorant.
+//! `bench accuracy`: the progressive render's bias at finite samples, and the grids'
+//! precisions', against renders under a bounding majorant at full precision.
 
 use crate::measure::compare::agreement;
 use crate::measure::converge::Method;
 use crate::render::Renderer;
 use crate::scene::Scene;
+use crate::vdb::Precision;
 use anyhow::Result;
 use std::path::Path;
 use std::time::Instant;
 
 /// The progressive render against exact-majorant renders of the same scene, at `spp` samples
-/// per pixel in passes of each of `pass_sizes`: mean ratio, block relMSE and block z² against
-/// an exact render (the conservative bound grid, seed 1), beside the same figures for a
-/// second exact render (seed 2), which show what noise alone gives.
+/// per pixel in passes of each of `pass_sizes` (float grids held as the scene says): mean
+/// ratio, block relMSE and block z² against an exact render (the conservative bound grid,
+/// seed 1, float grids at full precision), beside the same figures for a second exact render
+/// (seed 2), which show what noise alone gives, and for exact renders with the grids held at
+/// half and at fp8 precision.
 pub fn run(
     path: &Path,
     overrides: &[String],
@@ -25,9 +28,12 @@ pub fn run(
     }
     let scene = Scene::load_with(path, overrides)?;
     let never = super::never();
-    let render = |method: Method, seed: u64, pass_spp: u32| -> Result<(Renderer, f64, f64)> {
+    let render = |method: Method, seed: u64, pass_spp: u32, precision: Option<Precision>| {
         let mut s = method.scene(&scene, 0.0, Path::new(""))?;
         s.file.render.seed = seed;
+        if let Some(p) = precision {
+            s.file.render.precision = p;
+        }
         let start = Instant::now();
         let mut r = Renderer::new(&s)?;
         let mut first = 0.0;
@@ -37,12 +43,16 @@ pub fn run(
             }
             Ok(())
         })?;
-        Ok((r, first, start.elapsed().as_secs_f64()))
+        anyhow::Ok((r, first, start.elapsed().as_secs_f64()))
     };
-    let (exact, _, _) = render(Method::Bound, 1, spp)?;
+    let full = Some(Precision::Full);
+    let (exact, _, _) = render(Method::Bound, 1, spp, full)?;
     println!(
-        "{spp} spp, {}x{}, {block}x{block} blocks, against an exact (bound grid) render",
-        exact.camera.width, exact.camera.height
+        "{spp} spp, {}x{}, {block}x{block} blocks, against an exact (bound grid) render at full \
+         precision; progressive at precision {}",
+        exact.camera.width,
+        exact.camera.height,
+        scene.file.render.precision.as_str()
     );
     println!(
         "{:<26} {:>11} {:>9} {:>14} {:>9} {:>12} {:>9}",
@@ -55,11 +65,18 @@ pub fn run(
             a.mean_ratio, a.mean_ratio_se, a.block_rel_mse, a.block_z2
         );
     };
-    row("exact, another seed".into(), render(Method::Bound, 2, spp)?);
+    row(
+        "exact, another seed".into(),
+        render(Method::Bound, 2, spp, full)?,
+    );
+    for p in [Precision::Half, Precision::Fp8] {
+        let name = format!("exact, {} precision", p.as_str());
+        row(name, render(Method::Bound, 2, spp, Some(p))?);
+    }
     for p in pass_sizes {
         row(
             format!("progressive, {p} spp/pass"),
-            render(Method::Progressive, 2, *p)?,
+            render(Method::Progressive, 2, *p, None)?,
         );
     }
     Ok(())

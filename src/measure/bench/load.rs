@@ -1,7 +1,7 @@
 //! `bench load`: what opening a file costs, in this process: the checking child's work (the
 //! grids' structure and every leaf record's sizes), nulltrack's read (float grids held at
-//! full precision, then at half) and OpenVDB's own read of the same grids, each with its
-//! peak memory.
+//! full precision, at half and at fp8) and OpenVDB's own read of the same grids, each with
+//! its peak memory.
 
 use super::{peak_rss_bytes, reset_peak_rss};
 use crate::vdb::{Precision, Reader, VdbFile};
@@ -28,7 +28,7 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
     println!("{:<44} {:>9} {:>12}", "step", "seconds", "peak MiB");
     type Step<'a> = (&'a str, Box<dyn Fn() -> Result<()> + 'a>);
     let ours = |p| move || VdbFile::open_unchecked(file, grids, Reader::Nulltrack(p)).map(drop);
-    let steps: [Step; 4] = [
+    let steps: [Step; 5] = [
         (
             "check (the child's: structure, record sizes)",
             Box::new(|| VdbFile::check(file, grids)),
@@ -42,11 +42,15 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
             Box::new(ours(Precision::Half)),
         ),
         (
+            "nulltrack's read at fp8 precision",
+            Box::new(ours(Precision::Fp8)),
+        ),
+        (
             "OpenVDB's read",
             Box::new(|| VdbFile::open_unchecked(file, grids, Reader::OpenVdb).map(drop)),
         ),
     ];
-    let mut seconds = [0.0; 4];
+    let mut seconds = [0.0; 5];
     for (i, (label, step)) in steps.iter().enumerate() {
         let (mut times, mut peaks) = (Vec::new(), Vec::new());
         for _ in 0..runs {
@@ -67,7 +71,7 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
     }
     println!(
         "opening as the renderer does (check + read): {:.2}x OpenVDB's read",
-        (seconds[0] + seconds[1]) / seconds[3]
+        (seconds[0] + seconds[1]) / seconds[4]
     );
     Ok(())
 }

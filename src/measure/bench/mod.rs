@@ -24,6 +24,10 @@ pub fn peak_rss_bytes() -> u64 {
 /// Resets the process's peak resident memory (Linux `clear_refs`), so that [`peak_rss_bytes`]
 /// reads the peak from here on.
 pub fn reset_peak_rss() {
+    // Freed memory first handed back to the system (glibc keeps it otherwise): what was
+    // resident for an earlier step (a bake) is not counted in the next.
+    // SAFETY: malloc_trim only releases free heap memory.
+    unsafe { libc::malloc_trim(0) };
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
