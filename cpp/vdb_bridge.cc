@@ -820,21 +820,29 @@ struct GridReader : openvdb::io::Archive {
         if (!own) grid.readBuffers(is);
     }
 
-    // A float grid's values decoded into a store at the precision asked for: half where it
-    // holds them (`HalfIfFits`: no finite value beyond half's range, and the largest not
-    // below its smallest normal, 2^-14, so that every value is within 2^-11 of the largest),
-    // else full; `Half` refuses a grid half cannot hold, `Fp8` one with a NaN or an infinity.
+    // A float grid's values decoded into a store at the precision asked for: fp8 where
+    // every value is finite (`Fp8IfFits`), else half where it holds them (`HalfIfFits`: no
+    // finite value beyond half's range, and the largest not below its smallest normal,
+    // 2^-14, so that every value is within 2^-11 of the largest), else full; `Half` refuses
+    // a grid half cannot hold, `Fp8` one with a NaN or an infinity.
     std::shared_ptr<LeafStore> held(const FloatGrid& g,
                                     const std::vector<LeafRecord<FloatGrid::TreeType::LeafNodeType>>& records,
                                     const Layout& l, int fd, std::streamoff end) const {
         auto store = std::make_shared<LeafStore>();
-        const Precision kind = precision == Precision::HalfIfFits ? Precision::Half : precision;
+        Precision kind = precision == Precision::HalfIfFits  ? Precision::Half
+                         : precision == Precision::Fp8IfFits ? Precision::Fp8
+                                                             : precision;
         store->allocate(records.size(), kind);
         decode(fd, records, l, end, g.tree().background(), store.get());
-        if (kind == Precision::Fp8 && store->nonfinite)
+        if (precision == Precision::Fp8 && store->nonfinite)
             throw Refusal("grid '" + g.getName() +
                           "' holds NaN or infinite values, which 8-bit (fp8) leaves cannot: "
                           "render it with render.precision = \"half\" or \"full\"");
+        if (precision == Precision::Fp8IfFits && store->nonfinite) {
+            kind = Precision::Half;
+            store->allocate(records.size(), kind);
+            decode(fd, records, l, end, g.tree().background(), store.get());
+        }
         if (kind != Precision::Half) return store;
         float largest = 0;
         for (size_t i = 0; i < records.size(); ++i)
@@ -852,7 +860,7 @@ struct GridReader : openvdb::io::Archive {
                           "' holds values beyond half precision's range (65504): render it "
                           "with render.precision = \"full\"");
         const bool fits = !over && (largest == 0 || largest >= 0x1p-14f);
-        if (precision == Precision::HalfIfFits && !fits) {
+        if (precision != Precision::Half && !fits) {
             store->allocate(records.size(), Precision::Full);
             decode(fd, records, l, end, g.tree().background(), store.get());
         }

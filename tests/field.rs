@@ -637,6 +637,7 @@ inputs = ["hot", "billows", "other"]
         &scene(""),
         &[("temperature", "heat"), ("strength", "plume")],
         nulltrack::vdb::Precision::Full,
+        1,
     )
     .unwrap_or_else(|e| panic!("{e:#}"));
     assert_eq!(

@@ -812,33 +812,30 @@ fn file_of_value(dir: &std::path::Path, value: f32) -> std::path::PathBuf {
 }
 
 #[test]
-fn auto_holds_at_half_only_grids_half_holds_and_half_refuses_the_others() {
+fn auto_holds_each_grid_at_the_smallest_precision_that_holds_it_and_half_refuses_the_others() {
     let dir = tempfile::tempdir().unwrap();
-    for (value, auto_half) in [(0.5, true), (60000.0, true), (1e5, false), (1e-5, false)] {
+    for (value, fits_half) in [(0.5, true), (60000.0, true), (1e5, false), (1e-5, false)] {
         let path = file_of_value(dir.path(), value);
         let open = |p| VdbFile::open_grids(&path, &["density".into()], p);
-        let grid = open(Precision::Auto)
-            .unwrap()
-            .scalar_grid("density")
-            .unwrap();
-        let held = if auto_half {
+        let held = |p| open(p).unwrap().scalar_grid("density").unwrap().precision();
+        // Finite values: fp8; at most half, half where the values fit it.
+        assert_eq!(held(Precision::Auto), Precision::Fp8, "auto for {value}");
+        let half = if fits_half {
             Precision::Half
         } else {
             Precision::Full
         };
-        assert_eq!(grid.precision(), held, "auto for {value}");
-        let full = open(Precision::Full)
-            .unwrap()
-            .scalar_grid("density")
-            .unwrap();
-        assert_eq!(full.precision(), Precision::Full);
+        assert_eq!(
+            held(Precision::AutoHalf),
+            half,
+            "auto (half or full) for {value}"
+        );
+        assert_eq!(held(Precision::Full), Precision::Full);
         match open(Precision::Half) {
             Ok(f) => {
                 assert!(value < 65504.0, "{value} held at half");
-                assert_eq!(
-                    f.scalar_grid("density").unwrap().precision(),
-                    Precision::Half
-                );
+                let grid = f.scalar_grid("density").unwrap();
+                assert_eq!(grid.precision(), Precision::Half);
             }
             Err(e) => {
                 let e = format!("{e:#}");
@@ -849,16 +846,34 @@ fn auto_holds_at_half_only_grids_half_holds_and_half_refuses_the_others() {
             }
         }
     }
-    // A render: auto becomes full past the samples half's rounding would show at.
+    // NaN and infinite values: not fp8, half (they hold NaN and infinity).
+    let path = test_data("pyopenvdb_fixtures.vdb");
+    let auto = VdbFile::open_grids(&path, &["bad_values".into()], Precision::Auto).unwrap();
+    let grid = auto.scalar_grid("bad_values").unwrap();
+    assert_eq!(grid.precision(), Precision::Half);
+    // In a render: fp8 only for grids that feed the density alone and up to the samples
+    // its rounding would show at, half up to half's, then full.
+    use Precision::*;
+    let fp8 = Precision::AUTO_FP8_SPP;
+    assert_eq!(Auto.resolve(fp8, true), Auto);
+    assert_eq!(Auto.resolve(fp8 + 1, true), AutoHalf);
+    assert_eq!(Auto.resolve(1, false), AutoHalf);
+    assert_eq!(Auto.resolve(Precision::AUTO_HALF_SPP, false), AutoHalf);
+    assert_eq!(Auto.resolve(Precision::AUTO_HALF_SPP + 1, true), Full);
+    for p in [Full, Half, Fp8] {
+        assert_eq!(p.resolve(u32::MAX, false), p);
+    }
+    // The shipped fire: its density at fp8, its temperature (read into blackbody emission)
+    // at half; past fp8's samples both at half.
+    let fire = nulltrack::scene::Scene::load(&scene("fire.toml")).unwrap();
+    let held = fire.field().unwrap().precisions();
+    assert_eq!(held, "grids at half precision (1), fp8 (1)");
+    let sets = [format!("render.spp={}", fp8 + 1)];
+    let many = nulltrack::scene::Scene::load_with(&scene("fire.toml"), &sets).unwrap();
     assert_eq!(
-        Precision::Auto.for_spp(Precision::AUTO_HALF_SPP),
-        Precision::Auto
+        many.field().unwrap().precisions(),
+        "grids at half precision"
     );
-    assert_eq!(
-        Precision::Auto.for_spp(Precision::AUTO_HALF_SPP + 1),
-        Precision::Full
-    );
-    assert_eq!(Precision::Half.for_spp(u32::MAX), Precision::Half);
 }
 
 #[test]

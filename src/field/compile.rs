@@ -118,28 +118,33 @@ impl Field {
     /// Compiles a graph's density; `base` is the directory that relative `file` paths start
     /// from. Grids are held at full precision.
     pub fn compile(spec: &GraphSpec, base: &Path) -> Result<Field> {
-        Field::compile_with(spec, base, &[], Precision::Full)
+        Field::compile_with(spec, base, &[], Precision::Full, 1)
     }
 
     /// Compiles the nodes that the density and the `extra` outputs reach (other values the
     /// medium reads from the same graph: emission's temperature); output `k` of the field is
     /// `extra[k - 1]`. Only the grids those nodes name are read, float grids held at
-    /// `precision`.
+    /// `precision` in a render of `spp` samples per pixel ([`Precision::resolve`]; a grid
+    /// feeds the density alone where no extra output reaches it).
     pub fn compile_with(
         spec: &GraphSpec,
         base: &Path,
         extra: &Outputs,
         precision: Precision,
+        spp: u32,
     ) -> Result<Field> {
         spec.validate(extra)?;
         let outputs = spec.outputs(extra);
         let order = topological_order(spec, &outputs)?;
+        let beside: std::collections::HashSet<&str> = topological_order(spec, &outputs[1..])?
+            .into_iter()
+            .collect();
         let mut index: HashMap<&str, usize> = HashMap::new();
         let vdb_nodes = order.iter().filter_map(|name| match &spec.nodes[*name] {
-            super::spec::NodeSpec::Vdb(s) => Some(s),
+            super::spec::NodeSpec::Vdb(s) => Some((s, !beside.contains(name))),
             _ => None,
         });
-        let mut loader = Loader::new(base, precision, vdb_nodes);
+        let mut loader = Loader::new(base, precision, spp, vdb_nodes);
         let mut field = Field {
             nodes: Vec::new(),
             outputs: Vec::new(),

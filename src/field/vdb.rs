@@ -90,7 +90,7 @@ impl VdbSpec {
     pub(super) fn node(&self, name: &str, loader: &mut Loader) -> Result<VdbNode> {
         let mut to_scene = placement(self.translate, self.rotate, self.scale);
         let vdb = loader
-            .file(&self.file)
+            .file(&self.file, &self.grid)
             .with_context(|| format!("density node '{name}', key 'file'"))?;
         let scalar = match self.component {
             None => vdb.scalar_grid(&self.grid),
@@ -213,35 +213,42 @@ impl Lattice {
     }
 }
 
-/// What compiling loads: files (once each, reading only the grids the graph's nodes name,
-/// float grids held at `precision`) and the grids the nodes sample.
+/// What compiling loads: files (reading only the grids the graph's nodes name, once per
+/// precision their float grids are held at) and the grids the nodes sample.
 pub(super) struct Loader<'b> {
     base: &'b Path,
-    precision: Precision,
-    /// Per file (relative to `base`), the grids nodes name in it.
-    wanted: HashMap<PathBuf, Vec<String>>,
-    files: HashMap<PathBuf, VdbFile>,
+    /// Per file (relative to `base`) and grid, the precision its nodes ask for.
+    held: HashMap<(PathBuf, String), Precision>,
+    files: HashMap<(PathBuf, Precision), VdbFile>,
     grids: Vec<ScalarGrid>,
     finest_voxel: Option<f32>,
 }
 
 impl<'b> Loader<'b> {
+    /// For `nodes`, each with whether it feeds the density alone, in a render of `spp`
+    /// samples per pixel at `precision` ([`Precision::resolve`]).
     pub fn new(
         base: &'b Path,
         precision: Precision,
-        nodes: impl Iterator<Item = &'b VdbSpec>,
+        spp: u32,
+        nodes: impl Iterator<Item = (&'b VdbSpec, bool)>,
     ) -> Loader<'b> {
-        let mut wanted: HashMap<PathBuf, Vec<String>> = HashMap::new();
-        for n in nodes {
-            wanted
-                .entry(base.join(&n.file))
-                .or_default()
-                .push(n.grid.clone());
+        let mut held: HashMap<(PathBuf, String), Precision> = HashMap::new();
+        for (n, density_only) in nodes {
+            let p = precision.resolve(spp, density_only);
+            // One precision a scene: nodes of one grid differ only in whether auto may
+            // reach fp8, and the grid is held at the finer.
+            held.entry((base.join(&n.file), n.grid.clone()))
+                .and_modify(|q| {
+                    if *q != p {
+                        *q = Precision::AutoHalf
+                    }
+                })
+                .or_insert(p);
         }
         Loader {
             base,
-            precision,
-            wanted,
+            held,
             files: HashMap::new(),
             grids: Vec::new(),
             finest_voxel: None,
@@ -253,16 +260,22 @@ impl<'b> Loader<'b> {
         (self.grids, self.finest_voxel)
     }
 
-    /// The file at `path` (relative to the scene's directory), opened on first use with the
-    /// grids the graph names in it.
-    pub fn file(&mut self, path: &Path) -> Result<&VdbFile> {
+    /// The file at `path` (relative to the scene's directory) that holds `grid`, opened on
+    /// first use with the grids the graph names in it at the same precision.
+    pub fn file(&mut self, path: &Path, grid: &str) -> Result<&VdbFile> {
         let path = self.base.join(path);
-        if !self.files.contains_key(&path) {
-            let grids = self.wanted.get(&path).map_or(&[][..], Vec::as_slice);
-            let opened = VdbFile::open_grids(&path, grids, self.precision)?;
-            self.files.insert(path.clone(), opened);
+        let held = self.held.get(&(path.clone(), grid.to_string()));
+        let key = (path, held.copied().unwrap_or(Precision::Full));
+        if !self.files.contains_key(&key) {
+            let mut grids: Vec<String> = (self.held.iter())
+                .filter(|((f, _), p)| *f == key.0 && **p == key.1)
+                .map(|((_, g), _)| g.clone())
+                .collect();
+            grids.sort();
+            let opened = VdbFile::open_grids(&key.0, &grids, key.1)?;
+            self.files.insert(key.clone(), opened);
         }
-        Ok(&self.files[&path])
+        Ok(&self.files[&key])
     }
 
     /// Adds a grid whose finest voxel edge in scene units is `voxel`; returns its slot.

@@ -319,11 +319,15 @@ impl Scene {
     pub fn field(&self) -> Result<crate::field::Field> {
         let outputs = self.file.graph_outputs();
         let render = &self.file.render;
-        let precision = render.precision.for_spp(render.spp);
-        let field =
-            crate::field::Field::compile_with(&self.file.density, &self.base, &outputs, precision)
-                .and_then(|f| f.check_bounded().map(|_| f))
-                .with_context(|| format!("scene {}", self.path.display()))?;
+        let field = crate::field::Field::compile_with(
+            &self.file.density,
+            &self.base,
+            &outputs,
+            render.precision,
+            render.spp,
+        )
+        .and_then(|f| f.check_bounded().map(|_| f))
+        .with_context(|| format!("scene {}", self.path.display()))?;
         Ok(field)
     }
 

@@ -65,9 +65,9 @@ pub(super) mod bridge {
     }
 
     /// How a float grid read by `ReadMode::Parallel` holds its values: full precision, half
-    /// (refused where a value would overflow), half where every value fits (else full), or
-    /// 8 bits a value over each leaf's range (NanoVDB's Fp8; refused where a value is not
-    /// finite).
+    /// (refused where a value would overflow), half where every value fits (else full), 8
+    /// bits a value over each leaf's range (NanoVDB's Fp8; refused where a value is not
+    /// finite), or Fp8 where every value is finite (else as `HalfIfFits`).
     #[derive(Debug)]
     #[repr(u8)]
     enum Precision {
@@ -75,6 +75,7 @@ pub(super) mod bridge {
         Half,
         HalfIfFits,
         Fp8,
+        Fp8IfFits,
     }
 
     #[derive(Clone, Debug)]

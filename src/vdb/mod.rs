@@ -147,12 +147,15 @@ impl Reader {
 /// itself); or 8 bits a value (a quarter; NanoVDB's Fp8: per leaf of 8^3 voxels an offset and
 /// a scale spanning its values, each value rounded to within 1/510 of the leaf's range).
 /// Double and vec3 grids, and grids of files older than 2013, are held at full precision.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Deserialize, serde::Serialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
-    /// Half for a grid whose values half holds (none beyond 65504, the largest not below
-    /// 2^-14), in a render of at most [`Precision::AUTO_HALF_SPP`] samples per pixel; full
-    /// otherwise.
+    /// The smallest that holds the grid's values and whose rounding stays a tenth of the
+    /// render's noise or less ([`Precision::resolve`]): fp8 where every value is finite,
+    /// else half where the values fit it (none beyond 65504, the largest not below 2^-14),
+    /// else full.
     #[default]
     Auto,
     Full,
@@ -160,6 +163,9 @@ pub enum Precision {
     Half,
     /// 8 bits a value; a grid with a NaN or infinite value is refused.
     Fp8,
+    /// What `auto` becomes where fp8 would show: half where the values fit it, else full.
+    #[serde(skip)]
+    AutoHalf,
 }
 
 impl Precision {
@@ -168,6 +174,9 @@ impl Precision {
     /// relative standard error of 1/sqrt(spp); half stays a tenth of it or less up to
     /// (2^11 / 10)^2 samples.
     pub const AUTO_HALF_SPP: u32 = 41_943;
+    /// Fp8's rounding moves a value by at most 1/510 of its leaf's range, which bounds the
+    /// density's local majorant: a tenth of 1/sqrt(spp) or less up to (510 / 10)^2 samples.
+    pub const AUTO_FP8_SPP: u32 = 2_601;
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -175,21 +184,27 @@ impl Precision {
             Precision::Full => "full",
             Precision::Half => "half",
             Precision::Fp8 => "fp8",
+            Precision::AutoHalf => "auto (half or full)",
         }
     }
 
-    /// The precision a render of `spp` samples per pixel asks for: `auto` becomes full
-    /// beyond [`Precision::AUTO_HALF_SPP`].
-    pub fn for_spp(self, spp: u32) -> Precision {
+    /// What a grid asks for in a render of `spp` samples per pixel, `density_only` where
+    /// the grid feeds the density alone (no emission, albedo or motion: a value read
+    /// through a steep map, a temperature into blackbody emission, multiplies its rounding):
+    /// `auto` allows fp8 for those up to [`Precision::AUTO_FP8_SPP`], half up to
+    /// [`Precision::AUTO_HALF_SPP`], and is full beyond.
+    pub fn resolve(self, spp: u32, density_only: bool) -> Precision {
         match self {
-            Precision::Auto if spp > Self::AUTO_HALF_SPP => Precision::Full,
+            Precision::Auto | Precision::AutoHalf if spp > Self::AUTO_HALF_SPP => Precision::Full,
+            Precision::Auto if !density_only || spp > Self::AUTO_FP8_SPP => Precision::AutoHalf,
             p => p,
         }
     }
 
     fn bridge(self) -> bridge::Precision {
         match self {
-            Precision::Auto => bridge::Precision::HalfIfFits,
+            Precision::Auto => bridge::Precision::Fp8IfFits,
+            Precision::AutoHalf => bridge::Precision::HalfIfFits,
             Precision::Full => bridge::Precision::Full,
             Precision::Half => bridge::Precision::Half,
             Precision::Fp8 => bridge::Precision::Fp8,
