@@ -314,17 +314,22 @@ impl Scene {
         Scene::parse(&text, path, overrides)
     }
 
-    /// The compiled density graph, with the outputs the emission reads; fails unless the
-    /// medium is bounded.
+    /// The compiled density graph, with the outputs the emission reads, its grids held at
+    /// the render's precision; fails unless the medium is bounded.
     pub fn field(&self) -> Result<crate::field::Field> {
+        self.field_at(self.file.render.precision)
+    }
+
+    /// The same with its grids held at `precision` (a bake reads them at full precision:
+    /// its grid is a reference, and is held as the render asks when it is read back).
+    pub fn field_at(&self, precision: crate::vdb::Precision) -> Result<crate::field::Field> {
         let outputs = self.file.graph_outputs();
-        let render = &self.file.render;
         let field = crate::field::Field::compile_with(
             &self.file.density,
             &self.base,
             &outputs,
-            render.precision,
-            render.spp,
+            precision,
+            self.file.render.spp,
         )
         .and_then(|f| f.check_bounded().map(|_| f))
         .with_context(|| format!("scene {}", self.path.display()))?;
@@ -369,7 +374,7 @@ impl Scene {
         dir: &Path,
         h: f32,
     ) -> Result<(Scene, crate::field::bake::BakeReport)> {
-        let field = self.field()?;
+        let field = self.field_at(crate::vdb::Precision::Full)?;
         let path = dir.join(format!("baked_{h}.vdb"));
         let report = crate::field::bake::bake(&field, h, &path, crate::vdb::Storage::Float)?;
         let mut twin = self.clone();

@@ -13,7 +13,7 @@ use std::time::Instant;
 /// The graph of the scene at `path`: `n` evaluations, then bakes at its default voxel size
 /// and half of it.
 pub fn run(path: &Path, n: usize) -> Result<()> {
-    let field = Scene::load(path)?.field()?;
+    let field = Scene::load(path)?.field_at(crate::vdb::Precision::Full)?;
     octaves(n);
     eval(&field, n)?;
     let h = field.bake_voxel();
