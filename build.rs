@@ -6,6 +6,9 @@ fn main() {
         // cc follows the cargo profile; unoptimised test builds would sample ~19x slower.
         .opt_level(2)
         .flag_if_supported("-Wno-deprecated-declarations")
+        // An Fp8 value is offset + scale * code, computed as the renderer computes it (Rust
+        // never fuses the two): a fused one could round above the majorant built from it.
+        .flag("-ffp-contract=off")
         .compile("nulltrack_vdb");
     for lib in ["openvdb", "tbb", "Imath-3_1"] {
         println!("cargo:rustc-link-lib={lib}");

@@ -171,9 +171,11 @@ struct LeafStore {
                 code_lo = std::min(code_lo, code);
                 code_hi = std::max(code_hi, code);
             }
-            // offset + scale * code is monotonic in the code (scale >= 0).
+            // offset + scale * code is monotonic in the code (scale >= 0); a leaf whose
+            // range reaches float's limit may round to infinity there.
             lo = fp8_value(offset, scale, code_lo);
             hi = fp8_value(offset, scale, code_hi);
+            if (!std::isfinite(lo) || !std::isfinite(hi)) nonfinite = true;
         }
         ranges[i] = Range{lo, hi};
     }
@@ -846,15 +848,19 @@ struct GridReader : openvdb::io::Archive {
         if (kind != Precision::Half) return store;
         float largest = 0;
         for (size_t i = 0; i < records.size(); ++i)
-            largest = std::max({largest, std::abs(store->ranges[i].lo), std::abs(store->ranges[i].hi)});
+            if (store->ranges[i].lo <= store->ranges[i].hi)  // a leaf with a finite value
+                largest = std::max({largest, std::abs(store->ranges[i].lo),
+                                    std::abs(store->ranges[i].hi)});
         bool over = store->overflow;
-        auto tile = g.tree().cbeginValueAll();
-        tile.setMaxDepth(tile.getLeafDepth() - 1);
-        for (; tile; ++tile) {
-            const float v = *tile, h = store->held(v);
+        auto add = [&](float v) {
+            const float h = store->held(v);
             over |= std::isfinite(v) && !std::isfinite(h);
             if (std::isfinite(h)) largest = std::max(largest, std::abs(h));
-        }
+        };
+        add(g.background());
+        auto tile = g.tree().cbeginValueAll();
+        tile.setMaxDepth(tile.getLeafDepth() - 1);
+        for (; tile; ++tile) add(*tile);
         if (precision == Precision::Half && over)
             throw Refusal("grid '" + g.getName() +
                           "' holds values beyond half precision's range (65504): render it "

@@ -158,11 +158,15 @@ pub fn reference(
     let mut scene = base.clone();
     Method::Bound.configure(&mut scene.file, 0.0);
     scene.file.render.seed = 7919;
+    // Its grids held as a render of its own samples would hold them.
+    scene.file.render.spp = spp;
     // The scene, and the render settings the reference keeps from it.
     let r = &scene.file.render;
     let settings = format!(
-        "max_depth {}, transmittance {:?}",
-        r.max_depth, r.transmittance
+        "max_depth {}, transmittance {:?}, {}",
+        r.max_depth,
+        r.transmittance,
+        r.precision.key(spp)
     );
     let key = format!(
         "{}-{:016x}",

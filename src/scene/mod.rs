@@ -365,7 +365,8 @@ impl Scene {
     /// scene with that grid as its density (the albedo, emission and motion read the graph as
     /// before).
     pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
-        self.baked_twin_at(dir, self.field()?.bake_voxel())
+        let h = self.field()?.bake_voxel();
+        self.baked_twin_at(dir, h)
     }
 
     /// The same at voxel size `h` (into `dir/baked_{h}.vdb`).

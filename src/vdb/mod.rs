@@ -201,6 +201,14 @@ impl Precision {
         }
     }
 
+    /// How a render of `spp` samples at this precision holds its grids (those feeding the
+    /// density alone, then the others): what partials of one render, and a cached
+    /// reference, must agree on.
+    pub fn key(self, spp: u32) -> String {
+        let held = |d| self.resolve(spp, d).as_str();
+        format!("precision {} / {}", held(true), held(false))
+    }
+
     fn bridge(self) -> bridge::Precision {
         match self {
             Precision::Auto => bridge::Precision::Fp8IfFits,

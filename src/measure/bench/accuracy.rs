@@ -31,6 +31,8 @@ pub fn run(
     let render = |method: Method, seed: u64, pass_spp: u32, precision: Option<Precision>| {
         let mut s = method.scene(&scene, 0.0, Path::new(""))?;
         s.file.render.seed = seed;
+        // Grids held as a render of these samples holds them.
+        s.file.render.spp = spp;
         if let Some(p) = precision {
             s.file.render.precision = p;
         }

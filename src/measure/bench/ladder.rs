@@ -28,7 +28,9 @@ pub fn run(
     if levels == 0 || spp == 0 || ref_spp == 0 {
         anyhow::bail!("the bake ladder needs at least one level and one sample per pixel");
     }
-    let base = Scene::load_with(path, overrides)?;
+    let mut base = Scene::load_with(path, overrides)?;
+    // Grids held as renders of these samples hold them.
+    base.file.render.spp = spp;
     let never = super::never();
     let render = |scene: &Scene, spp: u32| -> Result<(Renderer, f64, f64)> {
         let t = Instant::now();
@@ -43,6 +45,7 @@ pub fn run(
     // The reference with other random numbers than the renders it judges.
     let mut other = base.clone();
     other.file.render.seed = base.file.render.seed.wrapping_add(1);
+    other.file.render.spp = ref_spp;
     let (reference, ..) = render(&other, ref_spp)?;
     let error = |r: &Renderer| {
         let (a, b) = (r.film(), reference.film());
