@@ -1036,18 +1036,22 @@ std::unique_ptr<ScalarGrid> VdbFile::component_grid(rust::Str name_str, uint8_t 
 std::unique_ptr<BoxSampler> ScalarGrid::box_sampler() const {
     const LeafStore* store = impl->store.get();
     if (!store) return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(impl->grid));
-    // OpenVDB's sampler reads leaf buffers: a copy of the grid with its values as held.
-    const FloatGrid::Ptr copy = impl->grid->deepCopy();
-    for (auto leaf = copy->tree().beginLeaf(); leaf; ++leaf) {
-        leaf->buffer().allocate();
-        float* d = leaf->buffer().data();
-        for (int n = 0; n < 512; ++n) d[n] = store->at(leaf->transientData(), n);
+    try {
+        // OpenVDB's sampler reads leaf buffers: a copy of the grid with its values as held.
+        const FloatGrid::Ptr copy = impl->grid->deepCopy();
+        for (auto leaf = copy->tree().beginLeaf(); leaf; ++leaf) {
+            leaf->buffer().allocate();
+            float* d = leaf->buffer().data();
+            for (int n = 0; n < 512; ++n) d[n] = store->at(leaf->transientData(), n);
+        }
+        auto tile = copy->tree().beginValueAll();
+        tile.setMaxDepth(tile.getLeafDepth() - 1);
+        for (; tile; ++tile) tile.setValue(store->held(*tile));
+        copy->tree().root().setBackground(store->held(copy->background()), false);
+        return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(copy));
+    } catch (const std::exception& e) {
+        fail(impl->where, e);
     }
-    auto tile = copy->tree().beginValueAll();
-    tile.setMaxDepth(tile.getLeafDepth() - 1);
-    for (; tile; ++tile) tile.setValue(store->held(*tile));
-    copy->tree().root().setBackground(store->held(copy->background()), false);
-    return std::make_unique<BoxSampler>(std::make_unique<BoxSampler::Impl>(copy));
 }
 
 TreeInventory ScalarGrid::inventory() const {

@@ -124,7 +124,7 @@ fn test_points(lo: Vec3, hi: Vec3, seed: u64) -> Vec<Vec3> {
 
 /// The flat tree's lookups against OpenVDB's BoxSampler at `pts`; how many read non-zero.
 fn assert_flat_matches_openvdb(grid: &ScalarGrid, pts: &[Vec3], what: &str) -> usize {
-    let (mut ours, mut theirs) = (grid.sampler(), grid.box_sampler());
+    let (mut ours, mut theirs) = (grid.sampler(), grid.box_sampler().unwrap());
     let mut nonzero = 0;
     for p in pts {
         let (a, b) = (ours.sample(*p), theirs.sample(*p));

@@ -142,7 +142,7 @@ pub(super) mod bridge {
             component: u8,
         ) -> Result<UniquePtr<ScalarGrid>>;
 
-        fn box_sampler(self: &ScalarGrid) -> UniquePtr<BoxSampler>;
+        fn box_sampler(self: &ScalarGrid) -> Result<UniquePtr<BoxSampler>>;
         fn range_over_box(self: &ScalarGrid, lo: Vec3d, hi: Vec3d) -> Result<ValueRange>;
         fn inventory(self: &ScalarGrid) -> TreeInventory;
         fn world_to_index(self: &ScalarGrid, world: Vec3d) -> Vec3d;

@@ -368,10 +368,11 @@ impl ScalarGrid {
         Sampler::new(self.flat.clone())
     }
 
-    pub fn box_sampler(&self) -> BoxSampler {
-        BoxSampler {
-            inner: self.inner.box_sampler(),
-        }
+    /// OpenVDB's own sampler over the grid (a copy of it with its values as held, where
+    /// nulltrack holds them).
+    pub fn box_sampler(&self) -> Result<BoxSampler> {
+        let inner = (self.inner.box_sampler()).map_err(|e| anyhow::anyhow!("{}", e.what()))?;
+        Ok(BoxSampler { inner })
     }
 
     /// The minimum and maximum of every value a trilinear lookup inside the world box can

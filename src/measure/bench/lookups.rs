@@ -80,7 +80,7 @@ pub fn run(file: &Path, grid: &str, n: usize) -> Result<()> {
     );
     for coherent in [true, false] {
         let pts = lookup_points(lo, hi, voxel, n, coherent, 7);
-        let mut openvdb = grid.box_sampler();
+        let mut openvdb = grid.box_sampler()?;
         let base = ns_per_lookup(&pts, 5, |p| openvdb.sample(p));
         let mut ours = grid.sampler();
         let fast = ns_per_lookup(&pts, 5, |p| ours.sample(p));
