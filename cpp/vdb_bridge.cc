@@ -450,9 +450,9 @@ struct VdbFile::Impl {
     // The float grids' values held by nulltrack, by tree (an instance shares its parent's).
     std::map<const openvdb::TreeBase*, std::shared_ptr<const LeafStore>> stores;
 
-    const LeafStore* store_of(const GridBase& g) const {
+    std::shared_ptr<const LeafStore> store_of(const GridBase& g) const {
         const auto it = stores.find(&g.baseTree());
-        return it == stores.end() ? nullptr : it->second.get();
+        return it == stores.end() ? nullptr : it->second;
     }
 };
 
@@ -932,7 +932,7 @@ FileInfo VdbFile::info(bool ranges) const {
         f.version = text(impl->version);
         if (impl->meta) f.metadata = metadata_of(*impl->meta);
         for (const auto& g : *impl->grids)
-            if (g) f.grids.push_back(info_of(*g, ranges, impl->store_of(*g)));
+            if (g) f.grids.push_back(info_of(*g, ranges, impl->store_of(*g).get()));
         return f;
     } catch (const std::exception& e) {
         fail(impl->path, e);
@@ -986,8 +986,7 @@ std::unique_ptr<ScalarGrid> VdbFile::scalar_grid(rust::Str name_str) const {
     try {
         if (auto f = openvdb::GridBase::constGrid<FloatGrid>(found)) {
             impl_out->grid = f;
-            const auto it = impl->stores.find(&f->baseTree());
-            if (it != impl->stores.end()) impl_out->store = it->second;
+            impl_out->store = impl->store_of(*f);
         } else if (auto d = openvdb::GridBase::constGrid<openvdb::DoubleGrid>(found)) {
             // Densities are sampled in single precision: convert once, keeping sparsity.
             auto converted = FloatGrid::create(std::make_shared<FloatGrid::TreeType>(d->tree()));

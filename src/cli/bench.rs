@@ -108,7 +108,7 @@ pub enum BenchWhat {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
         /// Add the asset baked at 1/10 of its voxel size (1000x the voxels: the Blender
-        /// cloud's 436M, 1.35 GB on disk, in a temporary folder), at half and full precision.
+        /// cloud's 436M, 1.35 GB on disk, in a temporary folder), at auto and full precision.
         #[arg(long)]
         big: bool,
     },

@@ -98,7 +98,7 @@ pub struct RenderSpec {
     pub estimator: crate::tracking::Estimator,
     #[serde(default)]
     pub transmittance: crate::tracking::Transmittance,
-    /// How float grids hold their values: "auto", "full" or "half" (`vdb::Precision`).
+    /// How float grids hold their values: "auto", "full", "half" or "fp8" (`vdb::Precision`).
     #[serde(default)]
     pub precision: crate::vdb::Precision,
 }
@@ -365,8 +365,9 @@ impl Scene {
     /// scene with that grid as its density (the albedo, emission and motion read the graph as
     /// before).
     pub fn baked_twin(&self, dir: &Path) -> Result<(Scene, crate::field::bake::BakeReport)> {
-        let h = self.field()?.bake_voxel();
-        self.baked_twin_at(dir, h)
+        let field = self.field_at(crate::vdb::Precision::Full)?;
+        let h = field.bake_voxel();
+        self.bake_twin(dir, &field, h)
     }
 
     /// The same at voxel size `h` (into `dir/baked_{h}.vdb`).
@@ -375,9 +376,18 @@ impl Scene {
         dir: &Path,
         h: f32,
     ) -> Result<(Scene, crate::field::bake::BakeReport)> {
-        let field = self.field_at(crate::vdb::Precision::Full)?;
+        self.bake_twin(dir, &self.field_at(crate::vdb::Precision::Full)?, h)
+    }
+
+    /// The twin of `field` (this scene's, read at full precision) baked at `h`.
+    fn bake_twin(
+        &self,
+        dir: &Path,
+        field: &crate::field::Field,
+        h: f32,
+    ) -> Result<(Scene, crate::field::bake::BakeReport)> {
         let path = dir.join(format!("baked_{h}.vdb"));
-        let report = crate::field::bake::bake(&field, h, &path, crate::vdb::Storage::Float)?;
+        let report = crate::field::bake::bake(field, h, &path, crate::vdb::Storage::Float)?;
         let mut twin = self.clone();
         let baked = single_vdb_graph(&path, "density")?;
         if twin.file.graph_outputs().is_empty() {

@@ -12,9 +12,9 @@ use std::time::Instant;
 /// How a render's cost grows, in this process: one row per setting, changing one thing at a
 /// time from the scene as given (`passes` passes of `pass_spp`, all threads): image size (1/4
 /// and 4x the pixels), samples (half, twice), the asset's voxel count (its density baked at
-/// its own voxel size and at 1/2, 1/4 and 1/128^(1/3) of it: 8x, 64x and 128x the voxels; the
-/// 128x at full precision too; with `big`, at 1/10 of it, 1000x: the Blender cloud's 436M
-/// voxels), and threads (1 and all). Set-up is loading and the majorant; first image is
+/// its own voxel size and at 1/2, 1/4 and 1/128^(1/3) of it: 8x, 64x and 128x the voxels; with
+/// `big`, at 1/10 of it, 1000x: the Blender cloud's 436M voxels; the 128x and 1000x at full
+/// precision too), and threads (1 and all). Set-up is loading and the majorant; first image is
 /// set-up and the first pass; render is the passes; peak is the process's resident memory
 /// over the row; cpu ns per sample (render time x threads / samples) stays flat where cost
 /// is linear in samples. Medians of `runs` runs.
