@@ -7,7 +7,9 @@
 #                              slurm-wlm and pip's openjd-cli (into $OPENJD_VENV) for the
 #                              scheduler tests, Debian's blender for the comparison with
 #                              Blender's own renders (and its compositor reading our EXR
-#                              layers), pip's OpenEXR (into $NULLTRACK_PY_VENV) to list them
+#                              layers), pip's OpenEXR, pytest, numpy and usd-core (into
+#                              $NULLTRACK_PY_VENV: the Python module's tests, Pixar's USD
+#                              writing their stages, and a reader of our EXR layers)
 set -euo pipefail
 missing=()
 command -v c++ >/dev/null 2>&1 || missing+=(g++)
@@ -36,9 +38,9 @@ if $tests; then
         "$venv/bin/pip" install -q openjd-cli
     fi
     py=${NULLTRACK_PY_VENV:-/tmp/nulltrack-py-venv}
-    if ! "$py/bin/python" -c 'import OpenEXR' >/dev/null 2>&1; then
-        echo "setup: installing OpenEXR's Python reader into $py" >&2
+    if ! "$py/bin/python" -c 'import OpenEXR, pytest, numpy, pxr' >/dev/null 2>&1; then
+        echo "setup: installing OpenEXR's Python reader, pytest, numpy and usd-core into $py" >&2
         python3 -m venv "$py"
-        "$py/bin/pip" install -q openexr
+        "$py/bin/pip" install -q openexr pytest numpy usd-core
     fi
 fi

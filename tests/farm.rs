@@ -161,7 +161,7 @@ fn a_job_in_parts_through_the_library_merges_into_the_whole_job() {
             .run(&never, |_| {})
             .unwrap();
         assert_eq!(done[0].passes.len(), if k == 1 { 1 } else { 2 }, "part {k}");
-        parts.push(done[0].output.exr.clone());
+        parts.push(done[0].output.as_ref().unwrap().exr.clone());
     }
     let merged = merge_files(&parts, &d.join("merged.exr"), None, false, true).unwrap();
     assert_eq!(merged.passes, vec![(1, 5)]);

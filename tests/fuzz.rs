@@ -695,3 +695,40 @@ fn bad_display_addresses_name_the_flag_or_render_without_a_viewer() {
     eprintln!("display addresses: {outcomes:?}");
     assert!(outcomes.refused >= 9, "{outcomes:?}");
 }
+
+#[test]
+fn mutated_usd_stages_are_clear_errors_or_render_finite_images() {
+    // The shipped stage as text and as binary (written by the openusd crate), beside the
+    // assets folder its fields name; each mutated as the VDB files are.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::os::unix::fs::symlink(asset(""), d.join("assets")).unwrap();
+    let usda = d.join("fire.usda");
+    std::fs::copy(scene("fire.usda"), &usda).unwrap();
+    let stage = openusd::usd::Stage::open(usda.to_str().unwrap()).unwrap();
+    stage
+        .root_layer()
+        .export(d.join("fire.usdc").to_str().unwrap())
+        .unwrap();
+    let mut rng = Rng::new(2026, 31);
+    let mut outcomes = Outcomes::default();
+    let out = d.join("out.exr");
+    for ext in ["usda", "usdc"] {
+        let bytes = std::fs::read(d.join(format!("fire.{ext}"))).unwrap();
+        ok(&render_tiny(
+            d.join(format!("fire.{ext}")).to_str().unwrap(),
+            &out,
+            &[],
+        ));
+        for k in 0..60 {
+            let path = d.join(format!("m{k}.{ext}"));
+            std::fs::write(&path, mutate(&bytes, k % 4, &mut rng)).unwrap();
+            let p = path.to_str().unwrap();
+            let run = render_tiny(p, &out, &[]);
+            outcomes.record(&run, &format!("{ext} mutation {k}"), &[p], Some(&out));
+        }
+    }
+    assert_no_temp_files(d);
+    eprintln!("usd stages: {outcomes:?}");
+    assert_eq!(outcomes.ok + outcomes.refused, 120);
+}

@@ -953,7 +953,8 @@ fn every_shipped_scene_renders_from_the_repository() {
     for dir in [scene(""), scene("stress"), test_data("")] {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
-            if path.extension().is_some_and(|e| e == "toml") {
+            if path.extension().is_some_and(|e| e == "toml") || nulltrack::scene::usd::is_usd(&path)
+            {
                 scenes.push(path);
             }
         }
@@ -961,7 +962,8 @@ fn every_shipped_scene_renders_from_the_repository() {
     assert!(scenes.len() > 10, "found only {scenes:?}");
     let small = ["camera.resolution=[16, 16]".to_string()];
     for path in scenes {
-        let mut s = Scene::load_with(&path, &small).unwrap_or_else(|e| panic!("{e:#}"));
+        let framing = nulltrack::scene::Framing::default();
+        let (mut s, _) = Scene::open(&path, &framing, &small).unwrap_or_else(|e| panic!("{e:#}"));
         if let Ok(first) = s.at_frame(1) {
             s = first; // a sequence renders its first frame
         }

@@ -53,6 +53,10 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Read a USD stage's volume, fields, transforms and camera and exit 0, or 1 on an error:
+    /// run by nulltrack in a child process before it reads a stage (as check-vdb).
+    #[command(hide = true)]
+    CheckUsd { file: PathBuf },
     /// Read a .vdb file and exit 0, or 1 on an error: run by nulltrack itself in a child
     /// process before it reads a file, so that a file that crashes OpenVDB cannot take the
     /// renderer down.
@@ -97,14 +101,18 @@ fn rendering() {
 
 pub fn run(cli: Cli) -> Result<()> {
     let _ = ctrlc::set_handler(on_interrupt);
-    if !matches!(cli.command, Command::CheckVdb { .. }) {
+    if !matches!(
+        cli.command,
+        Command::CheckVdb { .. } | Command::CheckUsd { .. }
+    ) {
         match std::env::current_exe() {
-            Ok(exe) => nulltrack::vdb::check_files_with(exe),
+            Ok(exe) => nulltrack::vdb::check_files_with(exe, Vec::new()),
             Err(e) => bail!("cannot find this program's own file, to read VDB files safely: {e}"),
         }
     }
     match cli.command {
         Command::CheckVdb { file, grids } => tools::check_vdb(&file, &grids),
+        Command::CheckUsd { file } => nulltrack::scene::usd::check(&file),
         Command::Info { file, json } => tools::info(&file, json),
         Command::Bake(args) => tools::bake(args),
         Command::Render(args) => render::render(args),

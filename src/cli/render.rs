@@ -4,7 +4,7 @@ use super::{load_scene, parse_res, rendering};
 use anyhow::{Result, bail};
 use nulltrack::job::output::OutputSpec;
 use nulltrack::job::{Event, Job, Passes};
-use nulltrack::scene::{Scene, Up};
+use nulltrack::scene::{Framing, Scene, Up};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -169,25 +169,15 @@ fn parse_range(s: &str) -> Result<(u32, u32), String> {
 /// The scene the flags describe: the file (or a bare VDB's scene) with `--set`, then the
 /// flags as typed edits, checked again.
 fn scene(args: &RenderArgs) -> Result<Scene> {
-    let mut scene = if args.input.extension().is_some_and(|e| e == "vdb") {
-        let (scene, chose) = Scene::for_vdb(
-            &args.input,
-            args.grid.as_deref(),
-            args.up,
-            args.motion_blur,
-            &args.overrides,
-        )?;
-        eprintln!("{}: {chose}", args.input.display());
-        scene
-    } else if args.motion_blur {
-        anyhow::bail!(
-            "--motion-blur is for a .vdb input; {} is a scene file: blur it with a [motion] \
-             table (see the README's \"Motion blur\")",
-            args.input.display()
-        );
-    } else {
-        Scene::load_with(&args.input, &args.overrides)?
+    let framing = Framing {
+        grid: args.grid.clone(),
+        up: args.up,
+        motion_blur: args.motion_blur,
     };
+    let (mut scene, chose) = Scene::open(&args.input, &framing, &args.overrides)?;
+    if let Some(chose) = chose {
+        eprintln!("{}: {chose}", args.input.display());
+    }
     let f = &mut scene.file;
     let r = &mut f.render;
     r.spp = args.spp.unwrap_or(r.spp);
@@ -221,6 +211,7 @@ pub fn render(args: RenderArgs) -> Result<()> {
         resume: args.resume.clone(),
         frames: args.frames,
         output: OutputSpec {
+            write: true,
             exr: args.output.clone(),
             png: !args.no_png,
             exposure: args.exposure,
@@ -288,15 +279,15 @@ pub fn render(args: RenderArgs) -> Result<()> {
         Event::Finished { rendered: r } => {
             bar.finish_and_clear();
             let total: f64 = r.passes.iter().map(|p| p.seconds).sum();
-            let pngs = r
-                .output
+            let Some(out) = &r.output else { return };
+            let pngs = out
                 .png
                 .as_ref()
                 .map(|p| format!(" and {}", p.display()))
                 .unwrap_or_default();
             println!(
                 "wrote {}{pngs}: {} spp in {total:.2} s (majorant built in {:.3} s), peak memory {:.0} MiB",
-                r.output.exr.display(),
+                out.exr.display(),
                 r.spp,
                 r.majorant_seconds,
                 nulltrack::measure::bench::peak_rss_bytes() as f64 / 1048576.0

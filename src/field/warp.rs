@@ -69,9 +69,36 @@ pub(super) fn check_placement(
     Ok(())
 }
 
+/// The translate, rotate and scale whose [`placement`] is `m` (to float rounding), if it is
+/// one: none if `m` shears, which they cannot hold.
+pub(crate) fn placement_of(m: Affine3A) -> Option<([f32; 3], [f32; 3], ScaleSpec)> {
+    let (s, q, t) = m.to_scale_rotation_translation();
+    let (z, y, x) = q.to_euler(EulerRot::ZYX);
+    let rotate = (Vec3::new(x, y, z) * (180.0 / std::f32::consts::PI)).to_array();
+    let uniform = (s - Vec3::splat(s.x)).abs().max_element() <= 1e-6 * s.x.abs();
+    let scale = match uniform {
+        true => ScaleSpec::Uniform(s.x),
+        false => ScaleSpec::Axes(s.to_array()),
+    };
+    let back = placement(t.to_array(), rotate, scale);
+    let size = m
+        .matrix3
+        .abs()
+        .to_cols_array()
+        .into_iter()
+        .fold(0.0, f32::max);
+    let close = (back.matrix3 - m.matrix3)
+        .abs()
+        .to_cols_array()
+        .into_iter()
+        .fold(0.0, f32::max)
+        <= 1e-5 * size;
+    (close && s.is_finite() && t.is_finite()).then_some((t.to_array(), rotate, scale))
+}
+
 /// The map from a node's own space to the scene: scale, then rotate (x, then y, then z),
 /// then translate.
-pub(super) fn placement(translate: [f32; 3], rotate: [f32; 3], scale: ScaleSpec) -> Affine3A {
+pub(crate) fn placement(translate: [f32; 3], rotate: [f32; 3], scale: ScaleSpec) -> Affine3A {
     let r = Vec3::from(rotate) * (std::f32::consts::PI / 180.0);
     Affine3A::from_scale_rotation_translation(
         Vec3::from(scale.axes()),

@@ -10,6 +10,7 @@ pub mod output;
 pub mod partial;
 
 use crate::files;
+use crate::files::image::RgbImage;
 use crate::render::{PassReport, Renderer};
 use crate::scene::Scene;
 use anyhow::{Result, bail};
@@ -107,14 +108,19 @@ pub enum Event<'a> {
 struct Planned {
     frame: Option<u32>,
     scene: Scene,
-    output: Output,
+    output: Option<Output>,
     save: Option<PathBuf>,
 }
 
 /// What a frame's render wrote.
 #[derive(Clone, Debug)]
 pub struct Rendered {
-    pub output: Output,
+    /// Where it was written (`None`: the job wrote nothing, `OutputSpec::write`).
+    pub output: Option<Output>,
+    /// The image as written, with the partial render's exact sums (`partial`).
+    pub image: RgbImage,
+    /// The passes the image holds, 1-based inclusive ranges (a resumed render's included).
+    pub held: Vec<(u32, u32)>,
     pub passes: Vec<PassReport>,
     pub spp: u32,
     pub majorant_seconds: f64,
@@ -223,8 +229,7 @@ impl Job {
     /// checked: writable, and none of them one of the render's inputs (a resume in place is
     /// allowed: the partial is read whole before the image that replaces it is written,
     /// atomically).
-    fn outputs(&self, scene: &Scene, exr: PathBuf) -> Result<(Output, Option<PathBuf>)> {
-        let output = Output::new(&self.output, exr)?;
+    fn outputs(&self, scene: &Scene, exr: PathBuf) -> Result<(Option<Output>, Option<PathBuf>)> {
         let save = scene
             .file
             .render
@@ -233,20 +238,22 @@ impl Job {
             .as_ref()
             .map(|p| scene.base.join(p));
         let mut inputs = scene.inputs();
-        let written = std::iter::once(&output.exr).chain(&output.partial);
-        files::refuse_overwriting_inputs(written.map(|p| p.as_path()), &inputs)?;
+        let output = match self.output.write {
+            true => Some(Output::new(&self.output, exr)?),
+            false => None,
+        };
+        if let Some(output) = &output {
+            let written = std::iter::once(&output.exr).chain(&output.partial);
+            files::refuse_overwriting_inputs(written.map(|p| p.as_path()), &inputs)?;
+        }
         if let Some(p) = &self.resume {
             inputs.push((p.clone(), "--resume".into()));
         }
-        let others = [
-            output.png.as_ref(),
-            output.stats_csv.as_ref(),
-            save.as_ref(),
-        ];
-        files::refuse_overwriting_inputs(
-            others.into_iter().flatten().map(|p| p.as_path()),
-            &inputs,
-        )?;
+        let others = output
+            .iter()
+            .flat_map(|o| [o.png.as_ref(), o.stats_csv.as_ref()])
+            .chain([save.as_ref()]);
+        files::refuse_overwriting_inputs(others.flatten().map(|p| p.as_path()), &inputs)?;
         Ok((output, save))
     }
 
@@ -267,7 +274,7 @@ impl Job {
         } = plan;
         let scene = &scene;
         let mut renderer = Renderer::new(scene)?;
-        if output.partial.is_some() {
+        if output.as_ref().is_some_and(|o| o.partial.is_some()) {
             partial::check_readable(renderer.film())?;
         }
         if let Some((what, grid)) = warm {
@@ -320,13 +327,16 @@ impl Job {
                 renderer.majorant.label.clone(),
             ),
         ];
+        let held = |renderer: &Renderer| -> Vec<(u32, u32)> {
+            (renderer.passes_done() > first_pass)
+                .then_some((first_pass + 1, renderer.passes_done()))
+                .into_iter()
+                .collect()
+        };
         let image = |renderer: &Renderer| {
             let partial = Partial {
                 keys: keys.clone(),
-                passes: (renderer.passes_done() > first_pass)
-                    .then_some((first_pass + 1, renderer.passes_done()))
-                    .into_iter()
-                    .collect(),
+                passes: held(renderer),
                 frozen: renderer.frozen(),
                 film: renderer.film().clone(),
                 majorant: Some(renderer.majorant.to_bytes()),
@@ -336,10 +346,10 @@ impl Job {
         // The live preview, if asked for: the image's file name in the viewer.
         let mut display = match &self.output.display {
             Some(address) => {
-                let name = output
-                    .exr
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned());
+                let exr = output
+                    .as_ref()
+                    .map_or(scene.output_path(), |o| o.exr.clone());
+                let name = exr.file_name().map(|n| n.to_string_lossy().into_owned());
                 let (d, said) = display::Display::open(
                     address,
                     &name.unwrap_or_default(),
@@ -371,22 +381,29 @@ impl Job {
                 reports.push(report.clone());
                 let done = renderer.passes_done();
                 let last = done == passes || cancel.load(Ordering::SeqCst);
-                if !last && output.write_every.is_some_and(|n| n > 0 && done % n == 0) {
-                    output.write_images(&image(renderer))?;
-                }
-                if let Some(csv) = &output.stats_csv {
-                    output::write_stats_csv(csv, &reports)?;
+                if let Some(output) = &output {
+                    if !last && output.write_every.is_some_and(|n| n > 0 && done % n == 0) {
+                        output.write_images(&image(renderer))?;
+                    }
+                    if let Some(csv) = &output.stats_csv {
+                        output::write_stats_csv(csv, &reports)?;
+                    }
                 }
                 Ok(())
             },
         )?;
         renderer.finish_learning();
-        output.write_images(&image(&renderer))?;
+        let written = image(&renderer);
+        if let Some(output) = &output {
+            output.write_images(&written)?;
+        }
         if let Some(path) = &save {
             renderer.majorant.save(path)?;
         }
         let rendered = Rendered {
             output,
+            image: written,
+            held: held(&renderer),
             passes: reports,
             spp: renderer.film().samples_per_pixel(),
             majorant_seconds: renderer.majorant.build_seconds,

@@ -9,6 +9,9 @@ use std::path::{Path, PathBuf};
 /// What a job asks of its outputs, before they are named for a scene or a frame.
 #[derive(Clone, Debug)]
 pub struct OutputSpec {
+    /// Write the images at all (false: nothing is written, the caller keeps
+    /// [`super::Rendered::image`], as a script does; the other fields but `display` are unused).
+    pub write: bool,
     /// The EXR (default: `render.output`, or the scene's name with `.exr`; a range of
     /// passes tagged with them, a frame of a sequence numbered).
     pub exr: Option<PathBuf>,
@@ -29,6 +32,7 @@ pub struct OutputSpec {
 impl Default for OutputSpec {
     fn default() -> Self {
         OutputSpec {
+            write: true,
             exr: None,
             png: true,
             exposure: 0.0,

@@ -55,6 +55,29 @@ pub fn scene_for_vdb(
     up: Option<Up>,
     motion_blur: bool,
 ) -> Result<(SceneFile, String)> {
+    framed(path, grid, up, motion_blur, None)
+}
+
+/// The same for a file placed in the scene by `placement` (a USD prim's transform): its vdb
+/// nodes translated, rotated and scaled by it, the camera framing the placed grid, the
+/// density scale the file's own (a volume scaled up is optically thicker, as in other
+/// renderers). An error if `placement` shears.
+pub(super) fn scene_for_vdb_placed(
+    path: &Path,
+    grid: Option<&str>,
+    up: Option<Up>,
+    placement: glam::Mat4,
+) -> Result<(SceneFile, String)> {
+    framed(path, grid, up, false, Some(placement))
+}
+
+fn framed(
+    path: &Path,
+    grid: Option<&str>,
+    up: Option<Up>,
+    motion_blur: bool,
+    placement: Option<glam::Mat4>,
+) -> Result<(SceneFile, String)> {
     let vdb = crate::vdb::VdbFile::open(path)?;
     let info = vdb.info()?;
     let blender = written_by_blender(&info);
@@ -105,6 +128,23 @@ pub fn scene_for_vdb(
         .scalar_grid(&g.name)?
         .positive_bounds(lo, hi)?
         .unwrap_or((lo, hi));
+    let own_extent = hi - lo;
+    let placed = match placement {
+        Some(m) => {
+            let m = glam::Affine3A::from_mat4(m);
+            let Some(p) = crate::field::warp::placement_of(m) else {
+                bail!(
+                    "{}: its transform shears or is not finite ({m:?}); nulltrack places a grid \
+                     by a translate, a rotate and a scale",
+                    path.display()
+                );
+            };
+            let placed = crate::bbox::Aabb::new(lo, hi).transformed(&m);
+            Some((p, placed.min, placed.max))
+        }
+        None => None,
+    };
+    let (lo, hi) = placed.map_or((lo, hi), |(_, lo, hi)| (lo, hi));
     let far = lo.abs().max(hi.abs()).max_element();
     if far.is_nan() || far > crate::check::MAX_COORDINATE {
         bail!(
@@ -248,6 +288,13 @@ pub fn scene_for_vdb(
     } else {
         None
     };
+    if let Some(((translate, rotate, scale), _, _)) = placed {
+        for node in density.nodes.values_mut() {
+            if let crate::field::spec::NodeSpec::Vdb(v) = node {
+                (v.translate, v.rotate, v.scale) = (translate, rotate, scale);
+            }
+        }
+    }
     let scene = SceneFile {
         camera: CameraSpec {
             eye: eye.to_array(),
@@ -270,7 +317,7 @@ pub fn scene_for_vdb(
             0.18 * light,
         ])),
         medium: MediumSpec {
-            density_scale: 60.0 / (max_value * extent.max_element()),
+            density_scale: 60.0 / (max_value * own_extent.max_element()),
             extinction: [1.0; 3],
             albedo,
             g: 0.3,

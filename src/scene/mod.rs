@@ -52,6 +52,7 @@
 
 mod for_vdb;
 mod frames;
+pub mod usd;
 
 pub use for_vdb::{Up, scene_for_vdb, single_vdb_graph};
 pub use frames::frame_path;
@@ -210,6 +211,15 @@ impl SceneFile {
     }
 }
 
+/// How a bare `.vdb` input is framed: `render FILE.vdb`'s `--grid`, `--up` and
+/// `--motion-blur` (see [`scene_for_vdb`]).
+#[derive(Clone, Debug, Default)]
+pub struct Framing {
+    pub grid: Option<String>,
+    pub up: Option<Up>,
+    pub motion_blur: bool,
+}
+
 /// A parsed scene and where it came from.
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -252,6 +262,11 @@ fn apply_override(doc: &mut toml::Table, assignment: &str) -> Result<()> {
         .and_then(|t| t.get("v").cloned())
         .unwrap_or_else(|| toml::Value::String(value.trim().to_string()));
     let parts: Vec<&str> = key.trim().split('.').collect();
+    if parts.iter().any(|p| p.trim().is_empty()) {
+        bail!(
+            "--set {assignment}: '{key}' is not a key path (names joined by dots, e.g. camera.fov)"
+        );
+    }
     let mut table = doc;
     for part in &parts[..parts.len() - 1] {
         let entry = table
@@ -423,6 +438,46 @@ impl Scene {
             Scene::parse(&toml::to_string(&file)?, path, overrides)?,
             chose,
         ))
+    }
+
+    /// The scene `input` names: a scene file, a bare `.vdb` file framed as `framing` asks, or
+    /// a USD stage's volume (`usd`; then also what was chosen for it, in a sentence);
+    /// `overrides` as for a scene file.
+    pub fn open(
+        input: &Path,
+        framing: &Framing,
+        overrides: &[String],
+    ) -> Result<(Scene, Option<String>)> {
+        if usd::is_usd(input) {
+            if framing.motion_blur || framing.grid.is_some() || framing.up.is_some() {
+                bail!(
+                    "{}: a USD stage names its grids, its up axis and its transforms itself: \
+                     --grid, --up and --motion-blur are for a .vdb input",
+                    input.display()
+                );
+            }
+            let (file, chose) = usd::scene_for_usd(input)?;
+            let scene = Scene::parse(&toml::to_string(&file)?, input, overrides)?;
+            return Ok((scene, Some(chose)));
+        }
+        if input.extension().is_some_and(|e| e == "vdb") {
+            let Framing {
+                grid,
+                up,
+                motion_blur,
+            } = framing;
+            let (scene, chose) =
+                Scene::for_vdb(input, grid.as_deref(), *up, *motion_blur, overrides)?;
+            return Ok((scene, Some(chose)));
+        }
+        if framing.motion_blur {
+            bail!(
+                "--motion-blur (motion_blur in Python) is for a .vdb input; {} is not one: \
+                 blur a scene file with a [motion] table (see the README's \"Motion blur\")",
+                input.display()
+            );
+        }
+        Ok((Scene::load_with(input, overrides)?, None))
     }
 
     /// The scene at frame `frame` of a sequence: every vdb node's `file` with its frame

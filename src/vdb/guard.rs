@@ -16,13 +16,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 
-/// The program that checks a file: run as `PROGRAM check-vdb FILE [--grid NAME]...`, it reads
-/// the file (the grids named, or all) and exits 0, or 1 on an ordinary error.
-static CHECKER: OnceLock<PathBuf> = OnceLock::new();
+/// The program that checks a file, and the arguments it takes first: run as `PROGRAM
+/// [ARGS]... check-vdb FILE [--grid NAME]...`, it reads the file (the grids named, or all)
+/// and exits 0, or 1 on an ordinary error, its message on stderr's last line after `error: `.
+static CHECKER: OnceLock<(PathBuf, Vec<String>)> = OnceLock::new();
 
-/// From now on, every `VdbFile::open` first reads the file in a child process of `program`.
-pub fn check_files_with(program: PathBuf) {
-    let _ = CHECKER.set(program);
+/// From now on, every `VdbFile::open` first reads the file in a child process of `program`
+/// (`nulltrack` itself; the Python module's interpreter, with `-m nulltrack._check`).
+pub fn check_files_with(program: PathBuf, args: Vec<String>) {
+    let _ = CHECKER.set((program, args));
 }
 
 fn signal_name(sig: i32) -> &'static str {
@@ -49,14 +51,15 @@ fn memory_cap() -> Option<u64> {
 }
 
 /// Fails if reading `path` (its `grids`, or all) crashes OpenVDB or fails (where a checker is
-/// set).
-pub(super) fn check_in_child(path: &Path, grids: Option<&[String]>) -> Result<()> {
+/// set): the checker's `check` command (`check-vdb`; `check-usd` reads a USD stage, whose
+/// reader aborts on some damaged files).
+pub(crate) fn check_in_child(check: &str, path: &Path, grids: Option<&[String]>) -> Result<()> {
     use std::os::unix::process::CommandExt;
-    let Some(program) = CHECKER.get() else {
+    let Some((program, args)) = CHECKER.get() else {
         return Ok(());
     };
     let mut command = Command::new(program);
-    command.arg("check-vdb").arg(path);
+    command.args(args).arg(check).arg(path);
     for g in grids.unwrap_or(&[]) {
         command.arg("--grid").arg(g);
     }

@@ -5,7 +5,7 @@
 pub mod export;
 mod ffi;
 mod flat;
-mod guard;
+pub(crate) mod guard;
 pub mod info;
 
 pub use guard::check_files_with;
@@ -275,7 +275,7 @@ impl VdbFile {
         }
         initialize();
         if checked {
-            guard::check_in_child(path, grids)?;
+            guard::check_in_child("check-vdb", path, grids)?;
         }
         let name = path_str(path)?;
         let inner = warnings_to_stderr(|| {
