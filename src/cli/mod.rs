@@ -136,13 +136,15 @@ fn parse_res(s: &str) -> Result<[u32; 2], String> {
     ])
 }
 
-/// A scene file with `--set` overrides and, where given, a resolution.
+/// A scene (a file, a bare VDB or a USD stage, as `render` takes it) with `--set` overrides
+/// and, where given, a resolution.
 fn load_scene(
     path: &std::path::Path,
     overrides: &[String],
     res: Option<[u32; 2]>,
 ) -> Result<nulltrack::scene::Scene> {
-    let mut scene = nulltrack::scene::Scene::load_with(path, overrides)?;
+    let framing = nulltrack::scene::Framing::default();
+    let (mut scene, _) = nulltrack::scene::Scene::open(path, &framing, overrides)?;
     if let Some(res) = res {
         scene.file.camera.resolution = res;
         scene.validate()?;

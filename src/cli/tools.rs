@@ -49,7 +49,7 @@ pub fn info(file: &Path, json: bool) -> Result<()> {
 }
 
 pub fn bake(args: BakeArgs) -> Result<()> {
-    let scene = nulltrack::scene::Scene::load(&args.scene)?;
+    let scene = super::load_scene(&args.scene, &[], None)?;
     nulltrack::files::refuse_overwriting_inputs([args.output.as_path()], &scene.inputs())?;
     let field = scene.field_at(nulltrack::vdb::Precision::Full)?;
     let h = args.voxel_size.unwrap_or(field.bake_voxel());
