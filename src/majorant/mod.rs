@@ -81,7 +81,9 @@ fn resolution(spec: &GridSpec, medium: &Medium) -> Result<UVec3> {
         Some(ResolutionSpec::Longest(n)) => longest(n),
         Some(ResolutionSpec::Axes(a)) => UVec3::from(a),
         None => match medium.field.finest_voxel() {
-            Some(v) => (extent / (4.0 * v).max(extent.max_element() / 128.0))
+            // At most 64 cells an axis: past that a cell's DDA step costs more than the
+            // tighter majorant saves (README, "How fine a majorant grid").
+            Some(v) => (extent / (4.0 * v).max(extent.max_element() / 64.0))
                 .ceil()
                 .max(Vec3::ONE)
                 .as_uvec3(),

@@ -18,8 +18,8 @@
 //! - `kind = "global"`: one value; `value`, a fixed majorant of sigma_t [the graph's bound:
 //!   exact for VDBs];
 //! - `kind = "grid"`: cells over the medium's bounds; `resolution`, cells along the longest
-//!   axis or [x, y, z] [4 voxels of the finest VDB input per cell, at most 128; 64 without
-//!   VDB inputs]; and a `source`:
+//!   axis or [x, y, z] [4 voxels of the finest VDB input per cell, at most 64 along an axis;
+//!   64 along the longest without VDB inputs]; and a `source`:
 //!   - `bound`: an interval bound per cell;
 //!   - `bake`: per-cell maxima of the density baked at `voxel_size` [the field's default bake
 //!     voxel size, `Field::bake_voxel`], widened by one voxel;
