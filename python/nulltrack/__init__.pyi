@@ -1,6 +1,7 @@
 # Type stubs for editors: the API of nulltrack's native module.
 import os
-from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, TypedDict, Union
+import pathlib
+from typing import Any, Callable, Optional, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -15,7 +16,7 @@ Progress = TypedDict(
     "Progress", {"pass": int, "passes": int, "spp": int, "seconds": float, "samples_per_second": float}
 )
 
-Overrides = Mapping[str, Any]
+Overrides = dict[str, Any]  # a dict (not any Mapping): key paths to values
 PathLike = Union[str, "os.PathLike[str]"]
 
 class Scene:
@@ -32,14 +33,14 @@ class Scene:
         (`grid`, `up` ("y" or "z") and `motion_blur` are its flags)."""
     @staticmethod
     def from_dict(
-        table: Mapping[str, Any], *, path: PathLike = "scene.toml", overrides: Optional[Overrides] = None
+        table: dict[str, Any], *, path: PathLike = "scene.toml", overrides: Optional[Overrides] = None
     ) -> "Scene":
         """A scene laid out as a scene file's tables; relative files start from path's directory."""
     def with_overrides(self, overrides: Overrides) -> "Scene": ...
     def at_frame(self, frame: int) -> "Scene": ...
     def to_toml(self) -> str: ...
     @property
-    def path(self) -> str: ...
+    def path(self) -> pathlib.Path: ...
     @property
     def framing(self) -> Optional[str]:
         """For a bare .vdb: what was chosen (grids, up axis, emission), in a sentence."""
@@ -67,13 +68,13 @@ class Render:
     @property
     def interrupted(self) -> bool: ...
     @property
-    def path(self) -> Optional[str]: ...
+    def path(self) -> Optional[pathlib.Path]: ...
     @property
     def attributes(self) -> list[Tuple[str, str]]: ...
     def save(self, path: PathLike, *, png: bool = False, partial: bool = True, exposure: float = 0.0) -> None: ...
 
 def render(
-    scene: Union[Scene, PathLike, Mapping[str, Any]],
+    scene: Union[Scene, PathLike, dict[str, Any]],
     *,
     spp: Optional[int] = None,
     pass_spp: Optional[int] = None,
@@ -104,7 +105,7 @@ def merge(
     partial: bool = True,
 ) -> Render: ...
 def learn(
-    scene: Union[Scene, PathLike, Mapping[str, Any]],
+    scene: Union[Scene, PathLike, dict[str, Any]],
     output: PathLike,
     *,
     passes: int = 8,

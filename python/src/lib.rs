@@ -18,7 +18,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -35,10 +35,23 @@ fn error(e: anyhow::Error) -> PyErr {
     Error::new_err(format!("{e:#}"))
 }
 
+/// How deep a scene value nests (lists in dicts...): deeper is refused, not recursed into.
+const MAX_DEPTH: usize = 32;
+
 /// A Python value as a scene value (`what` names it in an error): bool, int, float, str, a
 /// path, a list or tuple, a dict, or a numpy scalar or array.
 fn toml_value(what: &str, v: &Bound<PyAny>) -> PyResult<toml::Value> {
+    toml_nested(what, v, 0)
+}
+
+fn toml_nested(what: &str, v: &Bound<PyAny>, depth: usize) -> PyResult<toml::Value> {
     use toml::Value;
+    if depth > MAX_DEPTH {
+        return Err(PyTypeError::new_err(format!(
+            "{what}: nested more than {MAX_DEPTH} deep (a list or dict that holds itself?)"
+        )));
+    }
+    let deeper = |w: &str, item: &Bound<PyAny>| toml_nested(w, item, depth + 1);
     if v.is_instance_of::<PyBool>() {
         return Ok(Value::Boolean(v.extract()?));
     }
@@ -55,22 +68,22 @@ fn toml_value(what: &str, v: &Bound<PyAny>) -> PyResult<toml::Value> {
         return Ok(Value::String(v.extract()?));
     }
     if let Ok(d) = v.cast::<PyDict>() {
-        return Ok(Value::Table(toml_table(what, d)?));
+        return Ok(Value::Table(toml_table(what, d, depth)?));
     }
     if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
         let items = v.try_iter()?;
         return items
-            .map(|item| toml_value(what, &item?))
+            .map(|item| deeper(what, &item?))
             .collect::<PyResult<Vec<_>>>()
             .map(Value::Array);
     }
     if v.hasattr("__fspath__")? {
         let os = v.py().import("os")?;
-        return toml_value(what, &os.call_method1("fspath", (v,))?);
+        return deeper(what, &os.call_method1("fspath", (v,))?);
     }
     // numpy: arrays and scalars know their Python values.
     if v.hasattr("tolist")? {
-        return toml_value(what, &v.call_method0("tolist")?);
+        return deeper(what, &v.call_method0("tolist")?);
     }
     let kind = v.get_type().name()?;
     Err(PyTypeError::new_err(format!(
@@ -79,13 +92,13 @@ fn toml_value(what: &str, v: &Bound<PyAny>) -> PyResult<toml::Value> {
     )))
 }
 
-fn toml_table(what: &str, d: &Bound<PyDict>) -> PyResult<toml::Table> {
+fn toml_table(what: &str, d: &Bound<PyDict>, depth: usize) -> PyResult<toml::Table> {
     d.iter()
         .map(|(k, v)| {
             let key: String = k.extract().map_err(|_| {
                 PyTypeError::new_err(format!("{what}: the key {k} is not a string"))
             })?;
-            let value = toml_value(&format!("{what}.{key}"), &v)?;
+            let value = toml_nested(&format!("{what}.{key}"), &v, depth + 1)?;
             Ok((key, value))
         })
         .collect()
@@ -130,6 +143,7 @@ impl PyScene {
     #[new]
     #[pyo3(signature = (path, *, overrides=None, grid=None, up=None, motion_blur=false))]
     fn new(
+        py: Python<'_>,
         path: PathBuf,
         overrides: Option<&Bound<PyDict>>,
         grid: Option<String>,
@@ -147,8 +161,11 @@ impl PyScene {
             up,
             motion_blur,
         };
-        let (scene, framing) =
-            Scene::open(&path, &framing, &override_strings(overrides)?).map_err(error)?;
+        let overrides = override_strings(overrides)?;
+        // Reading a VDB file or a stage (in a checking child, then here) takes a while.
+        let (scene, framing) = py
+            .detach(|| Scene::open(&path, &framing, &overrides))
+            .map_err(error)?;
         Ok(PyScene { scene, framing })
     }
 
@@ -161,7 +178,7 @@ impl PyScene {
         path: PathBuf,
         overrides: Option<&Bound<PyDict>>,
     ) -> PyResult<Self> {
-        let table = toml_table("scene", table)?;
+        let table = toml_table("scene", table, 0)?;
         let text = toml::to_string(&table).map_err(|e| error(e.into()))?;
         let path = std::path::absolute(&path).unwrap_or(path);
         let scene = Scene::parse(&text, &path, &override_strings(overrides)?).map_err(error)?;
@@ -234,7 +251,7 @@ fn scene_of(scene: &Bound<PyAny>, overrides: Option<&Bound<PyDict>>) -> PyResult
     } else if let Ok(d) = scene.cast::<PyDict>() {
         return PyScene::from_dict(d, PathBuf::from("scene.toml"), overrides);
     } else if let Ok(path) = scene.extract::<PathBuf>() {
-        return PyScene::new(path, overrides, None, None, false);
+        return PyScene::new(scene.py(), path, overrides, None, None, false);
     } else {
         let kind = scene.get_type().name()?;
         return Err(PyTypeError::new_err(format!(
@@ -565,7 +582,9 @@ fn render(
         interrupted: last.interrupted,
         path: last.output.map(|o| o.exr),
         passes: last.held,
-        image: last.image,
+        image: last
+            .image
+            .ok_or_else(|| Error::new_err("the job kept no image"))?,
     })
 }
 
@@ -651,10 +670,18 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     // Every file is first read by a child process of this interpreter, so that a file that
     // crashes OpenVDB cannot take the caller down (see nulltrack's `vdb::guard`).
+    // The child imports this very package (the directory above it first on its path), not
+    // one its working directory might hold.
     let exe: Option<PathBuf> = py.import("sys")?.getattr("executable")?.extract()?;
-    if let Some(exe) = exe.filter(|e| !e.as_os_str().is_empty()) {
-        let args = ["-m", "nulltrack._check"].map(String::from).to_vec();
-        nulltrack::vdb::check_files_with(exe, args);
+    let file: PathBuf = m.getattr("__file__")?.extract()?;
+    let packages = file.parent().and_then(Path::parent).map(Path::to_path_buf);
+    if let (Some(exe), Some(dir)) = (exe.filter(|e| !e.as_os_str().is_empty()), packages) {
+        let run = format!(
+            "import sys; sys.path.insert(0, {dir:?}); from nulltrack._check import main; \
+             sys.exit(main(sys.argv[1:]))",
+            dir = dir.to_string_lossy()
+        );
+        nulltrack::vdb::check_files_with(exe, vec!["-c".into(), run]);
     }
     m.add("Error", py.get_type::<Error>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

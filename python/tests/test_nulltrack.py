@@ -118,15 +118,16 @@ def test_progress_is_told_every_pass_and_a_raising_callback_stops_the_render(tmp
 
 def test_ctrl_c_stops_after_the_pass_in_flight_and_keeps_what_was_rendered(tmp_path):
     out = tmp_path / "interrupted.exr"
-    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
-    timer.start()
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            nulltrack.render(CLOUD, spp=3000, pass_spp=1, overrides=SMALL, output=out)
-    finally:
-        timer.cancel()
+
+    def interrupt(p):
+        # A SIGINT as the terminal sends it, while the render is surely running.
+        if p["pass"] == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        nulltrack.render(CLOUD, spp=3000, pass_spp=1, overrides=SMALL, output=out, progress=interrupt)
     held = nulltrack.merge([out]).passes
-    assert held[0][0] == 1 and held[0][1] < 3000
+    assert held[0][0] == 1 and 3 <= held[0][1] < 3000
 
 
 def test_the_gil_is_released_while_passes_render():
@@ -214,6 +215,7 @@ FUZZ = [
     (dict(overrides={"camera.fov": 2**80}), TypeError, "64 bits"),
     (dict(overrides={3: 1}), TypeError, "not a string"),
     (dict(overrides={"camera.fov": None}), TypeError, "NoneType"),
+    (dict(overrides={"camera.eye": [[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]}), TypeError, "nested"),
     (dict(spp=0), nulltrack.Error, "spp"),
     (dict(spp=-1), OverflowError, ""),
     (dict(resolution=(100000, 100000)), nulltrack.Error, "resolution"),

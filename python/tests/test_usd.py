@@ -33,6 +33,8 @@ def write_stage(path, vdb="./fire.vdb", camera=True, **change):
         m = Gf.Matrix4d(1)
         m.SetRow(1, Gf.Vec4d(0.5, 1, 0, 0))
         x.AddTransformOp().Set(m)
+    elif "flat" in change:
+        x.AddScaleOp().Set(Gf.Vec3f(1, 1, 0))
     else:
         x.AddRotateXYZOp().Set(Gf.Vec3f(*ROTATE))
         x.AddScaleOp().Set(Gf.Vec3f(SCALE, SCALE, SCALE))
@@ -42,7 +44,11 @@ def write_stage(path, vdb="./fire.vdb", camera=True, **change):
         else:
             a = UsdVol.OpenVDBAsset.Define(stage, f"/World/fire/{name}")
         file = change.get("other_file", vdb) if name == "temperature" else vdb
-        a.GetFilePathAttr().Set(Sdf.AssetPath(file))
+        if change.get("sampled"):
+            # A sequence as Houdini writes it: the file path sampled in time, no default.
+            a.GetFilePathAttr().Set(Sdf.AssetPath(file), Usd.TimeCode(1))
+        else:
+            a.GetFilePathAttr().Set(Sdf.AssetPath(file))
         a.GetFieldNameAttr().Set(name)
         if "index" in change:
             a.GetFieldIndexAttr().Set(change["index"])
@@ -141,6 +147,19 @@ def test_usda_usdc_and_usdz_render_the_same_pixels(stage_dir):
     np.testing.assert_array_equal(images[0], images[2])
 
 
+def test_a_time_sampled_file_path_is_relative_to_the_stage(stage_dir, monkeypatch):
+    # In usdc: the openusd crate's text parser does not take time-sampled asset paths yet
+    # (a clear error, below).
+    write_stage(stage_dir / "sampled.usda", sampled=True).Export(str(stage_dir / "sampled.usdc"))
+    write_stage(stage_dir / "fire.usda")
+    monkeypatch.chdir("/")
+    with pytest.raises(nulltrack.Error, match="sampled.usda: not a USD stage nulltrack can read"):
+        nulltrack.Scene(stage_dir / "sampled.usda")
+    a = nulltrack.render(stage_dir / "sampled.usdc", spp=2, overrides=SMALL)
+    b = nulltrack.render(stage_dir / "fire.usda", spp=2, overrides=SMALL)
+    np.testing.assert_array_equal(a.image, b.image)
+
+
 def test_without_a_camera_the_stage_is_framed(stage_dir):
     write_stage(stage_dir / "fire.usda", camera=False)
     scene = nulltrack.Scene(stage_dir / "fire.usda")
@@ -157,6 +176,7 @@ def test_without_a_camera_the_stage_is_framed(stage_dir):
     [
         (dict(no_volume=True), "no volume"),
         (dict(shear=True), "shears"),
+        (dict(flat=True), "shears or is not finite"),
         (dict(index=2), "fieldIndex 2"),
         (dict(field3d="temperature"), "not an OpenVDBAsset"),
         (dict(other_file="./other.vdb"), "two files"),

@@ -87,13 +87,13 @@ pub(crate) fn placement_of(m: Affine3A) -> Option<([f32; 3], [f32; 3], ScaleSpec
         .to_cols_array()
         .into_iter()
         .fold(0.0, f32::max);
+    // `all` fails on NaN (a zero scale makes the rotation NaN), where a max would skip it.
     let close = (back.matrix3 - m.matrix3)
-        .abs()
         .to_cols_array()
         .into_iter()
-        .fold(0.0, f32::max)
-        <= 1e-5 * size;
-    (close && s.is_finite() && t.is_finite()).then_some((t.to_array(), rotate, scale))
+        .all(|d| d.abs() <= 1e-5 * size);
+    let finite = s.is_finite() && t.is_finite() && rotate.iter().all(|r| r.is_finite());
+    (close && finite && s.abs().min_element() > 0.0).then_some((t.to_array(), rotate, scale))
 }
 
 /// The map from a node's own space to the scene: scale, then rotate (x, then y, then z),

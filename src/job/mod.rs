@@ -117,8 +117,9 @@ struct Planned {
 pub struct Rendered {
     /// Where it was written (`None`: the job wrote nothing, `OutputSpec::write`).
     pub output: Option<Output>,
-    /// The image as written, with the partial render's exact sums (`partial`).
-    pub image: RgbImage,
+    /// The image as written, with the partial render's exact sums (`partial`): the last
+    /// frame's only (a sequence's earlier frames are dropped once the next is done).
+    pub image: Option<RgbImage>,
     /// The passes the image holds, 1-based inclusive ranges (a resumed render's included).
     pub held: Vec<(u32, u32)>,
     pub passes: Vec<PassReport>,
@@ -208,7 +209,7 @@ impl Job {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        let mut done = Vec::new();
+        let mut done: Vec<Rendered> = Vec::new();
         let mut warm: Option<(String, Vec<u8>)> = None;
         for plan in planned {
             let prev = warm.as_ref().map(|(what, m)| (what.as_str(), m.as_slice()));
@@ -216,6 +217,9 @@ impl Job {
             let (r, learned) = pool.install(|| self.frame(plan, prev, cancel, &mut on))?;
             on(Event::Finished { rendered: &r });
             let interrupted = r.interrupted;
+            if let Some(previous) = done.last_mut() {
+                previous.image = None;
+            }
             done.push(r);
             if interrupted {
                 break;
@@ -402,7 +406,7 @@ impl Job {
         }
         let rendered = Rendered {
             output,
-            image: written,
+            image: Some(written),
             held: held(&renderer),
             passes: reports,
             spp: renderer.film().samples_per_pixel(),

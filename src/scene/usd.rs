@@ -70,6 +70,7 @@ fn fields_of(
     stage: &usd::Stage,
     volume: &vol::Volume,
     time: usd::TimeCode,
+    base: &Path,
     what: &str,
 ) -> Result<Vec<Field>> {
     let mut fields = Vec::new();
@@ -80,17 +81,22 @@ fn fields_of(
                  (nulltrack reads OpenVDB fields only)"
             );
         };
-        let attr = asset.file_path_attr();
-        let value = match attr.get::<sdf::Value>()? {
-            Some(v) => Some(v),
-            None => attr.get_at::<sdf::Value>(time)?,
+        // Every value at the rendered time (a time sample wins over the default, which it
+        // falls back to). A path the reader did not resolve (a time sample's) is relative to
+        // the stage's directory.
+        let file = match asset.file_path_attr().get_at::<sdf::Value>(time)? {
+            Some(sdf::Value::AssetPath(a)) => match a.resolved_path() {
+                Some(r) => PathBuf::from(r),
+                None => base.join(a.as_str()),
+            },
+            Some(sdf::Value::String(s)) => base.join(s),
+            _ => PathBuf::new(),
         };
-        let file = match value {
-            Some(sdf::Value::AssetPath(a)) => a.resolved_path().unwrap_or(a.as_str()).to_string(),
-            Some(sdf::Value::String(s)) => s,
-            _ => bail!("{what}: field '{name}' ({target}) has no filePath"),
-        };
-        if let Some(index) = asset.field_index_attr().get::<i32>()?.filter(|i| *i != 0) {
+        if file.as_os_str().is_empty() || file == base {
+            bail!("{what}: field '{name}' ({target}) has no filePath");
+        }
+        let index = asset.field_index_attr().get_at::<i32>(time)?;
+        if let Some(index) = index.filter(|i| *i != 0) {
             bail!(
                 "{what}: field '{name}' ({target}) asks for fieldIndex {index}; nulltrack reads \
                  a grid by its name (the first of that name: fieldIndex 0)"
@@ -98,14 +104,14 @@ fn fields_of(
         }
         let grid = asset
             .field_name_attr()
-            .get::<tf::Token>()?
+            .get_at::<tf::Token>(time)?
             .map(|t| t.to_string())
             .filter(|g| !g.is_empty())
             .unwrap_or_else(|| name.clone());
         fields.push(Field {
             name,
             prim: target.to_string(),
-            file: PathBuf::from(file),
+            file,
             grid,
         });
     }
@@ -117,9 +123,9 @@ const FOCAL_LENGTH: f32 = 50.0;
 const HORIZONTAL_APERTURE: f32 = 20.955;
 const VERTICAL_APERTURE: f32 = 15.2908;
 
-/// A float attribute's value, or USD's fallback.
-fn float_or(attr: usd::Attribute, fallback: f32) -> Result<f32> {
-    Ok(match attr.get::<sdf::Value>()? {
+/// A float attribute's value at `time`, or USD's fallback.
+fn float_or(attr: usd::Attribute, time: usd::TimeCode, fallback: f32) -> Result<f32> {
+    Ok(match attr.get_at::<sdf::Value>(time)? {
         Some(sdf::Value::Float(v)) => v,
         Some(sdf::Value::Double(v)) => v as f32,
         _ => fallback,
@@ -175,9 +181,11 @@ pub fn scene_for_usd(path: &Path) -> Result<(SceneFile, String)> {
         .map(|f| format!("{} -> grid '{}'", f.name, f.grid))
         .collect();
     let mut said = format!(
-        "USD volume {} (fields {} of {}), placed by its transform, {} up",
+        "USD volume {} (fields {}; the density from '{}', the file's other grids by their \
+         names as for a bare .vdb, of {}), placed by its transform, {} up",
         m.volume,
         mapped.join(", "),
+        density.name,
         density.file.display(),
         if m.up == Up::Z { "z" } else { "y" }
     );
@@ -279,7 +287,8 @@ fn read_stage(path: &Path, where_: &str) -> Result<Mapped> {
     let time = usd::TimeCode::new(stage.start_time_code());
     let volume = vol::Volume::get(&stage, volume_path.clone())?
         .with_context(|| format!("{what}: not a Volume"))?;
-    let fields = fields_of(&stage, &volume, time, &what)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let fields = fields_of(&stage, &volume, time, base, &what)?;
     let density = fields
         .iter()
         .position(|f| f.name == "density")
@@ -304,7 +313,14 @@ fn read_stage(path: &Path, where_: &str) -> Result<Mapped> {
         }
         _ => Up::Y,
     };
-    let placement = world_transform(&stage, volume_path, time)?.as_mat4();
+    let placement = world_transform(&stage, volume_path, time)?;
+    if placement.row(3) != glam::DVec4::W {
+        bail!(
+            "{what}: its transform is projective (last row {:?}), not affine",
+            placement.row(3)
+        );
+    }
+    let placement = placement.as_mat4();
     let camera = match cameras.first() {
         Some(c) => Some(camera_of(&stage, c, time, where_)?),
         None => None,
@@ -329,7 +345,7 @@ fn camera_of(
 ) -> Result<StageCamera> {
     let camera = geom::Camera::get(stage, c.clone())?
         .with_context(|| format!("{where_}: {c} is not a Camera"))?;
-    if let Some(sdf::Value::Token(p)) = camera.projection_attr().get::<sdf::Value>()?
+    if let Some(sdf::Value::Token(p)) = camera.projection_attr().get_at::<sdf::Value>(time)?
         && p.as_str() != "perspective"
     {
         bail!(
@@ -337,9 +353,9 @@ fn camera_of(
              (perspective)"
         );
     }
-    let focal = float_or(camera.focal_length_attr(), FOCAL_LENGTH)?;
-    let h_ap = float_or(camera.horizontal_aperture_attr(), HORIZONTAL_APERTURE)?;
-    let v_ap = float_or(camera.vertical_aperture_attr(), VERTICAL_APERTURE)?;
+    let focal = float_or(camera.focal_length_attr(), time, FOCAL_LENGTH)?;
+    let h_ap = float_or(camera.horizontal_aperture_attr(), time, HORIZONTAL_APERTURE)?;
+    let v_ap = float_or(camera.vertical_aperture_attr(), time, VERTICAL_APERTURE)?;
     let sane = |v: f32| v.is_finite() && v > 0.0 && v < 1e6;
     if !(sane(focal) && sane(h_ap) && sane(v_ap)) {
         bail!(

@@ -88,6 +88,12 @@ pub(crate) fn check_in_child(check: &str, path: &Path, grids: Option<&[String]>)
             program.display()
         ),
     };
+    if let Some(sig @ (libc::SIGINT | libc::SIGTERM)) = out.status.signal() {
+        bail!(
+            "{}: reading it was interrupted (signal {sig})",
+            path.display()
+        );
+    }
     if let Some(sig) = out.status.signal() {
         bail!(
             "{}: the file is corrupted: reading it made OpenVDB fail with {} (signal {sig}); \
