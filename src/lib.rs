@@ -14,7 +14,8 @@
 //!   maps);
 //! - `film`: the pixels' sums, and the layers beside the beauty (alpha, light layers, albedo,
 //!   depth) with the `[film]` keys;
-//! - `scene`: the scene file, parsed and validated in one place;
+//! - `scene`: the scene file, parsed and validated in one place, and the scenes made for a bare
+//!   VDB file or a USD stage;
 //! - `render`: the integrator and the pass driver;
 //! - `job`: what a render runs: which passes, frames, resume, warm starts, where it writes,
 //!   partial renders that merge exactly (farm work), the live preview;
