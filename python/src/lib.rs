@@ -11,8 +11,8 @@
 
 use nulltrack::files::image::RgbImage;
 use nulltrack::job::output::{Output, OutputSpec};
-use nulltrack::job::{self, Event, Job, Passes, partial};
-use nulltrack::scene::{Framing, Scene};
+use nulltrack::job::{self, Event, Job, Passes};
+use nulltrack::scene::{Edits, Framing, Scene};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyTypeError};
@@ -492,15 +492,14 @@ fn render(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<PyRender> {
     let mut scene = scene_of(scene, overrides)?.scene;
-    let r = &mut scene.file.render;
-    r.spp = spp.unwrap_or(r.spp);
-    r.pass_spp = pass_spp.unwrap_or(r.pass_spp);
-    r.seed = seed.unwrap_or(r.seed);
-    r.max_depth = max_depth.unwrap_or(r.max_depth);
-    if let Some((w, h)) = resolution {
-        scene.file.camera.resolution = [w, h];
-    }
-    scene.validate().map_err(error)?;
+    let edits = Edits {
+        spp,
+        pass_spp,
+        seed,
+        max_depth,
+        resolution: resolution.map(|(w, h)| [w, h]),
+    };
+    scene.edit(&edits).map_err(error)?;
     let passes = match (passes, part) {
         (Some(_), Some(_)) => return Err(Error::new_err("passes and part: give one of them")),
         (Some((first, last)), None) => Passes::Range { first, last },
@@ -605,13 +604,7 @@ fn merge(
         None if majorant_out.is_some() => {
             anyhow::bail!("majorant_out: give an output too (the merge writes both)")
         }
-        None => {
-            let read = parts
-                .iter()
-                .map(|p| Ok((p.display().to_string(), partial::Partial::read(p)?)))
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            partial::merge(&read)
-        }
+        None => job::merge_partials(&parts),
     });
     let merged = merged.map_err(error)?;
     let mut r = PyRender::of(merged.image(&[]), merged.passes.clone(), 0.0);
@@ -632,22 +625,16 @@ fn learn(
     resolution: Option<(u32, u32)>,
     overrides: Option<&Bound<PyDict>>,
 ) -> PyResult<()> {
-    let mut scene = scene_of(scene, overrides)?.scene;
-    let [w, h] = scene.file.camera.resolution;
-    let (w, h) = resolution.unwrap_or((w.div_ceil(2), h.div_ceil(2)));
-    scene.file.camera.resolution = [w, h];
-    scene.validate().map_err(error)?;
+    let scene = scene_of(scene, overrides)?.scene;
+    let res = resolution.map(|(w, h)| [w, h]);
     let cancel = AtomicBool::new(false);
     let learned = wait_for(
         py,
         &cancel,
-        |_tx| -> anyhow::Result<()> {
-            nulltrack::files::refuse_overwriting_inputs([output.as_path()], &scene.inputs())?;
-            job::learn(&scene, passes, &cancel)?.majorant.save(&output)
-        },
+        |_tx| job::learn_into(&scene, passes, res, &output, &cancel),
         |_, _| Ok(()),
     )?;
-    learned.map_err(error)
+    learned.map(drop).map_err(error)
 }
 
 /// Reads a VDB file (its `grids`, or all) and raises on an error: what `nulltrack._check`

@@ -4,7 +4,7 @@ use super::{load_scene, parse_res, rendering};
 use anyhow::{Result, bail};
 use nulltrack::job::output::OutputSpec;
 use nulltrack::job::{Event, Job, Passes};
-use nulltrack::scene::{Framing, Scene, Up};
+use nulltrack::scene::{Edits, Framing, Scene, Up};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -178,17 +178,17 @@ fn scene(args: &RenderArgs) -> Result<Scene> {
     if let Some(chose) = chose {
         eprintln!("{}: {chose}", args.input.display());
     }
-    let f = &mut scene.file;
-    let r = &mut f.render;
-    r.spp = args.spp.unwrap_or(r.spp);
-    r.pass_spp = args.pass_spp.unwrap_or(r.pass_spp);
-    r.seed = args.seed.unwrap_or(r.seed);
-    r.max_depth = args.max_depth.unwrap_or(r.max_depth);
     if let Some(m) = &args.majorant {
-        r.majorant.load = Some(std::path::absolute(m).unwrap_or_else(|_| m.clone()));
+        scene.file.render.majorant.load =
+            Some(std::path::absolute(m).unwrap_or_else(|_| m.clone()));
     }
-    f.camera.resolution = args.res.unwrap_or(f.camera.resolution);
-    scene.validate()?;
+    scene.edit(&Edits {
+        spp: args.spp,
+        pass_spp: args.pass_spp,
+        seed: args.seed,
+        max_depth: args.max_depth,
+        resolution: args.res,
+    })?;
     Ok(scene)
 }
 
@@ -335,19 +335,17 @@ pub fn merge(args: MergeArgs) -> Result<()> {
 
 pub fn learn(args: LearnArgs) -> Result<()> {
     let mut scene = load_scene(&args.scene, &args.overrides, None)?;
-    let [w, h] = args.res.unwrap_or_else(|| {
-        let [w, h] = scene.file.camera.resolution;
-        [w.div_ceil(2), h.div_ceil(2)]
-    });
-    scene.file.camera.resolution = [w, h];
-    scene.validate()?;
     if let Some(f) = args.frame {
         scene = scene.at_frame(f)?;
     }
-    nulltrack::files::refuse_overwriting_inputs([args.output.as_path()], &scene.inputs())?;
     let start = std::time::Instant::now();
-    let renderer = nulltrack::job::learn(&scene, args.passes, &Default::default())?;
-    renderer.majorant.save(&args.output)?;
+    let [w, h] = nulltrack::job::learn_into(
+        &scene,
+        args.passes,
+        args.res,
+        &args.output,
+        &Default::default(),
+    )?;
     println!(
         "learned the majorant of {} in {} passes of 1 spp at {w}x{h} ({:.2} s); wrote {}",
         args.scene.display(),

@@ -427,6 +427,36 @@ pub fn learn(scene: &Scene, passes: u32, cancel: &AtomicBool) -> Result<Renderer
     Ok(renderer)
 }
 
+/// The pilot into a file: [`learn`] at `res` (default: a quarter of the scene's pixels), its
+/// majorant written to `output` (refused if `output` is one of the scene's inputs). Returns
+/// the resolution it learned at.
+pub fn learn_into(
+    scene: &Scene,
+    passes: u32,
+    res: Option<[u32; 2]>,
+    output: &Path,
+    cancel: &AtomicBool,
+) -> Result<[u32; 2]> {
+    let mut scene = scene.clone();
+    let [w, h] = scene.file.camera.resolution;
+    let res = res.unwrap_or([w.div_ceil(2), h.div_ceil(2)]);
+    scene.file.camera.resolution = res;
+    scene.validate()?;
+    files::refuse_overwriting_inputs([output], &scene.inputs())?;
+    learn(&scene, passes, cancel)?.majorant.save(output)?;
+    Ok(res)
+}
+
+/// Reads partial renders and merges them (see [`partial::merge`]), naming the file in every
+/// error.
+pub fn merge_partials(parts: &[PathBuf]) -> Result<Partial> {
+    let read: Vec<(String, Partial)> = parts
+        .iter()
+        .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
+        .collect::<Result<_>>()?;
+    partial::merge(&read)
+}
+
 /// Merges partial renders into `output` (itself a partial, with a PNG preview if `png`), and
 /// their learned majorants into `majorant_out`; refuses partials of different renders and
 /// overlapping passes, naming the file.
@@ -458,11 +488,7 @@ pub fn merge_files(
         majorant_out,
     ];
     files::refuse_overwriting_inputs(outputs.into_iter().flatten(), &inputs)?;
-    let read: Vec<(String, Partial)> = parts
-        .iter()
-        .map(|p| Ok((p.display().to_string(), Partial::read(p)?)))
-        .collect::<Result<_>>()?;
-    let merged = partial::merge(&read)?;
+    let merged = merge_partials(parts)?;
     if majorant_out.is_some() && merged.majorant.is_none() {
         bail!("the partials carry no majorant grid to merge");
     }

@@ -220,6 +220,17 @@ pub struct Framing {
     pub motion_blur: bool,
 }
 
+/// A render's typed edits of its scene (the command line's `--spp`, `--pass-spp`, `--seed`,
+/// `--max-depth`, `--res`; the Python module's keywords): `None` keeps the scene's value.
+#[derive(Clone, Debug, Default)]
+pub struct Edits {
+    pub spp: Option<u32>,
+    pub pass_spp: Option<u32>,
+    pub seed: Option<u64>,
+    pub max_depth: Option<u32>,
+    pub resolution: Option<[u32; 2]>,
+}
+
 /// A parsed scene and where it came from.
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -527,6 +538,18 @@ impl Scene {
             ));
         }
         inputs
+    }
+
+    /// Applies `edits`, then checks the scene again.
+    pub fn edit(&mut self, edits: &Edits) -> Result<()> {
+        let r = &mut self.file.render;
+        r.spp = edits.spp.unwrap_or(r.spp);
+        r.pass_spp = edits.pass_spp.unwrap_or(r.pass_spp);
+        r.seed = edits.seed.unwrap_or(r.seed);
+        r.max_depth = edits.max_depth.unwrap_or(r.max_depth);
+        let camera = &mut self.file.camera;
+        camera.resolution = edits.resolution.unwrap_or(camera.resolution);
+        self.validate()
     }
 
     /// Checks the scene again after typed edits (the command line's flags).
