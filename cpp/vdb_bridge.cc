@@ -19,6 +19,7 @@
 #include <atomic>
 #include <map>
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
 #include <cstring>
 #include <fstream>
@@ -63,6 +64,23 @@ rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
     return out;
 }
 
+// An array of n T's in memory mapped for it, which the kernel may back by pages of 2 MiB
+// (transparent huge pages, asked for by madvise), zero until first touched, by the thread
+// that touches it. A render's lookups wander over a large grid's values: in pages of 4 KiB
+// nearly every one missed the TLB as well as the cache.
+struct Unmap {
+    size_t bytes;
+    void operator()(void* p) const { ::munmap(p, bytes); }
+};
+template <typename T> using Pages = std::unique_ptr<T[], Unmap>;
+template <typename T> Pages<T> pages(size_t n) {
+    const size_t bytes = std::max<size_t>(n * sizeof(T), 1);
+    void* p = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) throw std::bad_alloc();
+    ::madvise(p, bytes, MADV_HUGEPAGE);  // advice: refused or ignored, the pages stay small
+    return Pages<T>(static_cast<T*>(p), Unmap{bytes});
+}
+
 // A float grid's leaf values held by nulltrack rather than in OpenVDB's leaf buffers, which
 // stay unallocated (the tree holds the topology, the tiles and the transform): leaf i's 512
 // values (z fastest), i being the leaf's transient data (its place in the file's leaf order),
@@ -75,11 +93,11 @@ struct LeafStore {
     };
     static constexpr size_t FP8_BYTES = 8 + 512;
     Precision kind = Precision::Full;
-    // Uninitialised until decoded: the decoding threads fill the pages, not one thread
-    // zeroing them first.
-    std::unique_ptr<float[]> full;
-    std::unique_ptr<uint16_t[]> halves;
-    std::unique_ptr<unsigned char[]> fp8;
+    // Filled by the decoding threads (`pages`: no thread zeroes them first); one of the
+    // three is allocated.
+    Pages<float> full{nullptr, Unmap{0}};
+    Pages<uint16_t> halves{nullptr, Unmap{0}};
+    Pages<unsigned char> fp8{nullptr, Unmap{0}};
     std::unique_ptr<Range[]> ranges;
     // Set when a finite value became infinite in half precision.
     std::atomic<bool> overflow{false};
@@ -88,9 +106,11 @@ struct LeafStore {
 
     void allocate(size_t leaves, Precision k) {
         kind = k;
-        full.reset(k == Precision::Full ? new float[leaves * 512] : nullptr);
-        halves.reset(k == Precision::Half ? new uint16_t[leaves * 512] : nullptr);
-        fp8.reset(k == Precision::Fp8 ? new unsigned char[leaves * FP8_BYTES] : nullptr);
+        full = k == Precision::Full ? pages<float>(leaves * 512) : Pages<float>(nullptr, Unmap{0});
+        halves = k == Precision::Half ? pages<uint16_t>(leaves * 512)
+                                      : Pages<uint16_t>(nullptr, Unmap{0});
+        fp8 = k == Precision::Fp8 ? pages<unsigned char>(leaves * FP8_BYTES)
+                                  : Pages<unsigned char>(nullptr, Unmap{0});
         ranges.reset(new Range[leaves]);
         overflow = nonfinite = false;
     }
@@ -159,18 +179,7 @@ struct LeafStore {
             unsigned char* leaf = fp8.get() + i * FP8_BYTES;
             std::memcpy(leaf, &offset, 4);
             std::memcpy(leaf + 4, &scale, 4);
-            unsigned char code_lo = 255, code_hi = 0;
-            for (int n = 0; n < 512; ++n) {
-                // To the nearest code (ties to even: adding 2^23 rounds in the default mode);
-                // a NaN (in a refused grid) to 0.
-                float c = (v[n] - offset) * inverse;
-                c = c >= 0.0f ? c : 0.0f;
-                c = c <= 255.0f ? c : 255.0f;
-                const auto code = static_cast<unsigned char>((c + 0x1p23f) - 0x1p23f);
-                leaf[8 + n] = code;
-                code_lo = std::min(code_lo, code);
-                code_hi = std::max(code_hi, code);
-            }
+            const auto [code_lo, code_hi] = to_codes(v, offset, inverse, leaf + 8);
             // offset + scale * code is monotonic in the code (scale >= 0); a leaf whose
             // range reaches float's limit may round to infinity there.
             lo = fp8_value(offset, scale, code_lo);
@@ -208,6 +217,34 @@ struct LeafStore {
             r.all &= !bad[j];
         }
         return r;
+    }
+
+    // 512 values as Fp8 codes, (v - offset) * inverse to the nearest code (ties to even, the
+    // default rounding mode), clamped to [0, 255], a NaN (in a refused grid) to 0; and the
+    // smallest and largest code. Sixteen at a time in SSE2 (x86-64's baseline): a scalar
+    // loop here was three quarters of decoding a grid to fp8.
+    static std::pair<unsigned char, unsigned char> to_codes(const float* v, float offset,
+                                                            float inverse, unsigned char* out) {
+        const __m128 off = _mm_set1_ps(offset), inv = _mm_set1_ps(inverse);
+        const __m128 zero = _mm_setzero_ps(), top = _mm_set1_ps(255.0f);
+        __m128i lo = _mm_set1_epi8(char(0xff)), hi = _mm_setzero_si128();
+        for (int n = 0; n < 512; n += 16) {
+            __m128i q[4];
+            for (int j = 0; j < 4; ++j) {
+                const __m128 c = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(v + n + 4 * j), off), inv);
+                // maxps returns its second operand where the first is NaN.
+                q[j] = _mm_cvtps_epi32(_mm_min_ps(_mm_max_ps(c, zero), top));
+            }
+            const __m128i codes =
+                _mm_packus_epi16(_mm_packs_epi32(q[0], q[1]), _mm_packs_epi32(q[2], q[3]));
+            _mm_storeu_si128(reinterpret_cast<__m128i*>(out + n), codes);
+            lo = _mm_min_epu8(lo, codes);
+            hi = _mm_max_epu8(hi, codes);
+        }
+        unsigned char l[16], h[16];
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(l), lo);
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(h), hi);
+        return {*std::min_element(l, l + 16), *std::max_element(h, h + 16)};
     }
 
     // 512 floats as halves (to nearest, ties to even; overflow to infinity): by F16C where
@@ -635,6 +672,8 @@ template <typename LeafT>
 void decode(int fd, const std::vector<LeafRecord<LeafT>>& records, const Layout& l,
             std::streamoff data_end, const typename LeafT::ValueType& background,
             LeafStore* store) {
+    // Runs of at most 256 records (simple_partitioner): the default partitioner hands out
+    // runs of an eighth of the grid, read and decoded whole, so one thread ended alone.
     tbb::parallel_for(
         tbb::blocked_range<size_t>(0, records.size(), 256),
         [&](const tbb::blocked_range<size_t>& r) {
@@ -677,7 +716,8 @@ void decode(int fd, const std::vector<LeafRecord<LeafT>>& records, const Layout&
                 io::readCompressedValues(in, leaf.buffer().data(), LeafT::SIZE,
                                          leaf.getValueMask(), l.half);
             }
-        });
+        },
+        tbb::simple_partitioner());
 }
 
 // The grid types whose leaves are OpenVDB's generic LeafNode<T> (values in chunks): the
