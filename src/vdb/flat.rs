@@ -110,6 +110,8 @@ impl FlatTree {
         }
         tree.nodes = build.nodes.into_iter().collect();
         tree.nodes.sort_unstable_by_key(|(k, _)| *k);
+        tree.slots = in_huge_pages(&tree.slots);
+        tree.leaves = in_huge_pages(&tree.leaves);
         tree
     }
 
@@ -201,6 +203,27 @@ impl Build {
             tree.slots[slot_index(b, c)] = id;
         }
     }
+}
+
+/// A copy of `v` in memory the kernel is asked to back by pages of 2 MiB (transparent huge
+/// pages), as the bridge holds leaf values: a lookup reads a slot and a leaf's address at
+/// random in tables of megabytes (32 MiB of slots for the 436M-voxel cloud), where pages of
+/// 4 KiB miss the TLB as well as the cache. The advice is asked before the copy touches the
+/// pages, so they are made large as they are first written; where it is refused they stay
+/// small.
+fn in_huge_pages<T: Copy>(v: &[T]) -> Vec<T> {
+    let mut out = Vec::with_capacity(v.len());
+    let bytes = v.len() * std::mem::size_of::<T>();
+    const PAGE: usize = 4096;
+    let start = (out.as_mut_ptr() as usize).next_multiple_of(PAGE);
+    let end = (out.as_mut_ptr() as usize + bytes) & !(PAGE - 1);
+    if end > start {
+        // SAFETY: advice on whole pages inside the vector's own allocation; it changes
+        // neither the memory's contents nor its ownership.
+        unsafe { libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE) };
+    }
+    out.extend_from_slice(v);
+    out
 }
 
 #[inline]
