@@ -213,7 +213,7 @@ impl Build {
 /// small.
 fn in_huge_pages<T: Copy>(v: &[T]) -> Vec<T> {
     let mut out = Vec::with_capacity(v.len());
-    let bytes = v.len() * std::mem::size_of::<T>();
+    let bytes = std::mem::size_of_val(v);
     const PAGE: usize = 4096;
     let start = (out.as_mut_ptr() as usize).next_multiple_of(PAGE);
     let end = (out.as_mut_ptr() as usize + bytes) & !(PAGE - 1);
