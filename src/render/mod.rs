@@ -35,6 +35,12 @@ const MAX_FILM_BYTES: u64 = 1 << 34;
 /// The stream of the shutter's per-pixel offsets (apart from every path's).
 const TIME: u64 = 0x7469_6d65;
 
+/// A pass renders bands of this many rows, each thread one band at a time, a band in
+/// tiles of this many columns: neighbouring paths read the same leaves while they are in
+/// the cache. Every pixel's samples come from its own stream, so the image is the same in
+/// any order.
+const TILE: usize = 8;
+
 /// Everything a pass needs, built from a scene, and the film the passes fill: the pass
 /// driver. Which passes a render runs, what it resumes from and where it writes are the
 /// job's (`crate::job`).
@@ -320,14 +326,22 @@ impl Renderer {
         let layers = &film.layers;
         let k = layers.sums();
         film.pixels
-            .par_chunks_mut(width)
-            .zip(film.sums.par_chunks_mut(width * k))
+            .par_chunks_mut(width * TILE)
+            .zip(film.sums.par_chunks_mut(width * TILE * k))
             .enumerate()
             .map_init(
                 || integrator.context(),
-                |ctx, (y, (row, row_sums))| {
-                    for (x, (pixel, sums)) in row.iter_mut().zip(row_sums.chunks_mut(k)).enumerate()
-                    {
+                |ctx, (band, (pixels, band_sums))| {
+                    let rows = pixels.len() / width;
+                    let order = (0..width.div_ceil(TILE)).flat_map(|tx| {
+                        (0..rows).flat_map(move |r| {
+                            (tx * TILE..((tx + 1) * TILE).min(width)).map(move |x| (r, x))
+                        })
+                    });
+                    for (r, x) in order {
+                        let y = band * TILE + r;
+                        let pixel = &mut pixels[r * width + x];
+                        let sums = &mut band_sums[(r * width + x) * k..(r * width + x + 1) * k];
                         let index = (y * width + x) as u64;
                         let mut rng = Rng::new(seed, index);
                         // The shutter's offset for this pixel, the same in every pass.
