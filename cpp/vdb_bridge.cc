@@ -375,19 +375,29 @@ struct RangeOverBox {
         }
     }
 
-    // An Fp8 leaf's smallest and largest codes in the box, as values (monotonic in the code).
+    // An Fp8 leaf's smallest and largest codes in the box, as values (monotonic in the code):
+    // a row of 8 codes (along z) at a time in SSE2, the codes outside the box masked to 255
+    // for the smallest and to 0 for the largest. (A byte at a time, this loop was most of
+    // building the 436M-voxel cloud's majorant.)
     void scan_fp8(size_t i, const CoordBBox& b) {
         const unsigned char* codes = store->fp8.get() + i * LeafStore::FP8_BYTES + 8;
-        unsigned char cl = 255, ch = 0;
         const int z0 = b.min().z() & 7, n = b.max().z() - b.min().z() + 1;
+        const uint64_t keep = n == 8 ? ~uint64_t(0) : ((uint64_t(1) << (8 * n)) - 1) << (8 * z0);
+        const __m128i in = _mm_cvtsi64_si128(int64_t(keep));
+        const __m128i out = _mm_cvtsi64_si128(int64_t(~keep));
+        __m128i low = _mm_set1_epi8(char(0xff)), high = _mm_setzero_si128();
         for (int x = b.min().x(); x <= b.max().x(); ++x)
             for (int y = b.min().y(); y <= b.max().y(); ++y) {
-                const unsigned char* row = codes + (((x & 7) << 6) | ((y & 7) << 3) | z0);
-                for (int k = 0; k < n; ++k) {
-                    cl = std::min(cl, row[k]);
-                    ch = std::max(ch, row[k]);
-                }
+                const __m128i row = _mm_loadl_epi64(
+                    reinterpret_cast<const __m128i*>(codes + (((x & 7) << 6) | ((y & 7) << 3))));
+                low = _mm_min_epu8(low, _mm_or_si128(row, out));
+                high = _mm_max_epu8(high, _mm_and_si128(row, in));
             }
+        // The lower 8 bytes hold the rows' codes (the upper ones read zeros).
+        unsigned char l[16], h[16];
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(l), low);
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(h), high);
+        const unsigned char cl = *std::min_element(l, l + 8), ch = *std::max_element(h, h + 8);
         const auto [offset, scale] = store->fp8_header(i);
         lo = std::min(lo, LeafStore::fp8_value(offset, scale, cl));
         hi = std::max(hi, LeafStore::fp8_value(offset, scale, ch));
