@@ -46,8 +46,13 @@ pub(super) struct FlatTree {
     slots: Vec<u32>,
     /// How the leaves hold their values.
     held: Precision,
-    /// Per leaf id, the address of its 512 values (z fastest): the grid's, or `constants`.
+    /// Per leaf id, the address of its 512 values (z fastest): the grid's, or `constants`;
+    /// only the constants' where the grid's leaves are `strided`.
     leaves: Vec<*const u8>,
+    /// Where the grid's leaves lie one after another in the bridge's store (its leaf `k` the
+    /// id `first + k`): (first, the address of leaf 0, bytes a leaf). A leaf's address is then
+    /// computed rather than read from a table of megabytes: one cache miss fewer a leaf.
+    strided: Option<(u32, *const u8, usize)>,
     /// Leaves of one value each (tiles and the background), owned here, in the tree's
     /// layout: 512 floats, 512 halves in the box's first half, or an Fp8 leaf of offset `v`,
     /// scale 0 and codes 0. Boxed, since `leaves` points into them and the vector's growth
@@ -82,6 +87,7 @@ impl FlatTree {
                 _ => Precision::Full,
             },
             leaves: Vec::new(),
+            strided: None,
             constants: Vec::new(),
             root_tiles: Vec::new(),
             grid,
@@ -99,6 +105,7 @@ impl FlatTree {
                 edge => tree.root_tiles.push((c, edge, id)),
             }
         }
+        let first = tree.leaves.len();
         for l in &inv.leaves {
             tree.leaves.push(l.data as *const u8);
             let id = tree.leaves.len() as u32 - 1;
@@ -111,6 +118,10 @@ impl FlatTree {
         tree.nodes = build.nodes.into_iter().collect();
         tree.nodes.sort_unstable_by_key(|(k, _)| *k);
         tree.slots = in_huge_pages(&tree.slots);
+        if let Some(stride) = stride_of(&tree.leaves[first..]) {
+            tree.strided = Some((first as u32, tree.leaves[first], stride));
+            tree.leaves.truncate(first);
+        }
         tree.leaves = in_huge_pages(&tree.leaves);
         tree
     }
@@ -156,8 +167,25 @@ impl FlatTree {
                 })
                 .map_or(0, |t| t.2),
         };
-        self.leaves[id as usize]
+        match self.strided {
+            // SAFETY: ids from `first` on are the store's leaves, each `stride` bytes on.
+            Some((first, base, stride)) if id >= first => unsafe {
+                base.add((id - first) as usize * stride)
+            },
+            _ => self.leaves[id as usize],
+        }
     }
+}
+
+/// The bytes from each leaf's address to the next if they are the same for all (at least
+/// two leaves, one after another upwards), else `None`.
+fn stride_of(leaves: &[*const u8]) -> Option<usize> {
+    let [a, b, ..] = leaves else { return None };
+    let stride = (*b as usize).checked_sub(*a as usize).filter(|s| *s > 0)?;
+    leaves
+        .windows(2)
+        .all(|w| w[1] as usize == w[0] as usize + stride)
+        .then_some(stride)
 }
 
 /// What building looks things up in: leaf ids by constant value, node entries by key.
