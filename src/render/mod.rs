@@ -1,7 +1,7 @@
 //! The render: passes of `pass_spp` samples per pixel over the whole image, in parallel by
 //! bands of rows (each in tiles), each pixel's samples drawn from a generator seeded by
-//! (seed, pass, pixel), so the image is the same for any number of threads. After each pass the film holds the average of
-//! all passes so far (equal weights).
+//! (seed, pass, pixel), so the image is the same for any number of threads. After each pass
+//! the film holds the average of all passes so far (equal weights).
 //!
 //! [`Renderer::pass`] is the one pass driver: it renders the next pass, lets the majorant
 //! learn (the only place it changes) and times both. Everything that renders — a job,

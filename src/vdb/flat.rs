@@ -462,3 +462,19 @@ pub fn half_to_f32(h: u16) -> f32 {
     };
     f32::from_bits(bits | sign)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::stride_of;
+
+    #[test]
+    fn only_leaves_one_stride_apart_upwards_are_strided() {
+        let at = |v: &[usize]| v.iter().map(|a| *a as *const u8).collect::<Vec<_>>();
+        assert_eq!(stride_of(&at(&[1000, 1520, 2040, 2560])), Some(520));
+        assert_eq!(stride_of(&at(&[1000, 1520, 2041])), None, "a gap");
+        assert_eq!(stride_of(&at(&[2040, 1520, 1000])), None, "downwards");
+        assert_eq!(stride_of(&at(&[1000, 1000])), None, "no stride");
+        assert_eq!(stride_of(&at(&[1000])), None, "one leaf");
+        assert_eq!(stride_of(&at(&[])), None, "none");
+    }
+}
