@@ -65,8 +65,8 @@ rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
 }
 
 // An array of n T's in memory mapped for it, which the kernel may back by pages of 2 MiB
-// (transparent huge pages, asked for by madvise), zero until first touched, by the thread
-// that touches it. A render's lookups wander over a large grid's values: in pages of 4 KiB
+// (transparent huge pages, asked for by madvise), zero-filled: each page is faulted in (and
+// placed) by the first thread that writes it. A render's lookups wander over a large grid's values: in pages of 4 KiB
 // nearly every one missed the TLB as well as the cache.
 struct Unmap {
     size_t bytes;
@@ -381,6 +381,7 @@ struct RangeOverBox {
     // building the 436M-voxel cloud's majorant.)
     void scan_fp8(size_t i, const CoordBBox& b) {
         const unsigned char* codes = store->fp8.get() + i * LeafStore::FP8_BYTES + 8;
+        // 1 <= n and z0 + n <= 8: `b` is a non-empty part of this leaf (see `visit`).
         const int z0 = b.min().z() & 7, n = b.max().z() - b.min().z() + 1;
         const uint64_t keep = n == 8 ? ~uint64_t(0) : ((uint64_t(1) << (8 * n)) - 1) << (8 * z0);
         const __m128i in = _mm_cvtsi64_si128(int64_t(keep));
@@ -393,7 +394,7 @@ struct RangeOverBox {
                 low = _mm_min_epu8(low, _mm_or_si128(row, out));
                 high = _mm_max_epu8(high, _mm_and_si128(row, in));
             }
-        // The lower 8 bytes hold the rows' codes (the upper ones read zeros).
+        // Only the lower 8 bytes hold the rows' codes: only they are reduced.
         unsigned char l[16], h[16];
         _mm_storeu_si128(reinterpret_cast<__m128i*>(l), low);
         _mm_storeu_si128(reinterpret_cast<__m128i*>(h), high);

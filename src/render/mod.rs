@@ -35,10 +35,11 @@ const MAX_FILM_BYTES: u64 = 1 << 34;
 /// The stream of the shutter's per-pixel offsets (apart from every path's).
 const TIME: u64 = 0x7469_6d65;
 
-/// A pass renders bands of this many rows, each thread one band at a time, a band in
+/// A pass renders bands of up to this many rows, each thread one band at a time, a band in
 /// tiles of this many columns: neighbouring paths read the same leaves while they are in
-/// the cache. Every pixel's samples come from its own stream, so the image is the same in
-/// any order.
+/// the cache. Bands are thinner where the image has fewer than 16 of them a thread, so that
+/// many threads still share the work evenly. Every pixel's samples come from its own
+/// stream, so the image is the same in any order.
 const TILE: usize = 8;
 
 /// Everything a pass needs, built from a scene, and the film the passes fill: the pass
@@ -325,9 +326,11 @@ impl Renderer {
         let first_sample = self.samples_done;
         let layers = &film.layers;
         let k = layers.sums();
+        let height = cam.height as usize;
+        let band_rows = (height / (16 * rayon::current_num_threads())).clamp(1, TILE);
         film.pixels
-            .par_chunks_mut(width * TILE)
-            .zip(film.sums.par_chunks_mut(width * TILE * k))
+            .par_chunks_mut(width * band_rows)
+            .zip(film.sums.par_chunks_mut(width * band_rows * k))
             .enumerate()
             .map_init(
                 || integrator.context(),
@@ -339,7 +342,7 @@ impl Renderer {
                         })
                     });
                     for (r, x) in order {
-                        let y = band * TILE + r;
+                        let y = band * band_rows + r;
                         let pixel = &mut pixels[r * width + x];
                         let sums = &mut band_sums[(r * width + x) * k..(r * width + x + 1) * k];
                         let index = (y * width + x) as u64;

@@ -49,10 +49,11 @@ pub(super) struct FlatTree {
     /// Per leaf id, the address of its 512 values (z fastest): the grid's, or `constants`;
     /// only the constants' where the grid's leaves are `strided`.
     leaves: Vec<*const u8>,
-    /// Where the grid's leaves lie one after another in the bridge's store (its leaf `k` the
-    /// id `first + k`): (first, the address of leaf 0, bytes a leaf). A leaf's address is then
-    /// computed rather than read from a table of megabytes: one cache miss fewer a leaf.
-    strided: Option<(u32, *const u8, usize)>,
+    /// Where the grid's leaves lie one after another, equally spaced (as the bridge's store
+    /// holds them; its leaf `k` is the id `first + k`): (first, leaves, the address of leaf
+    /// 0, bytes a leaf). A leaf's address is then computed, as an integer like the table's,
+    /// rather than read from a table of megabytes: one cache miss fewer a leaf.
+    strided: Option<(u32, u32, usize, usize)>,
     /// Leaves of one value each (tiles and the background), owned here, in the tree's
     /// layout: 512 floats, 512 halves in the box's first half, or an Fp8 leaf of offset `v`,
     /// scale 0 and codes 0. Boxed, since `leaves` points into them and the vector's growth
@@ -105,6 +106,8 @@ impl FlatTree {
                 edge => tree.root_tiles.push((c, edge, id)),
             }
         }
+        // Every constant leaf is made above (the background, the tiles): from here on the
+        // ids are the grid's leaves, which `strided` relies on.
         let first = tree.leaves.len();
         for l in &inv.leaves {
             tree.leaves.push(l.data as *const u8);
@@ -119,7 +122,8 @@ impl FlatTree {
         tree.nodes.sort_unstable_by_key(|(k, _)| *k);
         tree.slots = in_huge_pages(&tree.slots);
         if let Some(stride) = stride_of(&tree.leaves[first..]) {
-            tree.strided = Some((first as u32, tree.leaves[first], stride));
+            let count = (tree.leaves.len() - first) as u32;
+            tree.strided = Some((first as u32, count, tree.leaves[first] as usize, stride));
             tree.leaves.truncate(first);
         }
         tree.leaves = in_huge_pages(&tree.leaves);
@@ -168,10 +172,10 @@ impl FlatTree {
                 .map_or(0, |t| t.2),
         };
         match self.strided {
-            // SAFETY: ids from `first` on are the store's leaves, each `stride` bytes on.
-            Some((first, base, stride)) if id >= first => unsafe {
-                base.add((id - first) as usize * stride)
-            },
+            Some((first, count, base, stride)) if id >= first => {
+                debug_assert!(id - first < count, "leaf id {id} past the grid's leaves");
+                (base + (id - first) as usize * stride) as *const u8
+            }
             _ => self.leaves[id as usize],
         }
     }
@@ -236,9 +240,9 @@ impl Build {
 /// A copy of `v` in memory the kernel is asked to back by pages of 2 MiB (transparent huge
 /// pages), as the bridge holds leaf values: a lookup reads a slot and a leaf's address at
 /// random in tables of megabytes (32 MiB of slots for the 436M-voxel cloud), where pages of
-/// 4 KiB miss the TLB as well as the cache. The advice is asked before the copy touches the
-/// pages, so they are made large as they are first written; where it is refused they stay
-/// small.
+/// 4 KiB miss the TLB as well as the cache. The advice is asked before the copy writes the
+/// pages, so freshly mapped ones (glibc maps large allocations afresh) are made large as
+/// they are first written; reused heap, or a refusal, leaves them small.
 fn in_huge_pages<T: Copy>(v: &[T]) -> Vec<T> {
     let mut out = Vec::with_capacity(v.len());
     let bytes = std::mem::size_of_val(v);
