@@ -99,9 +99,11 @@ def set_attribute(node, name, value):
         setattr(node, name.lower().replace(" ", "_"), value)
 
 
-def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), depth=DEPTH):
+def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), depth=DEPTH,
+                  guided=False):
     """`half_voxel`: Blender 3.4 puts voxel ijk's value at index ijk + 0.5 (Cycles 5 at ijk,
-    as OpenVDB does), so its volume is moved back by that much."""
+    as OpenVDB does), so its volume is moved back by that much. `guided`: Cycles' volume path
+    guiding (Open PGL) on."""
     import bpy
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -143,7 +145,7 @@ def render_cycles(s, spp, seed, out, biased, half_voxel=0.0, res=(RES, RES), dep
     volume.materials.append(mat)
 
     light_and_frame(scene, s)
-    cycles_render(scene, spp, seed, out, res, depth, biased)
+    cycles_render(scene, spp, seed, out, res, depth, biased, guided=guided)
 
 
 def light_and_frame(scene, s):
@@ -181,10 +183,13 @@ def light_and_frame(scene, s):
     scene.camera = cam_obj
 
 
-def cycles_render(scene, spp, seed, out, res, depth, biased, step_rate=1.0, max_steps=None):
+def cycles_render(scene, spp, seed, out, res, depth, biased, step_rate=1.0, max_steps=None,
+                  guided=False):
     """Renders `scene` with Cycles as the README's settings say: CPU, 2 threads, no adaptive
     sampling, denoising, light threshold or clamping, box filter, Standard view, 32-bit EXR.
-    `biased` ray-marches at `step_rate` (Blender 3.4 always does), else null scattering."""
+    `biased` ray-marches at `step_rate` (Blender 3.4 always does), else null scattering;
+    `guided` turns volume path guiding on (its defaults: training over the first 128
+    samples)."""
     import bpy
     scene.render.engine = "CYCLES"
     c = scene.cycles
@@ -204,6 +209,10 @@ def cycles_render(scene, spp, seed, out, res, depth, biased, step_rate=1.0, max_
     c.volume_step_rate = step_rate
     if max_steps is not None:
         c.volume_max_steps = max_steps
+    if guided:
+        c.use_guiding = True
+        c.use_volume_guiding = True
+        c.use_surface_guiding = False
     c.pixel_filter_type = "BOX"
     c.filter_width = 1.0
     scene.render.threads_mode = "FIXED"
@@ -339,6 +348,7 @@ RENDERERS = {
     "Mitsuba 3 scalar_rgb": ("mitsuba", None),
     "Cycles unbiased (null scattering)": ("cycles", False),
     "Cycles biased (ray marching)": ("cycles", True),
+    "Cycles unbiased, volume path guiding": ("cycles", "guided"),
     "Blender 3.4.1 Cycles (ray marching)": ("cycles34", None),
 }
 
@@ -551,7 +561,8 @@ if __name__ == "__main__":
         elif kind == "mitsuba":
             render_mitsuba(s, int(spp), int(seed), out, os.path.join(work, f"{asset}.vol"))
         elif kind == "cycles":
-            render_cycles(s, int(spp), int(seed), out, json.loads(option))
+            option = json.loads(option)
+            render_cycles(s, int(spp), int(seed), out, option is True, guided=option == "guided")
         else:
             render_cycles(s, int(spp), int(seed), out, True, 0.5 * voxel_size(s["vdb"]))
     else:
