@@ -66,10 +66,10 @@ rust::Vec<MetaEntry> metadata_of(const openvdb::MetaMap& meta) {
 
 // An array of n T's in memory mapped for it, which the kernel may back by pages of 2 MiB
 // (transparent huge pages, asked for by madvise), zero-filled: each page is faulted in (and
-// placed) by the first thread that writes it. A render's lookups wander over a large grid's values: in pages of 4 KiB
-// nearly every one missed the TLB as well as the cache.
+// placed) by the first thread that writes it. A render's lookups wander over a large grid's
+// values: in pages of 4 KiB nearly every one missed the TLB as well as the cache.
 struct Unmap {
-    size_t bytes;
+    size_t bytes = 0;
     void operator()(void* p) const { ::munmap(p, bytes); }
 };
 template <typename T> using Pages = std::unique_ptr<T[], Unmap>;
@@ -95,9 +95,9 @@ struct LeafStore {
     Precision kind = Precision::Full;
     // Filled by the decoding threads (`pages`: no thread zeroes them first); one of the
     // three is allocated.
-    Pages<float> full{nullptr, Unmap{0}};
-    Pages<uint16_t> halves{nullptr, Unmap{0}};
-    Pages<unsigned char> fp8{nullptr, Unmap{0}};
+    Pages<float> full;
+    Pages<uint16_t> halves;
+    Pages<unsigned char> fp8;
     std::unique_ptr<Range[]> ranges;
     // Set when a finite value became infinite in half precision.
     std::atomic<bool> overflow{false};
@@ -106,11 +106,14 @@ struct LeafStore {
 
     void allocate(size_t leaves, Precision k) {
         kind = k;
-        full = k == Precision::Full ? pages<float>(leaves * 512) : Pages<float>(nullptr, Unmap{0});
-        halves = k == Precision::Half ? pages<uint16_t>(leaves * 512)
-                                      : Pages<uint16_t>(nullptr, Unmap{0});
-        fp8 = k == Precision::Fp8 ? pages<unsigned char>(leaves * FP8_BYTES)
-                                  : Pages<unsigned char>(nullptr, Unmap{0});
+        full.reset();
+        halves.reset();
+        fp8.reset();
+        switch (k) {
+        case Precision::Half: halves = pages<uint16_t>(leaves * 512); break;
+        case Precision::Fp8: fp8 = pages<unsigned char>(leaves * FP8_BYTES); break;
+        default: full = pages<float>(leaves * 512);
+        }
         ranges.reset(new Range[leaves]);
         overflow = nonfinite = false;
     }
@@ -241,10 +244,18 @@ struct LeafStore {
             lo = _mm_min_epu8(lo, codes);
             hi = _mm_max_epu8(hi, codes);
         }
-        unsigned char l[16], h[16];
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(l), lo);
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(h), hi);
-        return {*std::min_element(l, l + 16), *std::max_element(h, h + 16)};
+        return {min_lane(lo, 16), max_lane(hi, 16)};
+    }
+    // The smallest (largest) of the first `n` bytes of `v`.
+    static unsigned char min_lane(__m128i v, int n) {
+        unsigned char b[16];
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(b), v);
+        return *std::min_element(b, b + n);
+    }
+    static unsigned char max_lane(__m128i v, int n) {
+        unsigned char b[16];
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(b), v);
+        return *std::max_element(b, b + n);
     }
 
     // 512 floats as halves (to nearest, ties to even; overflow to infinity): by F16C where
@@ -395,10 +406,7 @@ struct RangeOverBox {
                 high = _mm_max_epu8(high, _mm_and_si128(row, in));
             }
         // Only the lower 8 bytes hold the rows' codes: only they are reduced.
-        unsigned char l[16], h[16];
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(l), low);
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(h), high);
-        const unsigned char cl = *std::min_element(l, l + 8), ch = *std::max_element(h, h + 8);
+        const unsigned char cl = LeafStore::min_lane(low, 8), ch = LeafStore::max_lane(high, 8);
         const auto [offset, scale] = store->fp8_header(i);
         lo = std::min(lo, LeafStore::fp8_value(offset, scale, cl));
         hi = std::max(hi, LeafStore::fp8_value(offset, scale, ch));

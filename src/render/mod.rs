@@ -343,8 +343,8 @@ impl Renderer {
                     });
                     for (r, x) in order {
                         let y = band * band_rows + r;
-                        let pixel = &mut pixels[r * width + x];
-                        let sums = &mut band_sums[(r * width + x) * k..(r * width + x + 1) * k];
+                        let i = r * width + x;
+                        let (pixel, sums) = (&mut pixels[i], &mut band_sums[i * k..(i + 1) * k]);
                         let index = (y * width + x) as u64;
                         let mut rng = Rng::new(seed, index);
                         // The shutter's offset for this pixel, the same in every pass.
