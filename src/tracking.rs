@@ -64,8 +64,11 @@ pub enum At {
 
 /// Walks `segments`, sampling tentative collisions at a rate the estimator chooses: each
 /// segment starts at its majorant, and `on` answers each collision with the rate of the next
-/// step (`None`: stop here); its answer to a `Leave` is ignored. Exponential distances are
-/// memoryless, so each segment starts afresh at its `t0`.
+/// step (`None`: stop here); its answer to a `Leave` is ignored. A step is an exponential
+/// optical depth `tau` at the step's rate; one that runs past a segment's end carries what it
+/// has left, `tau - rate (t1 - t)`, into the next (exponential distances are memoryless, so
+/// what is left is again exponential), and a walk draws one exponential per collision rather
+/// than one per segment it crosses.
 #[inline]
 pub fn walk_at_rates<E: Extinction>(
     segments: impl Iterator<Item = Segment>,
@@ -74,6 +77,7 @@ pub fn walk_at_rates<E: Extinction>(
     mut on: impl FnMut(&mut E, At, &Segment, &mut Rng) -> Option<f32>,
 ) -> Walk {
     let mut collisions = 0;
+    let mut tau = rng.exponential();
     for seg in segments {
         if seg.maj <= 0.0 {
             continue;
@@ -81,9 +85,16 @@ pub fn walk_at_rates<E: Extinction>(
         ext.enter(&seg, rng);
         let (mut t, mut rate) = (seg.t0, seg.maj);
         loop {
-            // At least one float further: a step below t's precision must not stall.
-            let next = (t + rng.exponential() / rate).max(t.next_up());
+            // The optical depth to the segment's end; a step inside it goes at least one
+            // float further (a step below t's precision must not stall).
+            let depth = rate * (seg.t1 - t);
+            let next = if tau < depth {
+                (t + tau / rate).max(t.next_up())
+            } else {
+                f32::INFINITY
+            };
             if next >= seg.t1 {
+                tau = (tau - depth).max(0.0);
                 on(
                     ext,
                     At::Leave {
@@ -96,6 +107,7 @@ pub fn walk_at_rates<E: Extinction>(
                 break;
             }
             collisions += 1;
+            tau = rng.exponential();
             let dt = next - t;
             t = next;
             match on(ext, At::Collision { t, dt, rate }, &seg, rng) {
@@ -203,20 +215,42 @@ pub fn free_flight(
     }
 }
 
+/// Russian roulette on a transmittance estimate `tr` (a weight window): once its largest
+/// channel `m` (in magnitude) falls below `threshold`, the walk goes on with probability `m /
+/// threshold` carrying `tr * threshold / m`, else it stops at 0. The expectation is
+/// unchanged; the lookups a walk would spend on the last tenth of its light are saved.
+/// Whether the walk stops (`tr` is then 0): also where `tr` is 0 (nothing left to carry),
+/// whatever the threshold.
+#[inline]
+fn roulette(tr: &mut Vec3, threshold: f32, rng: &mut Rng) -> bool {
+    let m = tr.abs().max_element();
+    if m >= threshold && m > 0.0 {
+        return false;
+    }
+    if m > 0.0 && rng.next_f32() * threshold < m {
+        *tr *= threshold / m;
+        return false;
+    }
+    *tr = Vec3::ZERO;
+    true
+}
+
 /// Ratio tracking: an unbiased estimate of each channel's transmittance, the product of the
 /// null probabilities `1 - chroma_c sigma / majorant` at the tentative collisions (negative
-/// factors where an unclamped sigma exceeds the majorant).
+/// factors where an unclamped sigma exceeds the majorant), with Russian roulette below
+/// `threshold` (0: none).
 #[inline]
 pub fn ratio_tracking(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut impl Extinction,
     chroma: Vec3,
+    threshold: f32,
 ) -> Vec3 {
     let mut tr = Vec3::ONE;
-    walk(segments, rng, ext, |ext, t, seg, _| {
+    walk(segments, rng, ext, |ext, t, seg, rng| {
         tr *= Vec3::ONE - chroma * (ext.sigma(t, seg) / seg.maj);
-        tr == Vec3::ZERO
+        roulette(&mut tr, threshold, rng)
     });
     tr
 }
@@ -230,16 +264,18 @@ const IMPORTANCE_FLOOR: f32 = 0.1;
 /// max(n, 0.1 maj)` instead of the majorant (long steps where the medium is dense, ratio
 /// tracking's where it is thin), and each channel's estimate carries the likelihood ratio of
 /// that Poisson process against the majorant's: `n_c / lambda` at each collision, `exp((lambda
-/// - maj) dt)` for each step. Unbiased wherever plain ratio tracking is.
+/// - maj) dt)` for each step. Unbiased wherever plain ratio tracking is. Russian roulette
+/// below `threshold` (0: none) as in [`ratio_tracking`].
 #[inline]
 pub fn importance_ratio_tracking(
     segments: impl Iterator<Item = Segment>,
     rng: &mut Rng,
     ext: &mut impl Extinction,
     chroma: Vec3,
+    threshold: f32,
 ) -> Vec3 {
     let mut tr = Vec3::ONE;
-    walk_at_rates(segments, rng, ext, |ext, at, seg, _| match at {
+    walk_at_rates(segments, rng, ext, |ext, at, seg, rng| match at {
         At::Leave { dt, rate } => {
             tr *= ((rate - seg.maj) * dt).exp();
             None
@@ -248,7 +284,8 @@ pub fn importance_ratio_tracking(
             let sigma = ext.sigma(t, seg);
             let null = Vec3::splat(seg.maj) - chroma * sigma;
             tr *= null * (((rate - seg.maj) * dt).exp() / rate);
-            (tr != Vec3::ZERO).then(|| (seg.maj - sigma).max(IMPORTANCE_FLOOR * seg.maj))
+            (!roulette(&mut tr, threshold, rng))
+                .then(|| (seg.maj - sigma).max(IMPORTANCE_FLOOR * seg.maj))
         }
     });
     tr
@@ -279,7 +316,8 @@ impl Transmittance {
         }
     }
 
-    /// Each channel's transmittance (channel c's sigma is `chroma_c` times `ext`'s).
+    /// Each channel's transmittance (channel c's sigma is `chroma_c` times `ext`'s), with
+    /// Russian roulette below `threshold` (0: none).
     #[inline]
     pub fn estimate(
         self,
@@ -287,10 +325,13 @@ impl Transmittance {
         rng: &mut Rng,
         ext: &mut impl Extinction,
         chroma: Vec3,
+        threshold: f32,
     ) -> Vec3 {
         match self {
-            Transmittance::Ratio => ratio_tracking(segments, rng, ext, chroma),
-            Transmittance::Importance => importance_ratio_tracking(segments, rng, ext, chroma),
+            Transmittance::Ratio => ratio_tracking(segments, rng, ext, chroma, threshold),
+            Transmittance::Importance => {
+                importance_ratio_tracking(segments, rng, ext, chroma, threshold)
+            }
         }
     }
 }

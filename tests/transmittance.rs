@@ -136,10 +136,14 @@ fn estimates(
     };
     (0..n)
         .map(|_| match estimator {
-            "ratio" => ratio_tracking(std::iter::once(seg), &mut rng, &mut ray, Vec3::ONE).x as f64,
-            "importance" => {
-                importance_ratio_tracking(std::iter::once(seg), &mut rng, &mut ray, Vec3::ONE).x
-                    as f64
+            "ratio" | "ratio, roulette" => {
+                let rr = roulette(estimator);
+                ratio_tracking(std::iter::once(seg), &mut rng, &mut ray, Vec3::ONE, rr).x as f64
+            }
+            "importance" | "importance, roulette" => {
+                let once = std::iter::once(seg);
+                let rr = roulette(estimator);
+                importance_ratio_tracking(once, &mut rng, &mut ray, Vec3::ONE, rr).x as f64
             }
             _ => {
                 // Escape indicator of (weighted) delta tracking, collisions absorbing.
@@ -158,6 +162,24 @@ fn estimates(
         })
         .collect()
 }
+
+/// The estimators with Russian roulette play it below this (the renderer's shadow rays'
+/// threshold); the others walk to the end.
+fn roulette(estimator: &str) -> f32 {
+    if estimator.ends_with("roulette") {
+        0.1
+    } else {
+        0.0
+    }
+}
+
+const ESTIMATORS: [&str; 5] = [
+    "delta",
+    "ratio",
+    "importance",
+    "ratio, roulette",
+    "importance, roulette",
+];
 
 fn max_sigma(field: &Field, scale: f32) -> f32 {
     field.range(&field.support()).unwrap().hi * scale
@@ -178,7 +200,7 @@ fn delta_and_ratio_tracking_with_a_bounding_majorant_estimate_exp_minus_tau() {
     let maj = max_sigma(&f, scale);
     for (i, c) in cases(&f).iter().enumerate() {
         let t = (-tau(&f, scale, c, None)).exp();
-        for est in ["delta", "ratio", "importance"] {
+        for est in ESTIMATORS {
             let (m, se) = mean_se(&estimates(
                 &f,
                 scale,
@@ -223,6 +245,7 @@ fn ratio_tracking_over_dda_segments_of_a_bound_grid_estimates_exp_minus_tau() {
                     &mut rng,
                     &mut ray,
                     Vec3::ONE,
+                    0.0,
                 )
                 .x as f64
             })
@@ -232,7 +255,7 @@ fn ratio_tracking_over_dda_segments_of_a_bound_grid_estimates_exp_minus_tau() {
         let xs: Vec<f64> = (0..60_000)
             .map(|_| {
                 let walk = grid.walk(c.o, c.d, c.t0, c.t1);
-                importance_ratio_tracking(walk, &mut rng, &mut ray, Vec3::ONE).x as f64
+                importance_ratio_tracking(walk, &mut rng, &mut ray, Vec3::ONE, 0.0).x as f64
             })
             .collect();
         let (m, se) = mean_se(&xs);
@@ -253,7 +276,7 @@ fn clamped_tracking_with_a_non_bounding_majorant_keeps_the_clamped_mediums_bias(
         (-tau(&f, scale, c, None)).exp(),
         (-tau(&f, scale, c, Some(maj))).exp(),
     );
-    for est in ["delta", "ratio", "importance"] {
+    for est in ESTIMATORS {
         let (m, se) = mean_se(&estimates(&f, scale, c, maj, true, (60_000, 60), est));
         assert!(
             (m - t_clamped).abs() < Z * se,
@@ -303,6 +326,83 @@ fn unclamped_estimators_are_unbiased_and_ratio_tracking_variance_follows_theory(
     assert!(
         (m - t).abs() < Z * se,
         "weighted delta tracking: {m} +- {se} vs T = {t}"
+    );
+    // Roulette on the estimate's magnitude (unclamped factors can be negative).
+    for (k, est) in ["ratio, roulette", "importance, roulette"]
+        .iter()
+        .enumerate()
+    {
+        let (m, se) = mean_se(&estimates(
+            &f,
+            scale,
+            c,
+            maj,
+            false,
+            (400_000, 73 + k as u64),
+            est,
+        ));
+        assert!(
+            (m - t).abs() < Z * se,
+            "unclamped {est}: {m} +- {se} vs T = {t}"
+        );
+    }
+}
+
+/// sigma_t of a homogeneous slab, counting its lookups.
+struct Counting {
+    sigma: f32,
+    lookups: u64,
+}
+
+impl Extinction for Counting {
+    fn sigma(&mut self, _: f32, _: &Segment) -> f32 {
+        self.lookups += 1;
+        self.sigma
+    }
+}
+
+#[test]
+fn roulette_stops_shadow_rays_early_and_keeps_their_mean() {
+    // Optical depth 6 under a majorant twice the density: without roulette ratio tracking
+    // walks all ~12 tentative collisions; with it, a walk whose estimate fell below 0.1
+    // (after 4 factors of 1/2) survives each further step with odds of about 1/2.
+    let seg = Segment {
+        t0: 0.0,
+        t1: 1.0,
+        maj: 12.0,
+        cell: 0,
+    };
+    let t = (-6.0f64).exp();
+    let mut per_lookup = Vec::new();
+    for (k, rr) in [0.0, 0.1].into_iter().enumerate() {
+        let mut ext = Counting {
+            sigma: 6.0,
+            lookups: 0,
+        };
+        let mut rng = Rng::new(90 + k as u64, 0);
+        let xs: Vec<f64> = (0..400_000)
+            .map(|_| {
+                ratio_tracking(std::iter::once(seg), &mut rng, &mut ext, Vec3::ONE, rr).x as f64
+            })
+            .collect();
+        let (m, se) = mean_se(&xs);
+        assert!(
+            (m - t).abs() < Z * se,
+            "roulette {rr}: {m} +- {se} vs T = {t}"
+        );
+        per_lookup.push(ext.lookups as f64 / xs.len() as f64);
+    }
+    // Poisson(12) lookups without; with, about 3 + a few: far fewer.
+    assert!(
+        (per_lookup[0] - 12.0).abs() < 0.05,
+        "no roulette: {} lookups a ray",
+        per_lookup[0]
+    );
+    assert!(
+        per_lookup[1] < 0.6 * per_lookup[0],
+        "roulette: {} lookups a ray against {}",
+        per_lookup[1],
+        per_lookup[0]
     );
 }
 

@@ -74,7 +74,8 @@ pub fn run(out: &Path, runs: usize) -> Result<()> {
                         let mean = (0..n)
                             .map(|_| {
                                 let once = std::iter::once(seg);
-                                let tr = estimator.estimate(once, &mut rng, &mut line, Vec3::ONE);
+                                let tr =
+                                    estimator.estimate(once, &mut rng, &mut line, Vec3::ONE, 0.0);
                                 let x = tr.x as f64;
                                 (sum, sum_sq, count) = (sum + x, sum_sq + x * x, count + 1);
                                 x
