@@ -133,6 +133,8 @@ pub struct Agreement {
     pub block_z2: f64,
     /// The standard error of `block_z2`, from the spread of the blocks' z^2.
     pub block_z2_se: f64,
+    /// How many blocks `block_z2` averages.
+    pub blocks: usize,
 }
 
 /// The mean radiance over the pixels `(x, y)` with `x < w`, `y < h` that `block_of` maps
@@ -187,5 +189,6 @@ pub fn agreement(a: &Film, b: &Film, block: u32) -> Agreement {
         block_rel_mse: rel / n,
         block_z2: z2,
         block_z2_se: (var / n).sqrt(),
+        blocks: ba.len(),
     }
 }

@@ -189,10 +189,12 @@ pub fn assert_agrees(
         p.mean_ratio,
         p.mean_ratio_se
     );
-    // A pair whose mean is this uncertain (3x a chi-square's spread over 256 blocks, where
-    // the shipped scenes measure 1.5-2x) has an outlier block: no test against it.
+    // A pair whose mean is more uncertain than 3x a chi-square's spread over as many blocks
+    // (sqrt(2 / blocks) of the mean; the shipped scenes measure 1.5-2x over 256 blocks) has
+    // an outlier block: no test against it.
+    let chi_square_se = (2.0 / noise.blocks as f64).sqrt();
     assert!(
-        noise.block_z2_se <= 0.25 * noise.block_z2,
+        noise.block_z2_se <= 3.0 * chi_square_se * noise.block_z2,
         "{what}: the reference pair's block z^2 {} ± {} is too heavy-tailed to test against",
         noise.block_z2,
         noise.block_z2_se
