@@ -220,11 +220,11 @@ pub fn free_flight(
 /// threshold` carrying `tr * threshold / m`, else it stops at 0. The expectation is
 /// unchanged; the lookups a walk would spend on the last tenth of its light are saved.
 /// Whether the walk stops (`tr` is then 0): also where `tr` is 0 (nothing left to carry),
-/// whatever the threshold.
+/// whatever the threshold. A NaN goes on, to be counted as a non-finite sample.
 #[inline]
 fn roulette(tr: &mut Vec3, threshold: f32, rng: &mut Rng) -> bool {
     let m = tr.abs().max_element();
-    if m >= threshold && m > 0.0 {
+    if tr.is_nan() || (m >= threshold && m > 0.0) {
         return false;
     }
     if m > 0.0 && rng.next_f32() * threshold < m {

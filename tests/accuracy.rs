@@ -120,8 +120,9 @@ fn a_coloured_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     // Chromatic extinction and albedo on the multi-grid + noise scene: the progressive,
     // learned majorant (of the largest channel) against the exact one, in passes of 4.
     // In 4x4-pixel blocks (1024): in 8x8 blocks its reference pair's block z^2 has a
-    // standard error of 0.20-0.25 of its mean (full and half precision), at the limit
-    // `assert_agrees` tests against; in 4x4 blocks 0.10.
+    // standard error of 0.20-0.25 of its mean (full and half precision), 2.3-2.8x a
+    // chi-square's over 256 blocks, near the 3x `assert_agrees` allows; in 4x4 blocks 0.10
+    // (2.3x over 1024).
     let name = "plume_detail.toml";
     let sets = [
         "medium.extinction=[1.0, 0.7, 0.4]",

@@ -392,7 +392,7 @@ fn roulette_stops_shadow_rays_early_and_keeps_their_mean() {
         );
         per_lookup.push(ext.lookups as f64 / xs.len() as f64);
     }
-    // Poisson(12) lookups without; with, about 3 + a few: far fewer.
+    // Poisson(12) lookups without; with, about 4 + 0.625 * 2 (a little less where N is small).
     assert!(
         (per_lookup[0] - 12.0).abs() < 0.05,
         "no roulette: {} lookups a ray",
