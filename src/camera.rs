@@ -11,10 +11,12 @@
 //! target = [1.2, 1.2, 1.6]
 //! ```
 //! A sample's time is drawn only where something moves (`[motion]`, `camera.close`): without
-//! either, `shutter` and `fps` change nothing. Times are stratified per pixel: sample `i` of
-//! a pixel (counted over all passes) takes the radical inverse of `i` in base 2, rotated by an
-//! offset drawn once per pixel, so every prefix of a pixel's samples (every pass) spreads
-//! over the whole shutter, and the other random numbers of a path are those of a still render.
+//! either, `shutter` and `fps` change nothing. Times are stratified per pixel, and the other
+//! random numbers of a path are those of a still render: under the Sobol sequence
+//! (`render.sampler`, `rng`) a sample's time is a dimension of the sequence kept for it; with
+//! independent numbers, sample `i` of a pixel (counted over all passes) takes the radical
+//! inverse of `i` in base 2, rotated by an offset drawn once per pixel, so every prefix of a
+//! pixel's samples (every pass) spreads over the whole shutter.
 
 use crate::check::{MAX_COORDINATE, check};
 use anyhow::Result;

@@ -1,16 +1,97 @@
-//! The random number generator of every random decision: PCG32 (O'Neill 2014), seeded per
-//! pixel and pass so that a render is the same for any number of threads.
+//! The random numbers of every random decision. A render's sample draws its first
+//! [`SOBOL_DIMS`] numbers, in the order its path asks for them, from its point of a Sobol
+//! sequence (`render.sampler = "sobol"`, the default) and the rest from PCG32 (O'Neill 2014).
+//! Both are seeded by (seed, pixel, sample index), so a render is the same for any number of
+//! threads and for any split into passes or farm parts.
+//!
+//! The sequence is the pixel's samples' points of the first 32 dimensions of Sobol's sequence
+//! (Joe and Kuo's direction numbers, from the `sobol_burley` crate), randomised per pixel by a
+//! digital shift: each dimension XORed with a random word of its own. A shifted point is
+//! uniform in the unit cube, so each sample's estimate is unbiased as with independent
+//! numbers, while a pixel's samples stay stratified in every elementary interval of the
+//! sequence. Indices past 1024 start a fresh shift every 1024 samples (an independent
+//! replicate of the same net). Measured on the shipped assets (README, the lever table):
+//! Owen scrambling instead of the shift gave the same error (`sobol_burley::sample_4d`, at
+//! about 10x the cost of a number), and Burley's padding (independent shuffled 2D sets of
+//! the sequence's first two dimensions, which are never worse than independent numbers) less
+//! of the gain on the cloud. The price of the whole sequence: not every pair of its
+//! dimensions is a good 2D net (tests/sampler.rs).
+//!
+//! One more dimension of the sequence is kept for a sample's time in the shutter
+//! ([`Rng::shutter`]), outside the call order.
+//!
+//! Numbers are drawn in call order, as pbrt-v4's samplers hand out dimensions: a path's
+//! pixel position, then its flights' exponentials and collisions' choices, its phase
+//! samples and its roulette, as long as the sequence lasts. A light's sample and its shadow
+//! ray draw from PCG ([`Rng::independent`]), so that the path's own decisions, where the
+//! error is, keep more of the sequence's dimensions.
 
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
+
+/// How a render's samples draw their numbers (`render.sampler`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sequence {
+    /// The first [`SOBOL_DIMS`] from a shifted Sobol point, then PCG32.
+    #[default]
+    Sobol,
+    /// Every number from PCG32 (the baseline).
+    Independent,
+}
+
+/// The dimensions a sample draws from the Sobol sequence; beyond 32 the error no longer fell
+/// on the shipped assets.
+pub const SOBOL_DIMS: usize = 32;
+/// The sample indices of the sequence's table; later indices start over with a new shift.
+const TABLE: u32 = 1024;
+/// One more dimension, outside the call order: a sample's time in the shutter
+/// ([`Rng::shutter`]), so that drawing it leaves every other number as a still render's.
+const SHUTTER_DIM: usize = SOBOL_DIMS;
+static NO_POINT: [u32; SOBOL_DIMS + 1] = [0; SOBOL_DIMS + 1];
+
+/// Sobol points 0..TABLE of the first SOBOL_DIMS + 1 dimensions, as 32-bit fractions.
+fn sobol_table() -> &'static [[u32; SOBOL_DIMS + 1]] {
+    static T: OnceLock<Vec<[u32; SOBOL_DIMS + 1]>> = OnceLock::new();
+    T.get_or_init(|| {
+        (0..TABLE)
+            .map(|i| {
+                std::array::from_fn(|d| {
+                    sobol_burley::parts::sobol_rev(i.reverse_bits(), d as u32).reverse_bits()
+                })
+            })
+            .collect()
+    })
+}
 
 #[derive(Clone, Debug)]
 pub struct Rng {
     state: u64,
     inc: u64,
+    /// This sample's Sobol point (unshifted), its shift's seed, the next dimension to draw
+    /// and how many it may (0: none, an independent generator).
+    point: &'static [u32; SOBOL_DIMS + 1],
+    shift: u32,
+    next: u32,
+    dims: u32,
 }
 
 const MULT: u64 = 6364136223846793005;
+
+/// A 32-bit integer hash (Wellons' hash-prospector): a dimension's shift from its seed.
+fn hash32(mut n: u32) -> u32 {
+    n ^= n >> 16;
+    n = n.wrapping_mul(0x7feb352d);
+    n ^= n >> 15;
+    n = n.wrapping_mul(0x846ca68b);
+    n ^ (n >> 16)
+}
+
+/// The top 24 bits of `bits` as a number in [0, 1).
+fn unit(bits: u32) -> f32 {
+    (bits >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
 
 /// SplitMix64's finaliser: spreads nearby seeds (pixel indices) over the whole state space.
 fn mix(mut z: u64) -> u64 {
@@ -25,6 +106,10 @@ impl Rng {
         let mut r = Rng {
             state: 0,
             inc: (mix(stream) << 1) | 1,
+            point: &NO_POINT,
+            shift: 0,
+            next: 0,
+            dims: 0,
         };
         r.next_u32();
         r.state = r.state.wrapping_add(mix(seed));
@@ -39,9 +124,49 @@ impl Rng {
         xorshifted.rotate_right((old >> 59) as u32)
     }
 
+    /// The numbers of sample `index` of pixel `pixel` of a render seeded by `seed`.
+    pub fn for_sample(seed: u64, pixel: u64, index: u32, sequence: Sequence) -> Self {
+        let mut r = Rng::new(mix(seed) ^ index as u64, pixel);
+        if sequence == Sequence::Sobol {
+            r.point = &sobol_table()[(index % TABLE) as usize];
+            r.shift =
+                mix(mix(seed ^ 0x736f626f6c) ^ pixel ^ (((index / TABLE) as u64) << 40)) as u32;
+            r.dims = SOBOL_DIMS as u32;
+        }
+        r
+    }
+
+    /// Runs `f` with every number from PCG32, leaving the sequence's remaining dimensions to
+    /// what comes after it.
+    pub fn independent<T>(&mut self, f: impl FnOnce(&mut Rng) -> T) -> T {
+        let next = std::mem::replace(&mut self.next, self.dims);
+        let v = f(self);
+        self.next = next;
+        v
+    }
+
     /// Uniform in [0, 1).
+    #[inline]
     pub fn next_f32(&mut self) -> f32 {
-        (self.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+        let bits = if self.next < self.dims {
+            self.next += 1;
+            self.dimension(self.next - 1)
+        } else {
+            self.next_u32()
+        };
+        unit(bits)
+    }
+
+    /// Dimension `d` of this sample's shifted Sobol point.
+    #[inline(never)]
+    fn dimension(&self, d: u32) -> u32 {
+        self.point[d as usize] ^ hash32(self.shift ^ d.wrapping_mul(0x9e3779b9))
+    }
+
+    /// The sample's time in the shutter, in [0, 1), from a dimension of the sequence kept for
+    /// it (`None` with independent numbers: see `camera::Shutter::fraction`).
+    pub fn shutter(&self) -> Option<f32> {
+        (self.dims > 0).then(|| unit(self.dimension(SHUTTER_DIM as u32)))
     }
 
     /// Uniform in [0, 1), double precision (for quadrature and tests).
@@ -57,6 +182,10 @@ impl Rng {
     /// different bits of the draw.
     #[inline]
     pub fn exponential(&mut self) -> f32 {
+        if self.next < self.dims {
+            // From the sequence: by inversion, which keeps its stratification.
+            return -(1.0 - self.next_f32()).ln();
+        }
         let z = ziggurat();
         loop {
             let j = self.next_u32();

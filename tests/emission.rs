@@ -570,7 +570,14 @@ fn a_colour_grid_becomes_the_albedo_of_a_bare_vdb() {
     let mut r = Renderer::new(&scene_from(&toml::to_string(&doc).unwrap()))
         .unwrap_or_else(|e| panic!("{e:#}"));
     r.pass(4);
-    let centre = r.film().pixels[r.film().pixels.len() / 2 + r.film().width as usize / 2].mean();
+    // The mean of the centre's 32x32 pixels (one pixel's 4 samples may all be absorbed).
+    let film = r.film();
+    let (w, h) = (film.width as usize, film.height as usize);
+    let centre = (h / 2 - 16..h / 2 + 16)
+        .flat_map(|y| (w / 2 - 16..w / 2 + 16).map(move |x| y * w + x))
+        .map(|i| film.pixels[i].mean())
+        .sum::<glam::DVec3>()
+        / 1024.0;
     assert!(
         centre.x > 1.2 * centre.y && centre.y > 1.2 * centre.z,
         "{centre}"

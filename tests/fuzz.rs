@@ -199,6 +199,7 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
         "render.pass_spp",
         "render.max_depth",
         "render.estimator",
+        "render.sampler",
         "render.precision",
         "render.majorant.kind",
         "render.majorant.source",

@@ -307,16 +307,20 @@ impl<'a> Integrator<'a> {
             }
             depth += 1;
             throughput *= albedo;
-            if let Some(sun) = self.sun {
-                let wi = sun.sample_direction(rng.next_f32(), rng.next_f32());
-                let tr = self.transmittance(ctx, rng, p, wi, f32::INFINITY);
-                let v = throughput * sun.irradiance * tr * self.medium.phase.eval(d, wi);
-                s.split.add(Light::Sun, depth, v);
-            }
-            let v = throughput * self.sample_map(ctx, rng, p, d);
-            s.split.add(Light::Environment, depth, v);
-            let v = throughput * self.sample_emission(ctx, rng, p, d);
-            s.split.add(Light::Emission, depth, v);
+            // Next-event estimation, on numbers of its own: the sequence's dimensions are
+            // left to the path's decisions (see `rng`).
+            rng.independent(|rng| {
+                if let Some(sun) = self.sun {
+                    let wi = sun.sample_direction(rng.next_f32(), rng.next_f32());
+                    let tr = self.transmittance(ctx, rng, p, wi, f32::INFINITY);
+                    let v = throughput * sun.irradiance * tr * self.medium.phase.eval(d, wi);
+                    s.split.add(Light::Sun, depth, v);
+                }
+                let v = throughput * self.sample_map(ctx, rng, p, d);
+                s.split.add(Light::Environment, depth, v);
+                let v = throughput * self.sample_emission(ctx, rng, p, d);
+                s.split.add(Light::Emission, depth, v);
+            });
             if depth == self.max_depth && self.medium.emission.is_none() {
                 // The last scattering event: the path may still escape to the environment
                 // (Mitsuba's max_depth counts that last segment too). Ratio tracking

@@ -1,6 +1,7 @@
 //! The render: passes of `pass_spp` samples per pixel over the whole image, in parallel by
-//! bands of rows (each in tiles), each pixel's samples drawn from a generator seeded by
-//! (seed, pass, pixel), so the image is the same for any number of threads. After each pass
+//! bands of rows (each in tiles), each sample's numbers drawn as seeded by (seed, pixel,
+//! sample index: `rng`), so the image is the same for any number of threads and passes
+//! (`Renderer::continue_from`). After each pass
 //! the film holds the average of all passes so far (equal weights).
 //!
 //! [`Renderer::pass`] is the one pass driver: it renders the next pass, lets the majorant
@@ -18,7 +19,7 @@ use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::medium::emission::Sampling;
 use crate::render::integrator::{Integrator, PathStats};
-use crate::rng::Rng;
+use crate::rng::{Rng, Sequence};
 use crate::scene::Scene;
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
@@ -57,6 +58,8 @@ pub struct Renderer {
     pub estimator: crate::tracking::Estimator,
     pub transmittance: crate::tracking::Transmittance,
     pub seed: u64,
+    /// How samples draw their numbers (`render.sampler`).
+    pub sequence: Sequence,
     /// The shutter, where something moves (the medium or the camera): samples then take
     /// times in it (see `camera`).
     pub shutter: Option<Shutter>,
@@ -171,6 +174,7 @@ impl Renderer {
             estimator: r.estimator,
             transmittance: r.transmittance,
             seed: r.seed,
+            sequence: r.sampler,
             shutter,
             pass_spp: r.pass_spp(),
             samples_done: 0,
@@ -257,7 +261,7 @@ impl Renderer {
     pub fn pass(&mut self, spp: u32) -> PassReport {
         let start = Instant::now();
         let mut film = std::mem::take(&mut self.film);
-        let stats = self.render_pass(&mut film, self.passes_done, spp);
+        let stats = self.render_pass(&mut film, spp);
         self.film = film;
         self.samples_done = self.samples_done.saturating_add(spp);
         // Between passes: the learned majorant changes here only.
@@ -317,12 +321,11 @@ impl Renderer {
         }
     }
 
-    /// Adds `spp` samples per pixel to `film`, as pass number `pass`.
-    fn render_pass(&self, film: &mut Film, pass: u32, spp: u32) -> PathStats {
+    /// Adds the next `spp` samples per pixel to `film`.
+    fn render_pass(&self, film: &mut Film, spp: u32) -> PathStats {
         let integrator = self.integrator();
         let cam = &self.camera;
         let width = cam.width as usize;
-        let seed = self.seed.wrapping_mul(0x9e3779b97f4a7c15) ^ pass as u64;
         let first_sample = self.samples_done;
         let layers = &film.layers;
         let k = layers.sums();
@@ -346,16 +349,24 @@ impl Renderer {
                         let i = r * width + x;
                         let (pixel, sums) = (&mut pixels[i], &mut band_sums[i * k..(i + 1) * k]);
                         let index = (y * width + x) as u64;
-                        let mut rng = Rng::new(seed, index);
                         // The shutter's offset for this pixel, the same in every pass.
                         let offset = self
                             .shutter
                             .map(|sh| (sh, Rng::new(self.seed ^ TIME, index).next_f32()));
                         for i in 0..spp {
-                            // The fraction of the shutter of this sample.
+                            let mut rng = Rng::for_sample(
+                                self.seed,
+                                index,
+                                first_sample.wrapping_add(i),
+                                self.sequence,
+                            );
+                            // The fraction of the shutter of this sample: the sequence's own
+                            // dimension for it, or the pixel's rotated radical inverse.
                             let s = match offset {
                                 Some((sh, o)) => {
-                                    let s = Shutter::fraction(first_sample.wrapping_add(i), o);
+                                    let s = rng.shutter().unwrap_or_else(|| {
+                                        Shutter::fraction(first_sample.wrapping_add(i), o)
+                                    });
                                     ctx.set_time(sh.time(s));
                                     s
                                 }

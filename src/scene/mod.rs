@@ -37,6 +37,7 @@
 //! pass_spp = 4                # samples per pixel per pass
 //! max_depth = 64              # scattering events per path
 //! seed = 0
+//! sampler = "sobol"           # or "independent" (see rng)
 //! output = "plume.exr"        # relative to the scene file [scene name + .exr]
 //!
 //! estimator = "clamped"       # or "unclamped"
@@ -91,6 +92,9 @@ pub struct RenderSpec {
     pub max_depth: u32,
     #[serde(default)]
     pub seed: u64,
+    /// "sobol" (the default) or "independent" (`rng::Sequence`).
+    #[serde(default)]
+    pub sampler: crate::rng::Sequence,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<PathBuf>,
     #[serde(default)]
@@ -111,6 +115,7 @@ impl Default for RenderSpec {
             pass_spp: default_pass_spp(),
             max_depth: default_max_depth(),
             seed: 0,
+            sampler: Default::default(),
             output: None,
             majorant: MajorantSpec::default(),
             estimator: Default::default(),
