@@ -9,13 +9,15 @@
 //! digital shift: each dimension XORed with a random word of its own. A shifted point is
 //! uniform in the unit cube, so each sample's estimate is unbiased as with independent
 //! numbers, while a pixel's samples stay as stratified as the sequence's nets are (each
-//! dimension alone, and the first two together, perfectly). Indices past 1024 start a fresh shift every 1024 samples (an independent
-//! replicate of the same net). Measured on the shipped assets (README, the lever table):
-//! Owen scrambling instead of the shift gave the same error (`sobol_burley::sample_4d`, at
-//! 1.2x the render's time), and Burley's padding (independent shuffled 2D sets of
-//! the sequence's first two dimensions, which are never worse than independent numbers) less
-//! of the gain on the cloud. The price of the whole sequence: not every pair of its
-//! dimensions is a good 2D net (tests/sampler.rs).
+//! dimension alone, and the first two together, perfectly). Indices past 1024 start a fresh
+//! shift every 1024 samples (an independent replicate of the same net).
+//!
+//! Measured on the shipped assets (README, the lever table): Owen scrambling instead of the
+//! shift gave the same error (`sobol_burley::sample_4d`, at 1.2x the render's time), and
+//! Burley's padding (independent shuffled 2D sets of the sequence's first two dimensions,
+//! whose pairs measured no worse than independent numbers) less of the gain on the cloud.
+//! The price of the whole sequence: not every pair of its dimensions is a good 2D net
+//! (tests/sampler.rs).
 //!
 //! One more dimension of the sequence is kept for a sample's time in the shutter
 //! ([`Rng::shutter`]), outside the call order.
