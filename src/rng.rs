@@ -2,7 +2,8 @@
 //! [`SOBOL_DIMS`] numbers, in the order its path asks for them, from its point of a Sobol
 //! sequence (`render.sampler = "sobol"`, the default) and the rest from PCG32 (O'Neill 2014).
 //! Both are seeded by (seed, pixel, sample index), so a render is the same for any number of
-//! threads and for any split into passes or farm parts.
+//! threads, and a sample the same in whichever pass or farm part draws it (a learning
+//! majorant still changes between passes: see `render`).
 //!
 //! The sequence is the pixel's samples' points of the first 32 dimensions of Sobol's sequence
 //! (Joe and Kuo's direction numbers, from the `sobol_burley` crate), randomised per pixel by a
@@ -24,9 +25,10 @@
 //!
 //! Numbers are drawn in call order, as pbrt-v4's samplers hand out dimensions: a path's
 //! pixel position, then its flights' exponentials and collisions' choices, its phase
-//! samples and its roulette, as long as the sequence lasts. A light's sample and its shadow
-//! ray draw from PCG ([`Rng::independent`]), so that the path's own decisions, where the
-//! error is, keep more of the sequence's dimensions.
+//! samples, its roulette and its last escape's ratio tracking, as long as the sequence lasts.
+//! A light's sample and its shadow ray, and a learning majorant's probes, draw from PCG
+//! ([`Rng::independent`]), so that the path's own decisions, where the error is, keep more of
+//! the sequence's dimensions, the same ones whatever the learner does.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -74,21 +76,12 @@ pub struct Rng {
     /// This sample's Sobol point (unshifted), its shift's seed, the next dimension to draw
     /// and how many it may (0: none, an independent generator).
     point: &'static [u32; SOBOL_DIMS + 1],
-    shift: u32,
+    shift: u64,
     next: u32,
     dims: u32,
 }
 
 const MULT: u64 = 6364136223846793005;
-
-/// A 32-bit integer hash (Wellons' hash-prospector): a dimension's shift from its seed.
-fn hash32(mut n: u32) -> u32 {
-    n ^= n >> 16;
-    n = n.wrapping_mul(0x7feb352d);
-    n ^= n >> 15;
-    n = n.wrapping_mul(0x846ca68b);
-    n ^ (n >> 16)
-}
 
 /// The top 24 bits of `bits` as a number in [0, 1).
 fn unit(bits: u32) -> f32 {
@@ -103,7 +96,7 @@ fn mix(mut z: u64) -> u64 {
 }
 
 impl Rng {
-    /// A generator for one stream (e.g. a pixel) of one seed (e.g. render seed and pass).
+    /// A generator for one stream of one seed, PCG32 only (for what is not a render's sample).
     pub fn new(seed: u64, stream: u64) -> Self {
         let mut r = Rng {
             state: 0,
@@ -119,6 +112,7 @@ impl Rng {
         r
     }
 
+    /// PCG32's next word: never from the sequence (only `next_f32` and `exponential` are).
     pub fn next_u32(&mut self) -> u32 {
         let old = self.state;
         self.state = old.wrapping_mul(MULT).wrapping_add(self.inc);
@@ -131,8 +125,7 @@ impl Rng {
         let mut r = Rng::new(mix(seed) ^ index as u64, pixel);
         if sequence == Sequence::Sobol {
             r.point = &sobol_table()[(index % TABLE) as usize];
-            r.shift =
-                mix(mix(seed ^ 0x736f626f6c) ^ pixel ^ (((index / TABLE) as u64) << 40)) as u32;
+            r.shift = mix(mix(seed ^ 0x736f626f6c) ^ pixel ^ (((index / TABLE) as u64) << 40));
             r.dims = SOBOL_DIMS as u32;
         }
         r
@@ -162,7 +155,10 @@ impl Rng {
     /// Dimension `d` of this sample's shifted Sobol point.
     #[inline(never)]
     fn dimension(&self, d: u32) -> u32 {
-        self.point[d as usize] ^ hash32(self.shift ^ d.wrapping_mul(0x9e3779b9))
+        // A word per dimension from the pixel's 64-bit key (a 32-bit key would give some
+        // pairs of a 4K image's pixels the same numbers).
+        let word = mix(self.shift ^ (d as u64 + 1).wrapping_mul(0x9e3779b97f4a7c15)) >> 32;
+        self.point[d as usize] ^ word as u32
     }
 
     /// The sample's time in the shutter, in [0, 1), from a dimension of the sequence kept for
@@ -186,7 +182,7 @@ impl Rng {
     pub fn exponential(&mut self) -> f32 {
         if self.next < self.dims {
             // From the sequence: by inversion, which keeps its stratification.
-            return -(1.0 - self.next_f32()).ln();
+            return 0.0 - (1.0 - self.next_f32()).ln();
         }
         let z = ziggurat();
         loop {

@@ -1,6 +1,7 @@
 //! The samples' numbers (`rng`): the shifted Sobol points are uniform for every sample (so
 //! each estimate stays unbiased), a pixel's samples are stratified (an integral converges
-//! faster than independent numbers' 1/N in every dimension and in the first two together), and what is not drawn from the sequence is PCG.
+//! faster than independent numbers' 1/N in every dimension and in the first two
+//! together), and what is not drawn from the sequence is PCG.
 //! Fixed seeds; tolerances from the estimators' own variance.
 
 use nulltrack::rng::{Rng, SOBOL_DIMS, Sequence};
@@ -8,7 +9,8 @@ use nulltrack::rng::{Rng, SOBOL_DIMS, Sequence};
 /// What a pixel's samples integrate, each over its own dimensions: for every dimension d the
 /// step u_d < 0.3 (1D: a (0,1)-sequence's rate, n^-2), and for every pair (2k, 2k + 1) the
 /// quarter disk u^2 + v^2 < 1 (area pi/4: a discontinuous integrand like a smoke's edge across
-/// a pixel; n^-1.5 where the pair is a (0,2)-sequence, as dimensions 0 and 1 are).
+/// a pixel; n^-1.5 for an Owen-scrambled (0,2)-sequence, which dimensions 0 and 1 are, and
+/// measured n^-1.7 under our digital shift: the test asks for n^-1.3).
 const PAIRS: usize = SOBOL_DIMS / 2;
 const NS: [usize; 4] = [16, 64, 256, 1024];
 
@@ -183,5 +185,46 @@ fn the_sequence_lasts_its_dimensions_and_next_events_draw_from_pcg() {
         }
         let past: Vec<u32> = (0..5).map(|_| a.next_f32().to_bits()).collect();
         assert_eq!(past, plain, "index {index}");
+    }
+}
+
+#[test]
+fn exponentials_from_the_sequence_follow_exp_minus_x_and_take_one_dimension() {
+    // Inversion of the sequence's number: chi-square over 64 bins of equal probability
+    // across 64k pixels at one sample index (63 degrees of freedom, standard deviation
+    // sqrt(126)); every draw finite, in [0, 24 ln 2]; and the next number is the sequence's
+    // next dimension.
+    let (pixels, bins) = (65536u64, 64usize);
+    for index in [0u32, 17] {
+        let mut counts = vec![0u64; bins];
+        for pixel in 0..pixels {
+            let mut rng = Rng::for_sample(5, pixel, index, Sequence::Sobol);
+            let x = rng.exponential() as f64;
+            assert!(x.is_finite() && (0.0..=16.7).contains(&x), "draw {x}");
+            let b = ((1.0 - (-x).exp()) * bins as f64) as usize;
+            counts[b.min(bins - 1)] += 1;
+            let mut plain = Rng::for_sample(5, pixel, index, Sequence::Sobol);
+            plain.next_f32();
+            assert_eq!(rng.next_f32(), plain.next_f32(), "pixel {pixel}");
+        }
+        let e = pixels as f64 / bins as f64;
+        let chi2: f64 = counts.iter().map(|c| (*c as f64 - e).powi(2) / e).sum();
+        let z = (chi2 - 63.0) / 126f64.sqrt();
+        assert!(z < 4.5, "index {index}: chi2 {chi2:.1} (z {z:.2})");
+    }
+}
+
+#[test]
+fn past_the_table_a_pixel_takes_a_fresh_shift() {
+    // Index i + 1024 reads the table's row i: with the same shift its numbers would repeat
+    // sample i's exactly; with a fresh one, two 24-bit numbers agree with probability 2^-24.
+    for pixel in 0..1000u64 {
+        for i in [0u32, 5, 1023] {
+            let first = |index| {
+                let mut r = Rng::for_sample(9, pixel, index, Sequence::Sobol);
+                [r.next_f32(), r.next_f32()]
+            };
+            assert_ne!(first(i), first(i + 1024), "pixel {pixel}, index {i}");
+        }
     }
 }

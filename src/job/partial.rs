@@ -73,10 +73,11 @@ pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
     let mut majorant = r.majorant.clone();
     (majorant.load, majorant.save) = (None, None);
     let settings = format!(
-        "{}estimator {:?}, transmittance {:?}, max_depth {}, {}",
+        "{}estimator {:?}, transmittance {:?}, sampler {:?}, max_depth {}, {}",
         toml::to_string(&majorant)?,
         r.estimator,
         r.transmittance,
+        r.sampler,
         r.max_depth,
         r.precision.key(r.spp)
     );

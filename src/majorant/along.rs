@@ -91,10 +91,14 @@ impl Extinction for Along<'_, '_> {
         let Some(l) = &self.majorant.learner else {
             return;
         };
-        if l.is_guess(seg.cell, seg.maj) && rng.next_f32() < l.learn_rate {
-            l.probed(seg.cell);
-            self.probe(seg, rng);
-        }
+        // On numbers of its own: which of the sequence's dimensions a path's decisions take
+        // must not depend on the learner's state (`rng`).
+        rng.independent(|rng| {
+            if l.is_guess(seg.cell, seg.maj) && rng.next_f32() < l.learn_rate {
+                l.probed(seg.cell);
+                self.probe(seg, rng);
+            }
+        });
     }
 }
 

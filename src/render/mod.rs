@@ -1,7 +1,7 @@
 //! The render: passes of `pass_spp` samples per pixel over the whole image, in parallel by
 //! bands of rows (each in tiles), each sample's numbers drawn as seeded by (seed, pixel,
-//! sample index: `rng`), so the image is the same for any number of threads and passes
-//! (`Renderer::continue_from`). After each pass
+//! sample index: `rng`), so the image is the same for any number of threads, and a sample
+//! the same in whichever pass draws it (`Renderer::continue_from`). After each pass
 //! the film holds the average of all passes so far (equal weights).
 //!
 //! [`Renderer::pass`] is the one pass driver: it renders the next pass, lets the majorant
@@ -349,10 +349,13 @@ impl Renderer {
                         let i = r * width + x;
                         let (pixel, sums) = (&mut pixels[i], &mut band_sums[i * k..(i + 1) * k]);
                         let index = (y * width + x) as u64;
-                        // The shutter's offset for this pixel, the same in every pass.
-                        let offset = self
-                            .shutter
-                            .map(|sh| (sh, Rng::new(self.seed ^ TIME, index).next_f32()));
+                        // The shutter's offset for this pixel, the same in every pass
+                        // (independent numbers only: the sequence has a dimension for it).
+                        let offset = self.shutter.map(|sh| {
+                            let o = (self.sequence == Sequence::Independent)
+                                .then(|| Rng::new(self.seed ^ TIME, index).next_f32());
+                            (sh, o.unwrap_or(0.0))
+                        });
                         for i in 0..spp {
                             let mut rng = Rng::for_sample(
                                 self.seed,
