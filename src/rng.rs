@@ -181,7 +181,8 @@ impl Rng {
     #[inline]
     pub fn exponential(&mut self) -> f32 {
         if self.next < self.dims {
-            // From the sequence: by inversion, which keeps its stratification.
+            // From the sequence: by inversion, which keeps its stratification (`0.0 -`, not
+            // a negation: a draw of 0 gives 0, not -0).
             return 0.0 - (1.0 - self.next_f32()).ln();
         }
         let z = ziggurat();

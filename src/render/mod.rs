@@ -349,13 +349,11 @@ impl Renderer {
                         let i = r * width + x;
                         let (pixel, sums) = (&mut pixels[i], &mut band_sums[i * k..(i + 1) * k]);
                         let index = (y * width + x) as u64;
-                        // The shutter's offset for this pixel, the same in every pass
-                        // (independent numbers only: the sequence has a dimension for it).
-                        let offset = self.shutter.map(|sh| {
-                            let o = (self.sequence == Sequence::Independent)
-                                .then(|| Rng::new(self.seed ^ TIME, index).next_f32());
-                            (sh, o.unwrap_or(0.0))
-                        });
+                        // The shutter's offset for this pixel, the same in every pass (read
+                        // with independent numbers only: the sequence has a dimension for it).
+                        let offset = self
+                            .shutter
+                            .map(|sh| (sh, Rng::new(self.seed ^ TIME, index).next_f32()));
                         for i in 0..spp {
                             let mut rng = Rng::for_sample(
                                 self.seed,
