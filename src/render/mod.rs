@@ -39,7 +39,10 @@ const TIME: u64 = 0x7469_6d65;
 /// A pass renders bands of up to this many rows, each thread one band at a time, a band in
 /// tiles of this many columns: neighbouring paths read the same leaves while they are in
 /// the cache. Bands are thinner where the image has fewer than 16 of them a thread, so that
-/// many threads still share the work evenly. Every pixel's samples come from its own
+/// many threads still share the work evenly. Each band is a task of its own: left to
+/// itself, rayon hands each thread a run of bands by count, and a thread whose run is mostly
+/// sky waits while the other renders the plume (on the shipped smoke at 256x256, one of two
+/// threads sat idle for a quarter of the render). Every pixel's samples come from its own
 /// stream, so the image is the same in any order.
 const TILE: usize = 8;
 
@@ -335,6 +338,7 @@ impl Renderer {
             .par_chunks_mut(width * band_rows)
             .zip(film.sums.par_chunks_mut(width * band_rows * k))
             .enumerate()
+            .with_max_len(1)
             .map_init(
                 || integrator.context(),
                 |ctx, (band, (pixels, band_sums))| {
