@@ -88,8 +88,15 @@ fn unit(bits: u32) -> f32 {
     (bits >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
+/// Three numbers in [0, 1) from one word, 21 bits each (a one-tap lookup's pick: finer than
+/// a voxel's trilinear weight in f32 resolves, bar its last bits).
+pub fn unit3(bits: u64) -> Vec3 {
+    let u = |k: u32| ((bits >> (21 * k)) & 0x1f_ffff) as f32 * (1.0 / (1u32 << 21) as f32);
+    Vec3::new(u(0), u(1), u(2))
+}
+
 /// SplitMix64's finaliser: spreads nearby seeds (pixel indices) over the whole state space.
-fn mix(mut z: u64) -> u64 {
+pub(crate) fn mix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
     z ^ (z >> 31)

@@ -148,3 +148,39 @@ fn an_emitting_medium_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     // is collected at tentative collisions of the clamped medium.
     assert_within_noise("procedural_fire.toml");
 }
+
+#[test]
+fn one_voxel_lookups_render_within_noise_of_trilinear_ones_and_never_above_the_majorant() {
+    // A pure VDB under its tree's range (the default progressive majorant): each lookup
+    // reads one voxel of the 8 (render.interpolation = "stochastic", the default there). The
+    // image agrees with the trilinear exact render as a second trilinear one does, and no
+    // voxel read exceeds its cell's majorant (the bound covers the trilinear stencil).
+    for name in ["plume_vdb.toml", "cloud_vdb.toml"] {
+        let trilinear = ["render.interpolation=\"trilinear\""];
+        let exact = render_with(name, Method::Bound, 1, SPP, &trilinear);
+        assert!(!exact.one_tap());
+        let noise = agreement(
+            render_with(name, Method::Bound, 2, SPP, &trilinear).film(),
+            exact.film(),
+            BLOCK,
+        );
+        let mut s =
+            Scene::load_with(&scene(name), &["camera.resolution=[128, 128]".into()]).unwrap();
+        s.file.render.seed = 2;
+        let mut r = Renderer::new(&s).unwrap();
+        assert!(
+            r.one_tap(),
+            "{name}: stochastic lookups under the tree's range"
+        );
+        let (mut lookups, mut above) = (0, 0);
+        r.render(SPP, 4, None, &AtomicBool::new(false), |_, report, _| {
+            (lookups, above) = (lookups + report.stats.lookups, above + report.stats.above);
+            Ok(())
+        })
+        .unwrap();
+        assert!(lookups > 100_000, "{name}: {lookups} lookups");
+        assert_eq!(above, 0, "{name}: one-voxel lookups above the majorant");
+        let p = agreement(r.film(), exact.film(), BLOCK);
+        assert_agrees(&p, &noise, &format!("{name}, one-voxel lookups"));
+    }
+}

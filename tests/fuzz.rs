@@ -200,6 +200,7 @@ fn bad_scene_values_are_clear_errors_naming_the_key() {
         "render.max_depth",
         "render.estimator",
         "render.sampler",
+        "render.interpolation",
         "render.precision",
         "render.majorant.kind",
         "render.majorant.source",

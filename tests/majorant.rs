@@ -682,3 +682,54 @@ fn a_warm_start_takes_learned_cells_but_not_settled_ones() {
     }
     assert!(warm.iter().all(|v| *v != settled(initial)));
 }
+
+#[test]
+fn lookups_read_one_voxel_only_where_the_majorant_bounds_every_voxel() {
+    // Stochastic interpolation (the default) applies where the grid is the tree's range of a
+    // pure VDB medium from the start: the progressive default, the bound, the bake at the
+    // grid's own voxels, the global bound. Not under a majorant that may fall short (a
+    // fixed guess, a pilot of random lookups, a given global value), on a graph, or when
+    // trilinear lookups are asked for.
+    let cases: [(&str, &[&str], bool); 9] = [
+        ("cloud_vdb.toml", &[], true),
+        (
+            "cloud_vdb.toml",
+            &["render.majorant={ kind = \"grid\", source = \"bound\" }"],
+            true,
+        ),
+        (
+            "cloud_vdb.toml",
+            &["render.majorant={ kind = \"grid\", source = \"bake\" }"],
+            true,
+        ),
+        (
+            "cloud_vdb.toml",
+            &["render.majorant={ kind = \"global\" }"],
+            true,
+        ),
+        (
+            "cloud_vdb.toml",
+            &["render.majorant={ kind = \"global\", value = 50.0 }"],
+            false,
+        ),
+        (
+            "cloud_vdb.toml",
+            &["render.majorant={ kind = \"grid\", source = \"fixed\", initial = 1.0 }"],
+            false,
+        ),
+        ("cloud_vdb.toml", &["render.majorant.pilot=16"], false),
+        (
+            "cloud_vdb.toml",
+            &["render.interpolation=\"trilinear\""],
+            false,
+        ),
+        ("plume_detail.toml", &[], false),
+    ];
+    for (name, sets, want) in cases {
+        let mut overrides = vec!["camera.resolution=[8, 8]".to_string()];
+        overrides.extend(sets.iter().map(|s| s.to_string()));
+        let s = Scene::load_with(&scene(name), &overrides).unwrap();
+        let r = Renderer::new(&s).unwrap();
+        assert_eq!(r.one_tap(), want, "{name} {sets:?}: {}", r.majorant.label);
+    }
+}

@@ -1023,3 +1023,63 @@ fn openvdb_warnings_never_reach_stdout() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("version"));
 }
+
+#[test]
+fn a_one_tap_lookup_reads_one_of_its_eight_voxels_with_its_trilinear_weight() {
+    // Each one-tap value is one of the 8 voxels the trilinear lookup at the point weighs
+    // (read at their centres: power-of-two voxel sizes map them to exact index coordinates),
+    // and its mean over 4096 uniform picks is the trilinear value within 4.5 standard errors
+    // (the picks' own spread), at full precision and as Fp8 holds the values.
+    for precision in [Precision::Full, Precision::Fp8] {
+        let file =
+            VdbFile::open_unchecked(&asset(SMOKE), None, Reader::Nulltrack(precision)).unwrap();
+        let info = grid_info(&file, "density");
+        let (m, (lo, hi)) = (info.index_to_world(), info.world_bounds());
+        let inv = m.inverse();
+        let grid = file.scalar_grid("density").unwrap();
+        let (mut tap, mut trilinear) = (grid.sampler(), grid.sampler());
+        let mut rng = Rng::new(3, 0);
+        let mut spread = 0;
+        for _ in 0..300 {
+            let p = rng.in_box(lo, hi);
+            let want = trilinear.sample(p) as f64;
+            let cell = inv.transform_point3(p.as_dvec3()).floor().as_ivec3();
+            let voxels: Vec<f32> = (0..8)
+                .map(|n| {
+                    let c = cell + IVec3::new(n >> 2, (n >> 1) & 1, n & 1);
+                    trilinear.sample(m.transform_point3(c.as_dvec3()).as_vec3())
+                })
+                .collect();
+            let n = 4096;
+            let (mut s, mut s2) = (0.0f64, 0.0f64);
+            for _ in 0..n {
+                let u = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                let v = tap.sample_one_tap(p, u);
+                assert!(
+                    voxels.contains(&v),
+                    "{precision:?} at {p}: {v} is none of {voxels:?}"
+                );
+                (s, s2) = (s + v as f64, s2 + (v as f64).powi(2));
+            }
+            let mean = s / n as f64;
+            let se = ((s2 / n as f64 - mean * mean).max(0.0) / n as f64).sqrt();
+            if se > 0.0 {
+                spread += 1;
+                let z = (mean - want) / se;
+                assert!(
+                    z.abs() < 4.5,
+                    "{precision:?} at {p}: mean {mean} against {want}, z {z}"
+                );
+            } else {
+                assert!(
+                    (mean - want).abs() <= 1e-6 * want.abs().max(1.0),
+                    "{precision:?} at {p}"
+                );
+            }
+        }
+        assert!(
+            spread > 50,
+            "{precision:?}: the points missed the plume ({spread} spread)"
+        );
+    }
+}

@@ -22,7 +22,7 @@ pub mod vdb;
 pub mod warp;
 
 use crate::bbox::{Aabb, Interval};
-use crate::rng::Rng;
+use crate::rng::{mix, unit3};
 use crate::vdb::{Sampler, ScalarGrid};
 use anyhow::{Context, Result, bail};
 use glam::Vec3;
@@ -106,8 +106,8 @@ pub struct FieldEval<'a> {
     memo: Vec<(Vec3, f32)>,
     displacements: Vec<(Vec3, Vec3)>,
     /// While set, each grid lookup reads one voxel of its trilinear stencil, picked with its
-    /// weight by this generator (see [`FieldEval::one_tap`]).
-    picks: Option<Rng>,
+    /// weight by the next word of this hash chain (see [`FieldEval::one_tap`]).
+    picks: Option<u64>,
 }
 
 /// Fails with a message naming the node and key, unless `ok`.
@@ -320,11 +320,12 @@ impl FieldEval<'_> {
     /// trilinear lookup weighs, picked with its weight, independently per lookup (Cycles 5's
     /// stochastic filtering). A lookup's expectation is unchanged; a non-linear function of
     /// lookups becomes the weighted average of that function over the voxels. The picks come
-    /// from a generator seeded by `p`'s bits, so a render stays the same for any number of
+    /// from a hash chain seeded by `p`'s bits, so a render stays the same for any number of
     /// threads.
+    #[inline]
     pub fn one_tap<T>(&mut self, p: Vec3, f: impl FnOnce(&mut Self) -> T) -> T {
-        let seed = (p.x.to_bits() as u64) << 32 | p.y.to_bits() as u64;
-        self.picks = Some(Rng::new(seed, p.z.to_bits() as u64));
+        let xy = (p.x.to_bits() as u64) << 32 | p.y.to_bits() as u64;
+        self.picks = Some(mix(mix(xy) ^ p.z.to_bits() as u64));
         let v = f(self);
         self.picks = None;
         v
@@ -336,8 +337,9 @@ impl FieldEval<'_> {
     pub(crate) fn sample(&mut self, slot: usize, q: Vec3) -> f32 {
         match self.picks.as_mut() {
             None => self.samplers[slot].sample(q),
-            Some(r) => {
-                let u = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
+            Some(h) => {
+                let u = unit3(*h);
+                *h = mix(*h);
                 self.samplers[slot].sample_one_tap(q, u)
             }
         }

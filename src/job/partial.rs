@@ -73,11 +73,12 @@ pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
     let mut majorant = r.majorant.clone();
     (majorant.load, majorant.save) = (None, None);
     let settings = format!(
-        "{}estimator {:?}, transmittance {:?}, sampler {:?}, max_depth {}, {}",
+        "{}estimator {:?}, transmittance {:?}, sampler {:?}, interpolation {:?}, max_depth {}, {}",
         toml::to_string(&majorant)?,
         r.estimator,
         r.transmittance,
         r.sampler,
+        r.interpolation,
         r.max_depth,
         r.precision.key(r.spp)
     );

@@ -60,6 +60,10 @@ pub struct Majorant {
     pub label: String,
     /// Time spent building it (bakes included).
     pub build_seconds: f64,
+    /// Every voxel a lookup in a cell weighs is at most the cell's majorant, for every pass:
+    /// the tree's range of a pure VDB medium, none of whose voxels is negative, from the
+    /// start (see `Interpolation::Stochastic`, which reads one voxel where this holds).
+    pub bounds_voxels: bool,
 }
 
 /// What one pass taught the majorant.
@@ -422,6 +426,7 @@ impl Majorant {
             reference: None,
             label,
             build_seconds: 0.0,
+            bounds_voxels: false,
         };
         if let Some(path) = &spec.load {
             m.load(path)?;
@@ -441,6 +446,11 @@ impl Majorant {
                     Source::Bound | Source::Progressive(_) => false,
                 },
             };
+        // A one-tap lookup of a negative voxel reads 0 where the trilinear one need not.
+        m.bounds_voxels = !empty
+            && !can_fall_short
+            && medium.field.is_pure_vdb()
+            && medium.sigma_t_range(&medium.bounds)?.lo >= 0.0;
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
             // Under motion blur no exact reference is known (`lattice_grid`).
@@ -594,6 +604,8 @@ impl Majorant {
                  non-negative and below {MAX_STEPS_PER_CELL:.0e} steps per cell)"
             );
         }
+        // Below the grid it replaces somewhere, it may no longer bound every voxel there.
+        self.bounds_voxels &= values.iter().zip(&self.grid.values).all(|(v, o)| v >= o);
         self.grid.values = values;
         Ok(())
     }

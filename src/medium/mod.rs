@@ -234,8 +234,25 @@ impl Medium {
             shift: 0.0,
             moved: (Vec3::NAN, Vec3::NAN),
             bad_values: 0,
+            one_tap: false,
         }
     }
+}
+
+/// How tracking reads the density (`render.interpolation`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    /// One voxel of the 8 a trilinear lookup weighs, picked with its weight (stochastic
+    /// filtering, as Cycles 5 reads grids), where the majorant bounds every voxel
+    /// (`Majorant::bounds_voxels`: a pure VDB medium under its tree's range); trilinear
+    /// elsewhere. Where the majorant bounds, the clamp never bites and tracking's estimates
+    /// are linear in each lookup's sigma, so a lookup's expectation (the trilinear value) is
+    /// all the image sees: the same image in expectation, for one voxel read instead of 8.
+    #[default]
+    Stochastic,
+    /// Trilinear everywhere (the baseline).
+    Trilinear,
 }
 
 /// One thread's density lookups.
@@ -252,9 +269,17 @@ pub struct MediumSampler<'a> {
     moved: (Vec3, Vec3),
     /// Lookups whose density was negative, NaN or infinite (treated as zero).
     pub bad_values: u64,
+    /// `sigma_t` reads one voxel (see [`Interpolation::Stochastic`]).
+    one_tap: bool,
 }
 
 impl MediumSampler<'_> {
+    /// From now on `sigma_t` reads one voxel of a trilinear lookup's 8 (`on`), or all of them.
+    /// Only where the majorant bounds every voxel (see [`Interpolation::Stochastic`]).
+    pub fn set_one_tap(&mut self, on: bool) {
+        self.one_tap = on;
+    }
+
     /// Lookups from now on are at time `t` (frames from the frame; 0 until set).
     #[inline]
     pub fn set_time(&mut self, t: f32) {
@@ -279,7 +304,11 @@ impl MediumSampler<'_> {
     #[inline]
     pub fn sigma_t(&mut self, p: Vec3) -> f32 {
         let p = self.source(p);
-        let v = self.eval.eval(p);
+        let v = if self.one_tap {
+            self.eval.one_tap(p, |e| e.eval(p))
+        } else {
+            self.eval.eval(p)
+        };
         if v >= 0.0 && v.is_finite() {
             self.scale * v
         } else {

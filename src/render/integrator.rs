@@ -98,6 +98,9 @@ pub struct Integrator<'a> {
     pub estimator: Estimator,
     /// The estimator of shadow rays' and last flights' transmittance.
     pub transmittance: Transmittance,
+    /// Tracking's lookups read one voxel (`medium::Interpolation::Stochastic`, where the
+    /// majorant bounds every voxel).
+    pub one_tap: bool,
 }
 
 /// Russian roulette plays only on paths whose throughput has fallen below this, and the
@@ -126,8 +129,10 @@ impl<'a> Integrator<'a> {
     }
 
     pub fn context(&self) -> PathContext<'a> {
+        let mut sampler = self.medium.sampler();
+        sampler.set_one_tap(self.one_tap);
         PathContext {
-            sampler: self.medium.sampler(),
+            sampler,
             lookups: LookupStats::default(),
             stats: PathStats::default(),
         }

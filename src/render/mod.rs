@@ -60,6 +60,7 @@ pub struct Renderer {
     pub max_depth: u32,
     pub estimator: crate::tracking::Estimator,
     pub transmittance: crate::tracking::Transmittance,
+    pub interpolation: crate::medium::Interpolation,
     pub seed: u64,
     /// How samples draw their numbers (`render.sampler`).
     pub sequence: Sequence,
@@ -176,6 +177,7 @@ impl Renderer {
             max_depth: r.max_depth,
             estimator: r.estimator,
             transmittance: r.transmittance,
+            interpolation: r.interpolation,
             seed: r.seed,
             sequence: r.sampler,
             shutter,
@@ -207,6 +209,13 @@ impl Renderer {
             line += "; the camera moves";
         }
         line
+    }
+
+    /// Whether tracking's lookups read one voxel: stochastic interpolation asked for, under
+    /// a majorant that bounds every voxel.
+    pub fn one_tap(&self) -> bool {
+        self.interpolation == crate::medium::Interpolation::Stochastic
+            && self.majorant.bounds_voxels
     }
 
     /// The average of the passes so far.
@@ -321,6 +330,7 @@ impl Renderer {
             max_depth: self.max_depth,
             estimator: self.estimator,
             transmittance: self.transmittance,
+            one_tap: self.one_tap(),
         }
     }
 

@@ -42,6 +42,8 @@
 //!
 //! estimator = "clamped"       # or "unclamped"
 //! transmittance = "ratio"     # shadow rays; or "importance" (importance-sampled ratio tracking)
+//! interpolation = "stochastic" # one voxel a lookup where the majorant bounds every voxel; or
+//!                             # "trilinear" (see medium::Interpolation)
 //!
 //! [render.majorant]           # see majorant::spec
 //! kind = "global"
@@ -103,6 +105,9 @@ pub struct RenderSpec {
     pub estimator: crate::tracking::Estimator,
     #[serde(default)]
     pub transmittance: crate::tracking::Transmittance,
+    /// "stochastic" (the default) or "trilinear" (`medium::Interpolation`).
+    #[serde(default)]
+    pub interpolation: crate::medium::Interpolation,
     /// How float grids hold their values: "auto", "full", "half" or "fp8" (`vdb::Precision`).
     #[serde(default)]
     pub precision: crate::vdb::Precision,
@@ -120,6 +125,7 @@ impl Default for RenderSpec {
             majorant: MajorantSpec::default(),
             estimator: Default::default(),
             transmittance: Default::default(),
+            interpolation: Default::default(),
             precision: Default::default(),
         }
     }

@@ -321,8 +321,25 @@ impl Sampler {
             return self.tree.background;
         };
         let pick = u.cmplt(t);
-        let n = (usize::from(pick.x) << 2) | (usize::from(pick.y) << 1) | usize::from(pick.z);
-        self.corners(i, j, k)[n]
+        let (i, j, k) = (i + pick.x as i32, j + pick.y as i32, k + pick.z as i32);
+        match self.tree.held {
+            Precision::Half => self.voxel::<Half>(i, j, k),
+            Precision::Fp8 => self.voxel::<Fp8>(i, j, k),
+            _ => self.voxel::<Full>(i, j, k),
+        }
+    }
+
+    /// The value of voxel (i, j, k), its leaf kept as the block's first.
+    #[inline]
+    fn voxel<T: Held>(&mut self, i: i32, j: i32, k: i32) -> f32 {
+        let origin = IVec3::new(i & !7, j & !7, k & !7);
+        if origin != self.block_origin {
+            self.block_origin = origin;
+            self.loaded = 0;
+        }
+        let o = (((i & 7) << 6) | ((j & 7) << 3) | (k & 7)) as usize;
+        // SAFETY: a leaf has 512 values and o is below 512.
+        unsafe { T::at(self.leaf(0), o) }
     }
 
     /// The cell of index space holding `p` (its lower corner) and the position within it, or
