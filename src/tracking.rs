@@ -218,7 +218,7 @@ pub fn free_flight(
 /// Russian roulette on a transmittance estimate `tr` (a weight window): once its largest
 /// channel `m` (in magnitude) falls below `threshold`, the walk goes on with probability `m /
 /// threshold` carrying `tr * threshold / m`, else it stops at 0. The expectation is
-/// unchanged; the lookups a walk would spend on the last tenth of its light are saved.
+/// unchanged; the lookups a walk would spend on the dim end of its light are saved.
 /// Whether the walk stops (`tr` is then 0): also where `tr` is 0 (nothing left to carry),
 /// whatever the threshold. A NaN goes on, to be counted as a non-finite sample.
 #[inline]

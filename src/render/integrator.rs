@@ -112,10 +112,12 @@ const RR_THRESHOLD: f32 = 0.25;
 
 /// Shadow rays (and a path's last flight, where ratio tracking estimates its escape) play
 /// Russian roulette once their transmittance falls below this (`tracking::roulette`): the
-/// lookups spent on the last tenth of a shadow ray's light cost more than its noise. On the
-/// shipped smoke and cloud (the README's efficiency settings) it saved a quarter of the
-/// lookups, at relMSE within noise of walking every ray to its end.
-const SHADOW_ROULETTE: f32 = 0.1;
+/// lookups spent on the dim end of a shadow ray cost more than the noise the roulette adds.
+/// On the shipped smoke and cloud (the README's efficiency settings) 0.1 saved a quarter of
+/// the lookups at relMSE within noise of walking every ray to its end; 0.4 saves more, at
+/// 1.6% / 2% more relMSE for 0.94x / 0.92x the wall time (0.3 to 0.5 all within a percent
+/// or two of each other, 0.6 and above worse: the README's lever table).
+const SHADOW_ROULETTE: f32 = 0.4;
 
 /// The power heuristic's weight (exponent 2) of a strategy of density `a` against one of `b`.
 fn power_heuristic(a: f32, b: f32) -> f32 {
