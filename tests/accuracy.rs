@@ -154,9 +154,17 @@ fn one_voxel_lookups_render_within_noise_of_trilinear_ones_and_never_above_the_m
     // A pure VDB under its tree's range (the default progressive majorant): each lookup
     // reads one voxel of the 8 (render.interpolation = "stochastic", the default there). The
     // image agrees with the trilinear exact render as a second trilinear one does, and no
-    // voxel read exceeds its cell's majorant (the bound covers the trilinear stencil).
-    for name in ["plume_vdb.toml", "cloud_vdb.toml"] {
-        let trilinear = ["render.interpolation=\"trilinear\""];
+    // voxel read exceeds its cell's majorant (the bound covers the trilinear stencil). On the
+    // fire, in Blender's look, the emission's lookups read one voxel too: their picks must be
+    // independent of the density's at the same point (its grids share one lattice).
+    let blender = "emission.look=\"blender\"";
+    for (name, look) in [
+        ("plume_vdb.toml", None),
+        ("cloud_vdb.toml", None),
+        ("fire.toml", Some(blender)),
+    ] {
+        let mut trilinear = vec!["render.interpolation=\"trilinear\""];
+        trilinear.extend(look);
         let exact = render_with(name, Method::Bound, 1, SPP, &trilinear);
         assert!(!exact.one_tap());
         let noise = agreement(
@@ -164,8 +172,9 @@ fn one_voxel_lookups_render_within_noise_of_trilinear_ones_and_never_above_the_m
             exact.film(),
             BLOCK,
         );
-        let mut s =
-            Scene::load_with(&scene(name), &["camera.resolution=[128, 128]".into()]).unwrap();
+        let mut sets = vec!["camera.resolution=[128, 128]".to_string()];
+        sets.extend(look.map(String::from));
+        let mut s = Scene::load_with(&scene(name), &sets).unwrap();
         s.file.render.seed = 2;
         let mut r = Renderer::new(&s).unwrap();
         assert!(

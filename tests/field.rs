@@ -658,7 +658,7 @@ inputs = ["hot", "billows", "other"]
         let one_tap = rng.next_f32() < 0.3;
         let alone = |e: &mut nulltrack::field::FieldEval| {
             if one_tap {
-                e.one_tap(p, |e| e.output(k, p))
+                e.one_tap(p, 0, |e| e.output(k, p))
             } else {
                 e.output(k, p)
             }

@@ -320,12 +320,13 @@ impl FieldEval<'_> {
     /// trilinear lookup weighs, picked with its weight, independently per lookup (Cycles 5's
     /// stochastic filtering). A lookup's expectation is unchanged; a non-linear function of
     /// lookups becomes the weighted average of that function over the voxels. The picks come
-    /// from a hash chain seeded by `p`'s bits, so a render stays the same for any number of
-    /// threads.
+    /// from a hash chain seeded by `p`'s bits and `stream`, so a render stays the same for any
+    /// number of threads, and lookups of different purposes at one point (the density's and
+    /// the emission's, on grids of one lattice) pick independently.
     #[inline]
-    pub fn one_tap<T>(&mut self, p: Vec3, f: impl FnOnce(&mut Self) -> T) -> T {
+    pub fn one_tap<T>(&mut self, p: Vec3, stream: u64, f: impl FnOnce(&mut Self) -> T) -> T {
         let xy = (p.x.to_bits() as u64) << 32 | p.y.to_bits() as u64;
-        self.picks = Some(mix(mix(xy) ^ p.z.to_bits() as u64));
+        self.picks = Some(mix(mix(xy ^ stream) ^ p.z.to_bits() as u64));
         let v = f(self);
         self.picks = None;
         v

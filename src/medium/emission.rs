@@ -157,6 +157,9 @@ impl EmissionSpec {
 /// The hottest constant temperature accepted (a typo guard: the sun's surface is 5800 K).
 const MAX_KELVIN: f32 = 1e5;
 
+/// The stream of the Blender look's one-voxel picks (apart from the density's).
+const EMISSION_PICKS: u64 = 0x656d_6974;
+
 impl EmissionSpec {
     /// The inputs in a fixed order, with their scene keys.
     fn inputs(&self) -> [(&'static str, Option<&Input>); 3] {
@@ -263,7 +266,7 @@ impl Emission {
     pub fn radiance(&self, ev: &mut FieldEval, p: Vec3) -> (Vec3, u64) {
         match self.look {
             Look::Interpolated => self.radiance_read(ev, p),
-            Look::Blender => ev.one_tap(p, |ev| self.radiance_read(ev, p)),
+            Look::Blender => ev.one_tap(p, EMISSION_PICKS, |ev| self.radiance_read(ev, p)),
         }
     }
 

@@ -239,6 +239,9 @@ impl Medium {
     }
 }
 
+/// The stream of one-voxel density lookups' picks (apart from the emission's).
+const DENSITY_PICKS: u64 = 0x6465_6e73;
+
 /// How tracking reads the density (`render.interpolation`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -305,7 +308,7 @@ impl MediumSampler<'_> {
     pub fn sigma_t(&mut self, p: Vec3) -> f32 {
         let p = self.source(p);
         let v = if self.one_tap {
-            self.eval.one_tap(p, |e| e.eval(p))
+            self.eval.one_tap(p, DENSITY_PICKS, |e| e.eval(p))
         } else {
             self.eval.eval(p)
         };
