@@ -156,15 +156,21 @@ fn one_voxel_lookups_render_within_noise_of_trilinear_ones_and_never_above_the_m
     // image agrees with the trilinear exact render as a second trilinear one does, and no
     // voxel read exceeds its cell's majorant (the bound covers the trilinear stencil). On the
     // fire, in Blender's look, the emission's lookups read one voxel too: their picks must be
-    // independent of the density's at the same point (its grids share one lattice).
+    // independent of the density's at the same point (its grids share one lattice). The
+    // coloured smoke reads its albedo from grids (trilinear) at the collisions one-voxel
+    // lookups decide; the moving fire reads the density where the velocity carries from,
+    // under its bound over the blurred cells.
     let blender = "emission.look=\"blender\"";
-    for (name, look) in [
+    let bound = "render.majorant={ kind = \"grid\", source = \"bound\" }";
+    for (name, extra) in [
         ("plume_vdb.toml", None),
         ("cloud_vdb.toml", None),
         ("fire.toml", Some(blender)),
+        ("coloured_smoke.toml", None),
+        ("fire_motion.toml", Some(bound)),
     ] {
         let mut trilinear = vec!["render.interpolation=\"trilinear\""];
-        trilinear.extend(look);
+        trilinear.extend(extra);
         let exact = render_with(name, Method::Bound, 1, SPP, &trilinear);
         assert!(!exact.one_tap());
         let noise = agreement(
@@ -173,7 +179,7 @@ fn one_voxel_lookups_render_within_noise_of_trilinear_ones_and_never_above_the_m
             BLOCK,
         );
         let mut sets = vec!["camera.resolution=[128, 128]".to_string()];
-        sets.extend(look.map(String::from));
+        sets.extend(extra.map(String::from));
         let mut s = Scene::load_with(&scene(name), &sets).unwrap();
         s.file.render.seed = 2;
         let mut r = Renderer::new(&s).unwrap();

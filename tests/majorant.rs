@@ -687,16 +687,21 @@ fn a_warm_start_takes_learned_cells_but_not_settled_ones() {
 fn lookups_read_one_voxel_only_where_the_majorant_bounds_every_voxel() {
     // Stochastic interpolation (the default) applies where the grid is the tree's range of a
     // pure VDB medium from the start: the progressive default, the bound, the bake at the
-    // grid's own voxels, the global bound. Not under a majorant that may fall short (a
-    // fixed guess, a pilot of random lookups, a given global value), on a graph, or when
-    // trilinear lookups are asked for.
-    let cases: [(&str, &[&str], bool); 9] = [
+    // grid's own voxels, the global bound; under motion blur the bound (its range is taken
+    // over the blurred box), not the progressive default (its pilot looks instead). Not
+    // under a majorant that may fall short (a fixed guess, a pilot of random lookups, a
+    // given global value), on a graph, over negative voxels, with the emission as a
+    // coefficient, or when trilinear lookups are asked for.
+    let bound = "render.majorant={ kind = \"grid\", source = \"bound\" }";
+    let fixture = test_data("pyopenvdb_fixtures.vdb").display().to_string();
+    let negative = [
+        format!("density.nodes.smoke.file={fixture:?}"),
+        "density.nodes.smoke.grid=\"bad_values\"".to_string(),
+    ];
+    let negative: Vec<&str> = negative.iter().map(String::as_str).collect();
+    let cases: [(&str, &[&str], bool); 14] = [
         ("cloud_vdb.toml", &[], true),
-        (
-            "cloud_vdb.toml",
-            &["render.majorant={ kind = \"grid\", source = \"bound\" }"],
-            true,
-        ),
+        ("cloud_vdb.toml", &[bound], true),
         (
             "cloud_vdb.toml",
             &["render.majorant={ kind = \"grid\", source = \"bake\" }"],
@@ -723,7 +728,13 @@ fn lookups_read_one_voxel_only_where_the_majorant_bounds_every_voxel() {
             &["render.interpolation=\"trilinear\""],
             false,
         ),
+        // A grid with a voxel of -2 (and a NaN and an inf) in a block of 0.5.
+        ("plume_vdb.toml", &negative, false),
         ("plume_detail.toml", &[], false),
+        ("fire.toml", &[], true),
+        ("fire.toml", &["emission.convention=\"coefficient\""], false),
+        ("fire_motion.toml", &[], false),
+        ("fire_motion.toml", &[bound], true),
     ];
     for (name, sets, want) in cases {
         let mut overrides = vec!["camera.resolution=[8, 8]".to_string()];

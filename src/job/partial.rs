@@ -71,7 +71,9 @@ pub fn keys(scene: &Scene) -> Result<Vec<(String, String)>> {
     let r = &f.render;
     // The majorant's settings without its file paths (workers may mount files elsewhere).
     let mut majorant = r.majorant.clone();
-    (majorant.load, majorant.save) = (None, None);
+    // Whether one is loaded counts (it decides whether lookups read one voxel), not where.
+    majorant.load = majorant.load.map(|_| "a loaded grid".into());
+    majorant.save = None;
     let settings = format!(
         "{}estimator {:?}, transmittance {:?}, sampler {:?}, interpolation {:?}, max_depth {}, {}",
         toml::to_string(&majorant)?,

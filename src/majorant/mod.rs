@@ -446,11 +446,12 @@ impl Majorant {
                     Source::Bound | Source::Progressive(_) => false,
                 },
             };
-        // A one-tap lookup of a negative voxel reads 0 where the trilinear one need not.
+        // A one-tap lookup of a negative voxel reads 0 where the trilinear one need not: the
+        // graph's own range, before the medium reads negative values as 0.
         m.bounds_voxels = !empty
             && !can_fall_short
             && medium.field.is_pure_vdb()
-            && medium.sigma_t_range(&medium.bounds)?.lo >= 0.0;
+            && medium.field.range(&medium.blurred(&medium.bounds))?.lo >= 0.0;
         m.reference = match (spec.reference, medium.field.is_pure_vdb()) {
             _ if empty => None,
             // Under motion blur no exact reference is known (`lattice_grid`).

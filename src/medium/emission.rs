@@ -38,8 +38,9 @@
 //! average, the interpolation of the voxels' blackbody radiances: `T^4` is convex, so where
 //! the temperature varies from voxel to voxel the Blender look is brighter (on a checkerboard
 //! of 1000 K and 3000 K voxels 1.7x in red, 2.6x in green; on the shipped explosion 11%, 16%
-//! and 14% per channel). Density and albedo lookups stay trilinear in both: they enter the
-//! estimators linearly, where a one-tap lookup would only add noise.
+//! and 14% per channel). Albedo lookups stay trilinear in both; density lookups read one
+//! voxel only under `render.interpolation = "stochastic"` where the majorant bounds every
+//! voxel (`medium::Interpolation`), with picks of their own.
 //!
 //! Mapping to the two conventions users know:
 //! - Cycles' Principled Volume: `Temperature` times the `Temperature Attribute` grid is our

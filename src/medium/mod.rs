@@ -248,10 +248,13 @@ const DENSITY_PICKS: u64 = 0x6465_6e73;
 pub enum Interpolation {
     /// One voxel of the 8 a trilinear lookup weighs, picked with its weight (stochastic
     /// filtering, as Cycles 5 reads grids), where the majorant bounds every voxel
-    /// (`Majorant::bounds_voxels`: a pure VDB medium under its tree's range); trilinear
-    /// elsewhere. Where the majorant bounds, the clamp never bites and tracking's estimates
-    /// are linear in each lookup's sigma, so a lookup's expectation (the trilinear value) is
-    /// all the image sees: the same image in expectation, for one voxel read instead of 8.
+    /// (`Majorant::bounds_voxels`: a pure VDB medium under its tree's range, no voxel
+    /// negative) and no emission is a coefficient (`Renderer::one_tap`); trilinear elsewhere.
+    /// Where the majorant bounds, the clamp never bites and tracking's estimates are linear
+    /// in each lookup's sigma, so a lookup's expectation (the trilinear value) is all the
+    /// image sees: the same image in expectation, for one voxel read instead of 8. (Next to
+    /// a NaN voxel, bad input the render reports, trilinear reads 0 and one voxel the
+    /// others.)
     #[default]
     Stochastic,
     /// Trilinear everywhere (the baseline).

@@ -212,10 +212,17 @@ impl Renderer {
     }
 
     /// Whether tracking's lookups read one voxel: stochastic interpolation asked for, under
-    /// a majorant that bounds every voxel.
+    /// a majorant that bounds every voxel, and no emission as a coefficient (it emits where
+    /// the density read is not 0: a function of the lookup that is not linear).
     pub fn one_tap(&self) -> bool {
+        let coefficient = self
+            .medium
+            .emission
+            .as_ref()
+            .is_some_and(|e| e.convention == crate::medium::emission::Convention::Coefficient);
         self.interpolation == crate::medium::Interpolation::Stochastic
             && self.majorant.bounds_voxels
+            && !coefficient
     }
 
     /// The average of the passes so far.

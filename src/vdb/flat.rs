@@ -351,7 +351,7 @@ impl Sampler {
         if !(q.x.abs() < LIMIT && q.y.abs() < LIMIT && q.z.abs() < LIMIT) {
             return None;
         }
-        // floor by truncation: baseline x86-64 has no floor instruction, f64::floor is a call.
+        // floor by truncation: no call even where the target lacks SSE4.1's rounding.
         let ifloor = |a: f64| {
             let t = a as i32;
             t - (a < t as f64) as i32
