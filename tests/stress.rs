@@ -48,6 +48,7 @@ fn bias(a: &Film, b: &Film) -> (f64, f64) {
 }
 
 struct Progress {
+    /// Lookups above the majorant over the first quarter of the passes, and over the last.
     first_above: u64,
     last_above: u64,
     bad_values: u64,
@@ -88,8 +89,8 @@ fn run(name: &str, passes: u32) -> Progress {
         }
     }
     Progress {
-        first_above: above[0],
-        last_above: *above.last().unwrap(),
+        first_above: above[..above.len() / 4].iter().sum(),
+        last_above: above[above.len() - above.len() / 4..].iter().sum(),
         bad_values: bad,
         error_after_1,
         error_after_all: bias(r.film(), reference),
@@ -108,10 +109,15 @@ fn progressive_stays_finite_and_learns_on_every_stress_scene() {
         "inside",
         "bad_values",
     ] {
-        let p = run(name, 16);
+        let p = run(name, 48);
+        // Lookups above the majorant fall: the last quarter of the passes counts fewer than
+        // the first by more than 2 standard errors of the difference (the counts as Poisson),
+        // unless there are none. (A single pass's count, a few dozen on the slow learners,
+        // moves by its own noise.)
+        let (a, b) = (p.first_above as f64, p.last_above as f64);
         assert!(
-            p.last_above < p.first_above || p.first_above == 0 && p.last_above == 0,
-            "{name}: lookups above the majorant {} -> {}",
+            a - b > 2.0 * (a + b).sqrt() || a + b == 0.0,
+            "{name}: lookups above the majorant {} in the first quarter of the passes, {} in the last",
             p.first_above,
             p.last_above
         );
