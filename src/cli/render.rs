@@ -241,15 +241,15 @@ pub fn render(args: RenderArgs) -> Result<()> {
                 eprintln!("resuming {} after {resumed} passes", p.display());
             }
             bar.reset();
-            let mut grids = match renderer.medium.field.precisions() {
+            let mut reads = match renderer.medium.field.precisions() {
                 p if p.is_empty() => p,
                 p => format!(", {p}"),
             };
             if renderer.one_tap() {
-                grids += ", one-voxel (stochastic) lookups";
+                reads += ", one-voxel (stochastic) lookups";
             }
             eprintln!(
-                "rendering {} at {}x{}, {spp} spp in passes of {pass_spp}, majorant {}{grids}, {threads} threads",
+                "rendering {} at {}x{}, {spp} spp in passes of {pass_spp}, majorant {}{reads}, {threads} threads",
                 args.input.display(),
                 renderer.camera.width,
                 renderer.camera.height,

@@ -329,14 +329,21 @@ impl Sampler {
         }
     }
 
-    /// The value of voxel (i, j, k), its leaf kept as the block's first.
+    /// Makes the block of leaves whose first holds voxel (i, j, k) the current one (its
+    /// slots found again as they are read).
     #[inline]
-    fn voxel<T: Held>(&mut self, i: i32, j: i32, k: i32) -> f32 {
+    fn enter_block(&mut self, i: i32, j: i32, k: i32) {
         let origin = IVec3::new(i & !7, j & !7, k & !7);
         if origin != self.block_origin {
             self.block_origin = origin;
             self.loaded = 0;
         }
+    }
+
+    /// The value of voxel (i, j, k), its leaf kept as the block's first.
+    #[inline]
+    fn voxel<T: Held>(&mut self, i: i32, j: i32, k: i32) -> f32 {
+        self.enter_block(i, j, k);
         let o = (((i & 7) << 6) | ((j & 7) << 3) | (k & 7)) as usize;
         // SAFETY: a leaf has 512 values and o is below 512.
         unsafe { T::at(self.leaf(0), o) }
@@ -393,11 +400,7 @@ impl Sampler {
 
     #[inline]
     fn corners_of<T: Held>(&mut self, i: i32, j: i32, k: i32) -> [f32; 8] {
-        let origin = IVec3::new(i & !7, j & !7, k & !7);
-        if origin != self.block_origin {
-            self.block_origin = origin;
-            self.loaded = 0;
-        }
+        self.enter_block(i, j, k);
         let (li, lj, lk) = ((i & 7) as usize, (j & 7) as usize, (k & 7) as usize);
         // SAFETY (both reads): a leaf has 512 values and every offset is below 512.
         if li != 7 && lj != 7 && lk != 7 {
