@@ -32,9 +32,24 @@ enum Entry {
 }
 
 enum ToIndex {
+    /// An axis-aligned map (a scale and a translation per axis: every grid Houdini, Blender
+    /// and OpenVDB's tools write), the same values as `Affine` with its zeros, in 3 of its 9
+    /// products.
+    Scale(DVec3, DVec3),
     Affine([f64; 12]),
     /// A map that is not affine (a frustum): OpenVDB's own, through the bridge.
     Map,
+}
+
+impl ToIndex {
+    /// A row-major 3x4 world-to-index matrix, as `Scale` where it has no off-diagonal terms.
+    fn from_affine(m: [f64; 12]) -> ToIndex {
+        if [m[1], m[2], m[4], m[6], m[8], m[9]] == [0.0; 6] {
+            ToIndex::Scale(DVec3::new(m[0], m[5], m[10]), DVec3::new(m[3], m[7], m[11]))
+        } else {
+            ToIndex::Affine(m)
+        }
+    }
 }
 
 pub(super) struct FlatTree {
@@ -76,7 +91,7 @@ impl FlatTree {
         let inv = grid.inventory();
         let mut tree = FlatTree {
             to_index: match inv.world_to_index.try_into() {
-                Ok(m) if inv.linear => ToIndex::Affine(m),
+                Ok(m) if inv.linear => ToIndex::from_affine(m),
                 _ => ToIndex::Map,
             },
             background: inv.background,
@@ -134,6 +149,7 @@ impl FlatTree {
     fn to_index(&self, p: Vec3) -> DVec3 {
         let (x, y, z) = (p.x as f64, p.y as f64, p.z as f64);
         match &self.to_index {
+            ToIndex::Scale(s, t) => DVec3::new(x, y, z) * *s + *t,
             ToIndex::Affine(m) => DVec3::new(
                 m[0] * x + m[1] * y + m[2] * z + m[3],
                 m[4] * x + m[5] * y + m[6] * z + m[7],
