@@ -8,6 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-efficiency}
 shift || true
+. scripts/pgo.sh
 cargo build --release --quiet
 nt=target/release/nulltrack
 mkdir -p "$out"

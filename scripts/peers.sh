@@ -15,4 +15,7 @@ if ! command -v blender >/dev/null; then
     [ "$(id -u)" = 0 ] || { echo "installing Debian's blender needs root (or: sudo apt-get install blender)" >&2; exit 1; }
     apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q blender
 fi
+# nulltrack as it ships: the release build with profile-guided optimisation.
+. scripts/pgo.sh
+cargo build --release --quiet
 exec "$venv/bin/python" scripts/peers.py "$@"

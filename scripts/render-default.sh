@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+. scripts/pgo.sh
 cargo run --release --quiet -- render scenes/plume_detail.toml "$@"

@@ -5,6 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --tests
+# The release build, with profile-guided optimisation (what users run, and what the tests test).
+. scripts/pgo.sh
 cargo fmt --all --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 log=$(mktemp)

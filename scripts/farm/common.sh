@@ -3,6 +3,7 @@
 # that a merged frame equals one machine's render of the same passes.
 bin=${NULLTRACK_BIN:-}
 if [ -z "$bin" ]; then
+    . scripts/pgo.sh
     cargo build --release -q
     bin=$PWD/target/release/nulltrack
 fi
