@@ -37,7 +37,9 @@ if [ -x "$pgo_tools/llvm-profdata" ]; then
         rm -rf "$pgo_dir/raw" "$pgo_dir"/train*.exr
         echo "$pgo_key" >"$pgo_dir/key"
     fi
-    export "CARGO_TARGET_$(echo "$pgo_host" | tr a-z- A-Z_)_RUSTFLAGS=-Cprofile-use=$pgo_dir/nulltrack.profdata"
+    # Test builds (cfg(test)) compile some functions otherwise than the profiled binary did:
+    # they build without their counts, and need not say so once per function.
+    export "CARGO_TARGET_$(echo "$pgo_host" | tr a-z- A-Z_)_RUSTFLAGS=-Cprofile-use=$pgo_dir/nulltrack.profdata -Cllvm-args=-pgo-warn-mismatch=false"
 else
     echo "pgo: no llvm-profdata (rustup's llvm-tools): building without profile-guided optimisation" >&2
 fi
