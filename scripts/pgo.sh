@@ -39,7 +39,7 @@ if [ -x "$pgo_tools/llvm-profdata" ]; then
     fi
     # Test builds (cfg(test)) compile some functions otherwise than the profiled binary did:
     # they build without their counts, and need not say so once per function.
-    export "CARGO_TARGET_$(echo "$pgo_host" | tr a-z- A-Z_)_RUSTFLAGS=-Cprofile-use=$pgo_dir/nulltrack.profdata -Cllvm-args=-pgo-warn-mismatch=false"
+    export "CARGO_TARGET_$(echo "$pgo_host" | tr a-z- A-Z_)_RUSTFLAGS=-Cprofile-use=$pgo_dir/nulltrack.profdata -Cllvm-args=-no-pgo-warn-mismatch"
 else
     echo "pgo: no llvm-profdata (rustup's llvm-tools): building without profile-guided optimisation" >&2
 fi
