@@ -593,6 +593,31 @@ fn a_file_whose_chunk_sizes_would_crash_openvdb_is_refused_before_its_values_are
     }
 }
 
+#[test]
+fn a_file_that_makes_openvdb_abort_is_refused_by_name_and_the_renderer_lives() {
+    // Patched in its second chunk (an internal node's tiles, read with the topology), the
+    // smoke makes OpenVDB 10 corrupt its heap and glibc abort, in the worker the checker
+    // forks (`vdb::guard`): the command fails naming the file and the signal, and is not
+    // itself killed.
+    let bytes = std::fs::read(asset(SMOKE)).unwrap();
+    let at = blosc_chunk_sizes(&bytes)[1];
+    let mut b = bytes.clone();
+    b[at..at + 8].copy_from_slice(&(-(1i64 << 20)).to_le_bytes());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("aborts.vdb");
+    std::fs::write(&path, &b).unwrap();
+    let p = path.to_str().unwrap();
+    for args in [
+        vec!["info", p],
+        vec!["render", p, "--res", "8x8", "--spp", "1"],
+    ] {
+        assert_clean_failure(
+            &nulltrack(&args),
+            &[p, "reading it made OpenVDB fail with", "separate process"],
+        );
+    }
+}
+
 /// Every value of every float, double, half and vec3 grid of `path` (each voxel of its
 /// active box and a voxel beyond, sampled at the voxel centres), bit for bit.
 fn all_values(path: &std::path::Path, reader: Reader) -> Vec<(String, u8, Vec<u32>)> {

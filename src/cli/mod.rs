@@ -7,7 +7,7 @@ mod tools;
 
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Parser)]
@@ -99,17 +99,29 @@ fn rendering() {
     RENDERING.store(true, Ordering::SeqCst);
 }
 
+/// A file check in the zygote's worker (`vdb::guard`): what `check-vdb` and `check-usd` run.
+fn check_file(check: &str, file: &Path, grids: &[String]) -> Result<()> {
+    match check {
+        "check-vdb" => tools::check_vdb(file, grids),
+        "check-usd" => nulltrack::scene::usd::check(file),
+        _ => bail!("{}: no check named {check}", file.display()),
+    }
+}
+
 pub fn run(cli: Cli) -> Result<()> {
-    let _ = ctrlc::set_handler(on_interrupt);
     if !matches!(
         cli.command,
         Command::CheckVdb { .. } | Command::CheckUsd { .. }
     ) {
+        // SAFETY: the process has one thread (the Ctrl-C handler's starts below) and has not
+        // run OpenVDB, TBB or USD yet.
+        unsafe { nulltrack::vdb::fork_checker(check_file) };
         match std::env::current_exe() {
             Ok(exe) => nulltrack::vdb::check_files_with(exe, Vec::new()),
             Err(e) => bail!("cannot find this program's own file, to read VDB files safely: {e}"),
         }
     }
+    let _ = ctrlc::set_handler(on_interrupt);
     match cli.command {
         Command::CheckVdb { file, grids } => tools::check_vdb(&file, &grids),
         Command::CheckUsd { file } => nulltrack::scene::usd::check(&file),

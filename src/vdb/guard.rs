@@ -7,14 +7,26 @@
 //! capped at three quarters of the machine's memory; if the child dies of a signal, the file
 //! is refused by name and the renderer lives on; if it fails with an ordinary error (running
 //! out of its memory is one), that error is the file's. If the child read it, the file is read
-//! again here. (A forked child would be cheaper, but TBB's state does not survive a fork: the
-//! child can spin for ever.)
+//! again here.
+//!
+//! Such a child is a whole program's start (loading and initialising OpenVDB's libraries: 31
+//! ms of a 1 s render on the shipped smoke). So `nulltrack` forks a *zygote* first thing,
+//! before any thread starts and before OpenVDB, TBB or USD runs ([`fork_checker`]), and each
+//! check is a worker the zygote forks: it inherits the loaded libraries and starts TBB
+//! afresh, where a fork of the renderer itself could not (TBB's state does not survive a
+//! fork: the child can spin for ever). Where the zygote is gone (or for the Python module,
+//! which cannot fork before its interpreter's threads), the check runs as a child program.
 
 use anyhow::{Result, bail};
+use std::ffi::OsStr;
+use std::fs::File;
+use std::io::{Read, Write};
+use std::os::fd::FromRawFd;
+use std::os::unix::ffi::OsStrExt;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock};
 
 /// The program that checks a file, and the arguments it takes first: run as `PROGRAM
 /// [ARGS]... check-vdb FILE [--grid NAME]...`, it reads the file (the grids named, or all)
@@ -50,17 +62,59 @@ fn memory_cap() -> Option<u64> {
     (pages > 0 && size > 0).then(|| pages as u64 * size as u64 / 4 * 3)
 }
 
+/// How a check ended, in the zygote's worker or a child program.
+enum Outcome {
+    Read,
+    /// An ordinary error: the checker's message, if it gave one.
+    Failed(Option<String>, String),
+    Signal(i32),
+}
+
 /// Fails if reading `path` (its `grids`, or all) crashes OpenVDB or fails (where a checker is
 /// set): the checker's `check` command (`check-vdb`; `check-usd` reads a USD stage, whose
 /// reader aborts on some damaged files).
 pub(crate) fn check_in_child(check: &str, path: &Path, grids: Option<&[String]>) -> Result<()> {
-    use std::os::unix::process::CommandExt;
-    let Some((program, args)) = CHECKER.get() else {
-        return Ok(());
+    let grids = grids.unwrap_or(&[]);
+    let outcome = match ask_zygote(check, path, grids) {
+        Some(o) => o,
+        None => {
+            let Some((program, args)) = CHECKER.get() else {
+                return Ok(());
+            };
+            run_program(program, args, check, path, grids)?
+        }
     };
+    match outcome {
+        Outcome::Read => Ok(()),
+        Outcome::Signal(sig @ (libc::SIGINT | libc::SIGTERM)) => bail!(
+            "{}: reading it was interrupted (signal {sig})",
+            path.display()
+        ),
+        Outcome::Signal(sig) => bail!(
+            "{}: the file is corrupted: reading it made OpenVDB fail with {} (signal {sig}); \
+             it was read in a separate process, so nothing else is affected",
+            path.display(),
+            signal_name(sig)
+        ),
+        Outcome::Failed(Some(message), _) => bail!("{message}"),
+        Outcome::Failed(None, status) => {
+            bail!("{}: the file could not be read ({status})", path.display())
+        }
+    }
+}
+
+/// The check as a child program: `PROGRAM [ARGS]... CHECK FILE [--grid NAME]...`.
+fn run_program(
+    program: &Path,
+    args: &[String],
+    check: &str,
+    path: &Path,
+    grids: &[String],
+) -> Result<Outcome> {
+    use std::os::unix::process::CommandExt;
     let mut command = Command::new(program);
     command.args(args).arg(check).arg(path);
-    for g in grids.unwrap_or(&[]) {
+    for g in grids {
         command.arg("--grid").arg(g);
     }
     command
@@ -68,14 +122,10 @@ pub(crate) fn check_in_child(check: &str, path: &Path, grids: Option<&[String]>)
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
     if let Some(cap) = memory_cap() {
-        let limit = libc::rlimit {
-            rlim_cur: cap,
-            rlim_max: cap,
-        };
         // SAFETY: setrlimit is async-signal-safe and touches only the child's own limits.
         unsafe {
             command.pre_exec(move || {
-                libc::setrlimit(libc::RLIMIT_AS, &limit);
+                cap_memory(cap);
                 Ok(())
             });
         }
@@ -88,37 +138,211 @@ pub(crate) fn check_in_child(check: &str, path: &Path, grids: Option<&[String]>)
             program.display()
         ),
     };
-    if let Some(sig @ (libc::SIGINT | libc::SIGTERM)) = out.status.signal() {
-        bail!(
-            "{}: reading it was interrupted (signal {sig})",
-            path.display()
-        );
-    }
     if let Some(sig) = out.status.signal() {
-        bail!(
-            "{}: the file is corrupted: reading it made OpenVDB fail with {} (signal {sig}); \
-             it was read in a separate process, so nothing else is affected",
-            path.display(),
-            signal_name(sig)
-        );
+        return Ok(Outcome::Signal(sig));
     }
-    if !out.status.success() {
-        // The child's own message (it names the file): glibc's words after a crash are not
-        // passed on, an ordinary error is.
-        let err = String::from_utf8_lossy(&out.stderr);
-        let line = err
-            .lines()
-            .rev()
-            .find(|l| !l.trim().is_empty())
-            .unwrap_or("");
-        match line.strip_prefix("error: ") {
-            Some(message) => bail!("{message}"),
-            None => bail!(
-                "{}: the file could not be read ({})",
-                path.display(),
-                out.status
-            ),
+    if out.status.success() {
+        return Ok(Outcome::Read);
+    }
+    // The child's own message (it names the file): glibc's words after a crash are not
+    // passed on, an ordinary error is.
+    let err = String::from_utf8_lossy(&out.stderr);
+    let line = err
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("");
+    Ok(Outcome::Failed(
+        line.strip_prefix("error: ").map(str::to_string),
+        out.status.to_string(),
+    ))
+}
+
+fn cap_memory(cap: u64) {
+    let limit = libc::rlimit {
+        rlim_cur: cap,
+        rlim_max: cap,
+    };
+    // SAFETY: setrlimit reads the struct only.
+    unsafe {
+        libc::setrlimit(libc::RLIMIT_AS, &limit);
+    }
+}
+
+/// What a zygote's worker runs: `check` (as the `nulltrack` command names it) on `path`'s
+/// `grids` (empty: all).
+pub type Check = fn(&str, &Path, &[String]) -> Result<()>;
+
+/// The parent's ends of the zygote's pipes: requests to it, replies from it.
+static ZYGOTE: Mutex<Option<(File, File)>> = Mutex::new(None);
+
+/// A pipe whose ends close on exec (no program started later inherits them).
+fn pipe() -> Option<(File, File)> {
+    let mut fds = [0; 2];
+    // SAFETY: pipe2 writes two descriptors, which the Files then own.
+    unsafe {
+        (libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) == 0)
+            .then(|| (File::from_raw_fd(fds[0]), File::from_raw_fd(fds[1])))
+    }
+}
+
+/// Forks the zygote that runs `check` in a worker per file (see the module's notes); without
+/// it (a failed fork), checks run as child programs.
+///
+/// # Safety
+/// Call it while the process has one thread, before OpenVDB, TBB or USD has run: the zygote
+/// is a copy of the process as it is then.
+pub unsafe fn fork_checker(check: Check) {
+    let (Some((req_r, req_w)), Some((rep_r, rep_w))) = (pipe(), pipe()) else {
+        return;
+    };
+    // SAFETY: one thread (the caller's promise): the child may do anything.
+    match unsafe { libc::fork() } {
+        -1 => {}
+        0 => {
+            drop((req_w, rep_r));
+            quiet_std_streams();
+            serve(req_r, rep_w, check)
+        }
+        _ => *ZYGOTE.lock().unwrap_or_else(|e| e.into_inner()) = Some((req_w, rep_r)),
+    }
+}
+
+/// The process's standard streams to /dev/null: a zygote or worker holds no pipe a caller
+/// waits on, and glibc's words after a crash go nowhere (as the child program's stderr is
+/// dropped).
+fn quiet_std_streams() {
+    // SAFETY: open and dup2 on descriptors this process owns.
+    unsafe {
+        let null = libc::open(c"/dev/null".as_ptr(), libc::O_RDWR);
+        if null >= 0 {
+            for fd in 0..3 {
+                libc::dup2(null, fd);
+            }
         }
     }
-    Ok(())
+}
+
+/// A frame on a pipe: its length (u32, little-endian) and its bytes.
+fn write_frame(w: &mut File, bytes: &[u8]) -> std::io::Result<()> {
+    w.write_all(&(bytes.len() as u32).to_le_bytes())?;
+    w.write_all(bytes)
+}
+
+fn read_frame(r: &mut File) -> std::io::Result<Vec<u8>> {
+    let mut n = [0; 4];
+    r.read_exact(&mut n)?;
+    let mut bytes = vec![0; u32::from_le_bytes(n) as usize];
+    r.read_exact(&mut bytes)?;
+    Ok(bytes)
+}
+
+/// The zygote: a request (check, file and grids, NUL-separated) at a time, answered with a
+/// worker's outcome; it ends when the renderer's end of the pipe closes.
+fn serve(mut requests: File, mut replies: File, check: Check) -> ! {
+    while let Ok(req) = read_frame(&mut requests) {
+        let mut fields = req.split(|b| *b == 0);
+        let name = String::from_utf8_lossy(fields.next().unwrap_or_default()).into_owned();
+        let path = PathBuf::from(OsStr::from_bytes(fields.next().unwrap_or_default()));
+        let grids: Vec<String> = fields
+            .map(|g| String::from_utf8_lossy(g).into_owned())
+            .collect();
+        let reply = work(check, &name, &path, &grids);
+        if write_frame(&mut replies, &reply).is_err() {
+            break;
+        }
+    }
+    // SAFETY: ends the zygote without running the renderer's exit handlers.
+    unsafe { libc::_exit(0) }
+}
+
+/// Forks a worker that runs the check and reports its error, and waits for it. The reply: a
+/// kind byte (0 read, 1 failed with the message that follows, 2 a signal, 3 a failed fork or
+/// another exit) and a little-endian i32 (the signal or status), then the message.
+fn work(check: Check, name: &str, path: &Path, grids: &[String]) -> Vec<u8> {
+    let reply = |kind: u8, code: i32, message: &[u8]| {
+        let mut r = vec![kind];
+        r.extend_from_slice(&code.to_le_bytes());
+        r.extend_from_slice(message);
+        r
+    };
+    let Some((mut msg_r, mut msg_w)) = pipe() else {
+        return reply(3, -1, b"");
+    };
+    // SAFETY: the zygote has one thread.
+    let pid = unsafe { libc::fork() };
+    if pid == 0 {
+        drop(msg_r);
+        if let Some(cap) = memory_cap() {
+            cap_memory(cap);
+        }
+        let code = match check(name, path, grids) {
+            Ok(()) => 0,
+            Err(e) => {
+                let _ = msg_w.write_all(format!("{e:#}").as_bytes());
+                1
+            }
+        };
+        // SAFETY: ends the worker without running exit handlers (OpenVDB's statics).
+        unsafe { libc::_exit(code) }
+    }
+    drop(msg_w);
+    if pid < 0 {
+        return reply(3, -1, b"");
+    }
+    let mut message = Vec::new();
+    let _ = msg_r.read_to_end(&mut message);
+    let mut status = 0;
+    // SAFETY: waits for the worker just forked.
+    while unsafe { libc::waitpid(pid, &mut status, 0) } < 0 {
+        if std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
+            return reply(3, -1, b"");
+        }
+    }
+    if libc::WIFSIGNALED(status) {
+        reply(2, libc::WTERMSIG(status), b"")
+    } else if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0 {
+        reply(0, 0, b"")
+    } else if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 1 {
+        reply(1, 1, &message)
+    } else {
+        reply(3, status, b"")
+    }
+}
+
+/// The check by the zygote's worker: `None` where there is no zygote, or it is gone (the
+/// check then runs as a child program).
+fn ask_zygote(check: &str, path: &Path, grids: &[String]) -> Option<Outcome> {
+    if grids.iter().any(|g| g.contains('\0')) {
+        // Not a request's field: the child program refuses it.
+        return None;
+    }
+    let mut zygote = ZYGOTE.lock().unwrap_or_else(|e| e.into_inner());
+    let (to, from) = zygote.as_mut()?;
+    let mut req = check.as_bytes().to_vec();
+    req.push(0);
+    req.extend_from_slice(path.as_os_str().as_bytes());
+    for g in grids {
+        req.push(0);
+        req.extend_from_slice(g.as_bytes());
+    }
+    let reply = write_frame(to, &req).and_then(|()| read_frame(from));
+    let reply = match reply {
+        Ok(r) if r.len() >= 5 => r,
+        _ => {
+            *zygote = None;
+            return None;
+        }
+    };
+    let code = i32::from_le_bytes(reply[1..5].try_into().ok()?);
+    match reply[0] {
+        0 => Some(Outcome::Read),
+        1 => Some(Outcome::Failed(
+            Some(String::from_utf8_lossy(&reply[5..]).into_owned()),
+            "exit status: 1".into(),
+        )),
+        2 => Some(Outcome::Signal(code)),
+        // A failed fork or an unexpected exit: as a child program instead.
+        _ => None,
+    }
 }

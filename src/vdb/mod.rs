@@ -8,7 +8,7 @@ mod flat;
 pub(crate) mod guard;
 pub mod info;
 
-pub use guard::check_files_with;
+pub use guard::{Check, check_files_with, fork_checker};
 
 use anyhow::{Context, Result, bail};
 use cxx::UniquePtr;
