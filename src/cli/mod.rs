@@ -113,8 +113,8 @@ pub fn run(cli: Cli) -> Result<()> {
         cli.command,
         Command::CheckVdb { .. } | Command::CheckUsd { .. }
     ) {
-        // SAFETY: the process has one thread (the Ctrl-C handler's starts below) and has not
-        // run OpenVDB, TBB or USD yet.
+        // SAFETY: the program has started no thread (the Ctrl-C handler's starts below) and
+        // has not run OpenVDB, TBB or USD yet; the zygote is forked before the checker is set.
         unsafe { nulltrack::vdb::fork_checker(check_file) };
         match std::env::current_exe() {
             Ok(exe) => nulltrack::vdb::check_files_with(exe, Vec::new()),

@@ -11,17 +11,20 @@
 //!
 //! Such a child is a whole program's start (loading and initialising OpenVDB's libraries: 31
 //! ms of a 1 s render on the shipped smoke). So `nulltrack` forks a *zygote* first thing,
-//! before any thread starts and before OpenVDB, TBB or USD runs ([`fork_checker`]), and each
+//! before it starts a thread and before OpenVDB, TBB or USD runs ([`fork_checker`]), and each
 //! check is a worker the zygote forks: it inherits the loaded libraries and starts TBB
 //! afresh, where a fork of the renderer itself could not (TBB's state does not survive a
-//! fork: the child can spin for ever). Where the zygote is gone (or for the Python module,
-//! which cannot fork before its interpreter's threads), the check runs as a child program.
+//! fork: the child can spin for ever). The zygote and its workers die with the renderer
+//! (`PR_SET_PDEATHSIG`), Ctrl-C ends the worker (the renderer hears the signal) but not the
+//! zygote, and the renderer's requests cannot kill it with SIGPIPE. Where the zygote is gone
+//! (or for the Python module, which cannot fork before its interpreter's threads), the check
+//! runs as a child program. The zygote serves one check at a time.
 
 use anyhow::{Result, bail};
 use std::ffi::OsStr;
 use std::fs::File;
 use std::io::{Read, Write};
-use std::os::fd::FromRawFd;
+use std::os::fd::{AsRawFd, FromRawFd, RawFd};
 use std::os::unix::ffi::OsStrExt;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
@@ -33,8 +36,9 @@ use std::sync::{Mutex, OnceLock};
 /// and exits 0, or 1 on an ordinary error, its message on stderr's last line after `error: `.
 static CHECKER: OnceLock<(PathBuf, Vec<String>)> = OnceLock::new();
 
-/// From now on, every `VdbFile::open` first reads the file in a child process of `program`
-/// (`nulltrack` itself; the Python module's interpreter, with `-m nulltrack._check`).
+/// From now on, every `VdbFile::open` first reads the file in a process of its own: the
+/// zygote's worker where there is one, else a child process of `program` (`nulltrack`
+/// itself; the Python module's interpreter, with `-m nulltrack._check`).
 pub fn check_files_with(program: PathBuf, args: Vec<String>) {
     let _ = CHECKER.set((program, args));
 }
@@ -144,18 +148,19 @@ fn run_program(
     if out.status.success() {
         return Ok(Outcome::Read);
     }
-    // The child's own message (it names the file): glibc's words after a crash are not
-    // passed on, an ordinary error is.
-    let err = String::from_utf8_lossy(&out.stderr);
-    let line = err
-        .lines()
-        .rev()
-        .find(|l| !l.trim().is_empty())
-        .unwrap_or("");
     Ok(Outcome::Failed(
-        line.strip_prefix("error: ").map(str::to_string),
+        error_line(&String::from_utf8_lossy(&out.stderr)),
         out.status.to_string(),
     ))
+}
+
+/// The checker's own message (it names the file) from what it wrote: its last line, after
+/// `error: `. glibc's words after a crash are not passed on, an ordinary error is.
+fn error_line(written: &str) -> Option<String> {
+    let line = written.lines().rev().find(|l| !l.trim().is_empty())?;
+    line.strip_prefix("error: ")
+        .filter(|m| !m.trim().is_empty())
+        .map(str::to_string)
 }
 
 fn cap_memory(cap: u64) {
@@ -173,8 +178,13 @@ fn cap_memory(cap: u64) {
 /// `grids` (empty: all).
 pub type Check = fn(&str, &Path, &[String]) -> Result<()>;
 
-/// The parent's ends of the zygote's pipes: requests to it, replies from it.
-static ZYGOTE: Mutex<Option<(File, File)>> = Mutex::new(None);
+/// The zygote as the renderer holds it: its pid and the renderer's end of their socket.
+struct Zygote {
+    pid: libc::pid_t,
+    socket: File,
+}
+
+static ZYGOTE: Mutex<Option<Zygote>> = Mutex::new(None);
 
 /// A pipe whose ends close on exec (no program started later inherits them).
 fn pipe() -> Option<(File, File)> {
@@ -187,46 +197,83 @@ fn pipe() -> Option<(File, File)> {
 }
 
 /// Forks the zygote that runs `check` in a worker per file (see the module's notes); without
-/// it (a failed fork), checks run as child programs.
+/// it (a failed fork), checks run as child programs. Call it before [`check_files_with`]:
+/// the zygote, a copy of the process before it, never checks in a child of its own.
 ///
 /// # Safety
-/// Call it while the process has one thread, before OpenVDB, TBB or USD has run: the zygote
-/// is a copy of the process as it is then.
+/// Call it before OpenVDB, TBB or USD has run and before the program starts a thread of its
+/// own: the zygote is a copy of the calling thread only. (Threads that linked libraries start
+/// as they load are not copied: log4cplus, under OpenVDB, starts a pool of four. The zygote
+/// and its workers end by `_exit`, never by `exit`, whose handlers would wait for them.)
 pub unsafe fn fork_checker(check: Check) {
-    let (Some((req_r, req_w)), Some((rep_r, rep_w))) = (pipe(), pipe()) else {
-        return;
+    let mut fds = [0; 2];
+    // SAFETY: socketpair writes two descriptors, which the Files then own.
+    let (mine, theirs) = unsafe {
+        if libc::socketpair(
+            libc::AF_UNIX,
+            libc::SOCK_STREAM | libc::SOCK_CLOEXEC,
+            0,
+            fds.as_mut_ptr(),
+        ) != 0
+        {
+            return;
+        }
+        (File::from_raw_fd(fds[0]), File::from_raw_fd(fds[1]))
     };
-    // SAFETY: one thread (the caller's promise): the child may do anything.
+    // SAFETY: getpid and fork have no preconditions; the caller's promise covers the child.
+    let parent = unsafe { libc::getpid() };
     match unsafe { libc::fork() } {
         -1 => {}
         0 => {
-            drop((req_w, rep_r));
-            quiet_std_streams();
-            serve(req_r, rep_w, check)
+            drop(mine);
+            // SAFETY: the zygote's own descriptors and signals.
+            let socket = unsafe { become_zygote(parent, theirs.as_raw_fd()) };
+            std::mem::forget(theirs);
+            serve(socket, check)
         }
-        _ => *ZYGOTE.lock().unwrap_or_else(|e| e.into_inner()) = Some((req_w, rep_r)),
+        pid => {
+            *ZYGOTE.lock().unwrap_or_else(|e| e.into_inner()) = Some(Zygote { pid, socket: mine })
+        }
     }
 }
 
-/// The process's standard streams to /dev/null: a zygote or worker holds no pipe a caller
-/// waits on, and glibc's words after a crash go nowhere (as the child program's stderr is
-/// dropped).
-fn quiet_std_streams() {
-    // SAFETY: open and dup2 on descriptors this process owns.
+/// The zygote's set-up: it dies with the renderer; it ignores Ctrl-C and SIGTERM (its
+/// worker's end is what the renderer hears of them); it holds no descriptor but its socket
+/// (which it returns, as descriptor 3): its standard streams are /dev/null (glibc's words
+/// after a worker's crash go nowhere, as a child program's dropped stderr did), and no pipe a
+/// caller waits on stays open.
+///
+/// # Safety
+/// Only in the zygote, `socket` its end of the socket.
+unsafe fn become_zygote(parent: libc::pid_t, socket: RawFd) -> File {
     unsafe {
-        let null = libc::open(c"/dev/null".as_ptr(), libc::O_RDWR);
-        if null >= 0 {
-            for fd in 0..3 {
-                libc::dup2(null, fd);
-            }
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
+        if libc::getppid() != parent {
+            libc::_exit(0);
         }
+        libc::signal(libc::SIGINT, libc::SIG_IGN);
+        libc::signal(libc::SIGTERM, libc::SIG_IGN);
+        let s = libc::fcntl(socket, libc::F_DUPFD, 3);
+        let null = libc::open(c"/dev/null".as_ptr(), libc::O_RDWR);
+        if s < 0 || null < 0 {
+            libc::_exit(0);
+        }
+        for fd in 0..3 {
+            libc::dup2(null, fd);
+        }
+        if s != 3 {
+            libc::dup2(s, 3);
+        }
+        libc::close_range(4, u32::MAX, 0);
+        File::from_raw_fd(3)
     }
 }
 
-/// A frame on a pipe: its length (u32, little-endian) and its bytes.
-fn write_frame(w: &mut File, bytes: &[u8]) -> std::io::Result<()> {
-    w.write_all(&(bytes.len() as u32).to_le_bytes())?;
-    w.write_all(bytes)
+/// A frame: its length (u32, little-endian) and its bytes.
+fn frame(bytes: &[u8]) -> Vec<u8> {
+    let mut f = (bytes.len() as u32).to_le_bytes().to_vec();
+    f.extend_from_slice(bytes);
+    f
 }
 
 fn read_frame(r: &mut File) -> std::io::Result<Vec<u8>> {
@@ -237,10 +284,34 @@ fn read_frame(r: &mut File) -> std::io::Result<Vec<u8>> {
     Ok(bytes)
 }
 
+/// Sends all of `bytes` on a socket, failing (not dying of SIGPIPE) where its peer is gone.
+fn send_all(socket: &File, mut bytes: &[u8]) -> std::io::Result<()> {
+    while !bytes.is_empty() {
+        // SAFETY: sends from a live buffer on a descriptor the File owns.
+        let n = unsafe {
+            libc::send(
+                socket.as_raw_fd(),
+                bytes.as_ptr().cast(),
+                bytes.len(),
+                libc::MSG_NOSIGNAL,
+            )
+        };
+        if n < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() != std::io::ErrorKind::Interrupted {
+                return Err(e);
+            }
+        } else {
+            bytes = &bytes[n as usize..];
+        }
+    }
+    Ok(())
+}
+
 /// The zygote: a request (check, file and grids, NUL-separated) at a time, answered with a
-/// worker's outcome; it ends when the renderer's end of the pipe closes.
-fn serve(mut requests: File, mut replies: File, check: Check) -> ! {
-    while let Ok(req) = read_frame(&mut requests) {
+/// worker's outcome; it ends when the renderer's end of the socket closes.
+fn serve(mut socket: File, check: Check) -> ! {
+    while let Ok(req) = read_frame(&mut socket) {
         let mut fields = req.split(|b| *b == 0);
         let name = String::from_utf8_lossy(fields.next().unwrap_or_default()).into_owned();
         let path = PathBuf::from(OsStr::from_bytes(fields.next().unwrap_or_default()));
@@ -248,11 +319,11 @@ fn serve(mut requests: File, mut replies: File, check: Check) -> ! {
             .map(|g| String::from_utf8_lossy(g).into_owned())
             .collect();
         let reply = work(check, &name, &path, &grids);
-        if write_frame(&mut replies, &reply).is_err() {
+        if send_all(&socket, &frame(&reply)).is_err() {
             break;
         }
     }
-    // SAFETY: ends the zygote without running the renderer's exit handlers.
+    // SAFETY: ends the zygote without running exit handlers (see `fork_checker`).
     unsafe { libc::_exit(0) }
 }
 
@@ -269,21 +340,31 @@ fn work(check: Check, name: &str, path: &Path, grids: &[String]) -> Vec<u8> {
     let Some((mut msg_r, mut msg_w)) = pipe() else {
         return reply(3, -1, b"");
     };
-    // SAFETY: the zygote has one thread.
+    // SAFETY: the zygote runs one thread; the worker ends by `_exit`.
     let pid = unsafe { libc::fork() };
     if pid == 0 {
         drop(msg_r);
+        // SAFETY: the worker's own signals, limits and descriptors. It dies with the zygote,
+        // Ctrl-C and SIGTERM end it, and it does not hold the zygote's socket.
+        unsafe {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong);
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            libc::signal(libc::SIGTERM, libc::SIG_DFL);
+            libc::close(3);
+        }
         if let Some(cap) = memory_cap() {
             cap_memory(cap);
         }
-        let code = match check(name, path, grids) {
-            Ok(()) => 0,
-            Err(e) => {
+        let checked = std::panic::catch_unwind(|| check(name, path, grids));
+        let code = match checked {
+            Ok(Ok(())) => 0,
+            Ok(Err(e)) => {
                 let _ = msg_w.write_all(format!("{e:#}").as_bytes());
                 1
             }
+            Err(_) => 2,
         };
-        // SAFETY: ends the worker without running exit handlers (OpenVDB's statics).
+        // SAFETY: ends the worker without running exit handlers (see `fork_checker`).
         unsafe { libc::_exit(code) }
     }
     drop(msg_w);
@@ -303,22 +384,20 @@ fn work(check: Check, name: &str, path: &Path, grids: &[String]) -> Vec<u8> {
         reply(2, libc::WTERMSIG(status), b"")
     } else if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0 {
         reply(0, 0, b"")
-    } else if libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 1 {
-        reply(1, 1, &message)
     } else {
-        reply(3, status, b"")
+        reply(1, libc::WEXITSTATUS(status), &message)
     }
 }
 
-/// The check by the zygote's worker: `None` where there is no zygote, or it is gone (the
-/// check then runs as a child program).
+/// The check by the zygote's worker: `None` where there is no zygote, or it is gone (reaped;
+/// the check then runs as a child program).
 fn ask_zygote(check: &str, path: &Path, grids: &[String]) -> Option<Outcome> {
     if grids.iter().any(|g| g.contains('\0')) {
         // Not a request's field: the child program refuses it.
         return None;
     }
     let mut zygote = ZYGOTE.lock().unwrap_or_else(|e| e.into_inner());
-    let (to, from) = zygote.as_mut()?;
+    let z = zygote.as_mut()?;
     let mut req = check.as_bytes().to_vec();
     req.push(0);
     req.extend_from_slice(path.as_os_str().as_bytes());
@@ -326,23 +405,24 @@ fn ask_zygote(check: &str, path: &Path, grids: &[String]) -> Option<Outcome> {
         req.push(0);
         req.extend_from_slice(g.as_bytes());
     }
-    let reply = write_frame(to, &req).and_then(|()| read_frame(from));
+    let reply = send_all(&z.socket, &frame(&req)).and_then(|()| read_frame(&mut z.socket));
     let reply = match reply {
-        Ok(r) if r.len() >= 5 => r,
+        Ok(r) if r.len() >= 5 && r[0] != 3 => r,
         _ => {
+            let mut status = 0;
+            // SAFETY: reaps the zygote if it has ended (it is this process's child).
+            unsafe { libc::waitpid(z.pid, &mut status, libc::WNOHANG) };
             *zygote = None;
             return None;
         }
     };
     let code = i32::from_le_bytes(reply[1..5].try_into().ok()?);
-    match reply[0] {
-        0 => Some(Outcome::Read),
-        1 => Some(Outcome::Failed(
-            Some(String::from_utf8_lossy(&reply[5..]).into_owned()),
-            "exit status: 1".into(),
-        )),
-        2 => Some(Outcome::Signal(code)),
-        // A failed fork or an unexpected exit: as a child program instead.
-        _ => None,
-    }
+    Some(match reply[0] {
+        0 => Outcome::Read,
+        1 => Outcome::Failed(
+            error_line(&format!("error: {}", String::from_utf8_lossy(&reply[5..]))),
+            format!("exit status: {code}"),
+        ),
+        _ => Outcome::Signal(code),
+    })
 }
