@@ -409,10 +409,13 @@ fn ask_zygote(check: &str, path: &Path, grids: &[String]) -> Option<Outcome> {
     let reply = match reply {
         Ok(r) if r.len() >= 5 && r[0] != 3 => r,
         _ => {
-            let mut status = 0;
-            // SAFETY: reaps the zygote if it has ended (it is this process's child).
-            unsafe { libc::waitpid(z.pid, &mut status, libc::WNOHANG) };
+            // Closing the socket ends a zygote still waiting for a request (after a failed
+            // fork of its own); then it is reaped, dead either way.
+            let pid = z.pid;
             *zygote = None;
+            let mut status = 0;
+            // SAFETY: waits for this process's own child.
+            unsafe { libc::waitpid(pid, &mut status, 0) };
             return None;
         }
     };
