@@ -160,7 +160,7 @@ impl Rng {
     }
 
     /// Dimension `d` of this sample's shifted Sobol point.
-    #[inline(never)]
+    #[inline]
     fn dimension(&self, d: u32) -> u32 {
         // A word per dimension from the pixel's 64-bit key (a 32-bit key would give some
         // pairs of a 4K image's pixels the same numbers).

@@ -89,7 +89,8 @@ pub fn walk_at_rates<E: Extinction>(
             // float further (a step below t's precision must not stall).
             let depth = rate * (seg.t1 - t);
             let next = if tau < depth {
-                (t + tau / rate).max(t.next_up())
+                let next = t + tau / rate;
+                if next > t { next } else { t.next_up() }
             } else {
                 f32::INFINITY
             };

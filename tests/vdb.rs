@@ -1108,3 +1108,47 @@ fn a_one_tap_lookup_reads_one_of_its_eight_voxels_with_its_trilinear_weight() {
         );
     }
 }
+
+/// Writes a 20^3 block of `linear_field` (of the index relative to the block's first voxel)
+/// at `first` under an axis-aligned map, and compares trilinear lookups with the field.
+fn axis_aligned_block_reads_exactly(first: IVec3) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("aligned.vdb");
+    let n = 20;
+    let mut values = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                values.push(linear_field(DVec3::new(i as f64, j as f64, k as f64)) as f32);
+            }
+        }
+    }
+    let m = DMat4::from_translation(DVec3::new(0.5, -1.25, 2.0))
+        * DMat4::from_scale(DVec3::new(0.01, 0.015, 0.012));
+    let mut w = VdbWriter::default();
+    w.add_grid("aligned", m, Storage::Float).unwrap();
+    w.set_block(first, IVec3::splat(n), &values).unwrap();
+    w.write(&path).unwrap();
+    let file = VdbFile::open(&path).unwrap();
+    let mut sampler = file.scalar_grid("aligned").unwrap().sampler();
+    let mut rng = Rng::new(2, 0);
+    let lo = first.as_vec3();
+    for _ in 0..5000 {
+        let idx = rng.in_box(lo, lo + Vec3::splat(18.999)).as_dvec3();
+        let p = m.transform_point3(idx).as_vec3();
+        let expected = linear_field(m.inverse().transform_point3(p.as_dvec3()) - first.as_dvec3());
+        let got = sampler.sample(p) as f64;
+        assert!(
+            (got - expected).abs() < 2e-5 * expected.abs(),
+            "block at {first}: {got} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn an_axis_aligned_grid_reads_exactly_near_index_zero_and_far_from_it() {
+    // The index map runs in double precision: at 2^17 voxels a float would place a point
+    // only to 1/64 of a voxel (1e-3 of this field).
+    axis_aligned_block_reads_exactly(IVec3::new(-4, 3, -10));
+    axis_aligned_block_reads_exactly(IVec3::new(1 << 17, -(1 << 17), 5));
+}

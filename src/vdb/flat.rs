@@ -374,18 +374,9 @@ impl Sampler {
         if !(q.x.abs() < LIMIT && q.y.abs() < LIMIT && q.z.abs() < LIMIT) {
             return None;
         }
-        // floor by truncation: no call even where the target lacks SSE4.1's rounding.
-        let ifloor = |a: f64| {
-            let t = a as i32;
-            t - (a < t as f64) as i32
-        };
-        let (i, j, k) = (ifloor(q.x), ifloor(q.y), ifloor(q.z));
-        let t = Vec3::new(
-            (q.x - i as f64) as f32,
-            (q.y - j as f64) as f32,
-            (q.z - k as f64) as f32,
-        );
-        Some((i, j, k, t))
+        let f = q.floor();
+        let c = f.as_ivec3();
+        Some((c.x, c.y, c.z, (q - f).as_vec3()))
     }
 
     /// The leaf in slot `sel` ((dx << 2) | (dy << 1) | dz) of the current block.
