@@ -30,11 +30,8 @@ fn linear_field(i: DVec3) -> f64 {
     6.0 + 0.5 * i.x - 0.25 * i.y + 0.125 * i.z
 }
 
-/// Writes a 20^3 block of `linear_field` and reads it back with the given storage.
-fn round_trip(storage: Storage) -> (tempfile::TempDir, VdbFile) {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("linear.vdb");
-    let n = 20;
+/// `linear_field` over an n^3 block of voxels (z fastest), from index 0.
+fn linear_block(n: i32) -> Vec<f32> {
     let mut values = Vec::new();
     for i in 0..n {
         for j in 0..n {
@@ -43,6 +40,15 @@ fn round_trip(storage: Storage) -> (tempfile::TempDir, VdbFile) {
             }
         }
     }
+    values
+}
+
+/// Writes a 20^3 block of `linear_field` and reads it back with the given storage.
+fn round_trip(storage: Storage) -> (tempfile::TempDir, VdbFile) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("linear.vdb");
+    let n = 20;
+    let values = linear_block(n);
     let mut w = VdbWriter::default();
     w.add_grid("linear", affine(), storage).unwrap();
     w.set_block(IVec3::splat(-4), IVec3::splat(n), &values)
@@ -1115,14 +1121,7 @@ fn axis_aligned_block_reads_exactly(first: IVec3) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("aligned.vdb");
     let n = 20;
-    let mut values = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            for k in 0..n {
-                values.push(linear_field(DVec3::new(i as f64, j as f64, k as f64)) as f32);
-            }
-        }
-    }
+    let values = linear_block(n);
     let m = DMat4::from_translation(DVec3::new(0.5, -1.25, 2.0))
         * DMat4::from_scale(DVec3::new(0.01, 0.015, 0.012));
     let mut w = VdbWriter::default();
