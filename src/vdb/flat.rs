@@ -374,6 +374,8 @@ impl Sampler {
         if !(q.x.abs() < LIMIT && q.y.abs() < LIMIT && q.z.abs() < LIMIT) {
             return None;
         }
+        // One rounding instruction a coordinate in the x86-64-v2 build (`.cargo/config.toml`):
+        // a few percent of a render against floor by truncation and a compare.
         let f = q.floor();
         let c = f.as_ivec3();
         Some((c.x, c.y, c.z, (q - f).as_vec3()))
