@@ -5,8 +5,9 @@ use super::{peak_rss_bytes, reset_peak_rss};
 use crate::measure::chart::Series;
 use crate::measure::converge::Method;
 use crate::render::Renderer;
+use crate::rng::Sequence;
 use crate::scene::Scene;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::Path;
 use std::time::Instant;
 
@@ -31,6 +32,12 @@ pub fn run(
     let mut base = Scene::load_with(path, overrides)?;
     // Grids held as renders of these samples hold them.
     base.file.render.spp = spp;
+    // Independent numbers: bias^2 subtracts the films' per-pixel variances, which are those
+    // of independent samples; a Sobol-stratified pixel's mean is less noisy than they say,
+    // and bias^2 came out about -1e-4 on the default scene, below every bake's true bias.
+    base.file.render.sampler = Sequence::Independent;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot make the output directory {}", out.display()))?;
     let never = super::never();
     let render = |scene: &Scene, spp: u32| -> Result<(Renderer, f64, f64)> {
         let t = Instant::now();

@@ -77,6 +77,10 @@ where
         .configure_mesh()
         .x_desc(x_label)
         .y_desc("relMSE")
+        // At most a few labels a decade: a range of a decade or two otherwise labels every
+        // digit, and the labels run into each other at its top.
+        .x_labels(8)
+        .y_labels(8)
         .x_label_formatter(&|v| format!("{v:.0e}"))
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .label_style(("sans-serif", 14))
