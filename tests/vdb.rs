@@ -43,6 +43,29 @@ fn linear_block(n: i32) -> Vec<f32> {
     values
 }
 
+/// Trilinear lookups at 5000 random points whose whole stencil lies inside a 20^3 block of
+/// `linear_field` (of the index relative to `first`, its first voxel) under `index_to_world`
+/// reproduce the field to 2e-5.
+fn assert_reads_linear_block(
+    sampler: &mut nulltrack::vdb::Sampler,
+    index_to_world: DMat4,
+    first: IVec3,
+    rng: &mut Rng,
+) {
+    let inv = index_to_world.inverse();
+    let lo = first.as_vec3();
+    for _ in 0..5000 {
+        let idx = rng.in_box(lo, lo + Vec3::splat(18.999)).as_dvec3();
+        let p = index_to_world.transform_point3(idx).as_vec3();
+        let expected = linear_field(inv.transform_point3(p.as_dvec3()) - first.as_dvec3());
+        let got = sampler.sample(p) as f64;
+        assert!(
+            (got - expected).abs() < 2e-5 * expected.abs().max(1.0),
+            "block at {first}: {got} vs {expected}"
+        );
+    }
+}
+
 /// Writes a 20^3 block of `linear_field` and reads it back with the given storage.
 fn round_trip(storage: Storage) -> (tempfile::TempDir, VdbFile) {
     let dir = tempfile::tempdir().unwrap();
@@ -72,21 +95,7 @@ fn a_linear_field_is_reproduced_exactly_by_trilinear_lookup_after_a_round_trip()
             "transform round trip: {m:?}"
         );
         let mut sampler = file.scalar_grid("linear").unwrap().sampler();
-        let mut rng = Rng::new(1, 0);
-        let inv = m.inverse();
-        for _ in 0..5000 {
-            // Index points whose whole stencil lies inside the written block (-4 .. 15).
-            let idx = rng
-                .in_box(Vec3::splat(-4.0), Vec3::splat(14.999))
-                .as_dvec3();
-            let p = m.transform_point3(idx).as_vec3();
-            let expected = linear_field(inv.transform_point3(p.as_dvec3()) - DVec3::splat(-4.0));
-            let got = sampler.sample(p) as f64;
-            assert!(
-                (got - expected).abs() < 2e-5 * expected.abs().max(1.0),
-                "{got} vs {expected}"
-            );
-        }
+        assert_reads_linear_block(&mut sampler, m, IVec3::splat(-4), &mut Rng::new(1, 0));
     }
 }
 
@@ -1115,8 +1124,7 @@ fn a_one_tap_lookup_reads_one_of_its_eight_voxels_with_its_trilinear_weight() {
     }
 }
 
-/// Writes a 20^3 block of `linear_field` (of the index relative to the block's first voxel)
-/// at `first` under an axis-aligned map, and compares trilinear lookups with the field.
+/// Writes a 20^3 block of `linear_field` at `first` under an axis-aligned map, and reads it.
 fn axis_aligned_block_reads_exactly(first: IVec3) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("aligned.vdb");
@@ -1130,18 +1138,7 @@ fn axis_aligned_block_reads_exactly(first: IVec3) {
     w.write(&path).unwrap();
     let file = VdbFile::open(&path).unwrap();
     let mut sampler = file.scalar_grid("aligned").unwrap().sampler();
-    let mut rng = Rng::new(2, 0);
-    let lo = first.as_vec3();
-    for _ in 0..5000 {
-        let idx = rng.in_box(lo, lo + Vec3::splat(18.999)).as_dvec3();
-        let p = m.transform_point3(idx).as_vec3();
-        let expected = linear_field(m.inverse().transform_point3(p.as_dvec3()) - first.as_dvec3());
-        let got = sampler.sample(p) as f64;
-        assert!(
-            (got - expected).abs() < 2e-5 * expected.abs(),
-            "block at {first}: {got} vs {expected}"
-        );
-    }
+    assert_reads_linear_block(&mut sampler, m, first, &mut Rng::new(2, 0));
 }
 
 #[test]
