@@ -1,6 +1,8 @@
-// The only C++ in nulltrack: a thin layer over OpenVDB 10, bound to Rust with cxx.
-// This header names no OpenVDB type (pimpl), so the cxx-generated code compiles fast;
-// everything that includes OpenVDB lives in vdb_bridge.cc.
+// The only C++ in nulltrack, bound to Rust with cxx: OpenVDB 10 opens, lists, bounds and
+// writes grids, and nulltrack's own reader of a float grid's leaves (vdb_bridge.cc) reads
+// them straight into a compact store at full, half or fp8 precision, which the Rust side's
+// flat index reads. This header names no OpenVDB type (pimpl), so the cxx-generated code
+// compiles fast; everything that includes OpenVDB lives in vdb_bridge.cc.
 #pragma once
 #include "rust/cxx.h"
 #include <memory>

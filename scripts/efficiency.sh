@@ -3,7 +3,7 @@
 # (cached in OUT), whole-process wall time and lookups per path, for each `--set` variant given.
 #   scripts/efficiency.sh [OUT] [KEY=VALUE ...]
 # e.g. scripts/efficiency.sh eff 'render.transmittance="importance"'
-# Settings as in the README: 256x256, 64 spp, depth 16, smoke at density scale 15, cloud at 10.
+# Settings as in docs/measurements.md (and scripts/peers.sh): 256x256, 64 spp, depth 16, smoke at density scale 15, cloud at 10.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-efficiency}

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The README's compositing figures, from EXRs nulltrack wrote (read with OpenEXR's own Python
+"""The compositing guide's figures (docs/compositing.md), from EXRs nulltrack wrote (read with OpenEXR's own Python
 reader, `pip install openexr numpy`; scripts/setup.sh --tests installs it into
 $NULLTRACK_PY_VENV):
 

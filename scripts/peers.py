@@ -7,7 +7,7 @@ Efficiency = 1 / (relMSE x median wall seconds).
 
     scripts/peers.sh [--runs 3] [--out DIR]      # sets up the Python it needs, then this
 
-Settings (as the README's efficiency section): 256x256, 64 spp, path depth 16 (nulltrack's
+Settings (docs/measurements.md, "Efficiency against other renderers"): 256x256, 64 spp, path depth 16 (nulltrack's
 max_depth; Mitsuba's max_depth 17, which counts the camera vertex; Cycles' volume bounces 15,
 which count after the first scattering), smoke plume at density scale 15, cloud at 10, the
 scenes' sun as a directional light (angular radius 0: Mitsuba has no sun disc) and constant
@@ -185,7 +185,7 @@ def light_and_frame(scene, s):
 
 def cycles_render(scene, spp, seed, out, res, depth, biased, step_rate=1.0, max_steps=None,
                   guided=False):
-    """Renders `scene` with Cycles as the README's settings say: CPU, 2 threads, no adaptive
+    """Renders `scene` with Cycles as docs/measurements.md's settings say: CPU, 2 threads, no adaptive
     sampling, denoising, light threshold or clamping, box filter, Standard view, 32-bit EXR.
     `biased` ray-marches at `step_rate` (Blender 3.4 always does), else null scattering;
     `guided` turns volume path guiding on (its defaults: training over the first 128

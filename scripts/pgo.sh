@@ -4,7 +4,7 @@
 # two and a half minutes on a 2-core machine), and exports the cargo variable that adds
 # `-C profile-use` to .cargo/config.toml's flags, so every `cargo build/test/clippy --release`
 # after it builds with the profile. The same pixels as a build without it, at 0.81x-0.88x the
-# wall time (README, "The two commands").
+# wall time (docs/building.md).
 # Without rustup's llvm-tools (and no way to add them) it says so and changes nothing: a plain
 # `cargo build --release` is the same renderer, slower.
 #   . scripts/pgo.sh

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The whole test suite: set-up (with the scheduler tests' tools), formatting, lints, then every test (release build: the
-# statistical render tests need optimised code), then the Python module installed with `pip install .` into the test
-# venv and its pytest suite. Ends with one line counting all tests.
+# The whole test suite: set-up (with the scheduler tests' tools), formatting, lints, the API docs (`cargo doc`, warnings
+# denied), then every test (release build: the statistical render tests need optimised code), the `external::` ones
+# included, then the Python module installed with `pip install .` into the test venv and its pytest suite. Ends with
+# one line counting all tests. `scripts/test-quick.sh` is the quick tier.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --tests
@@ -9,6 +10,7 @@ scripts/setup.sh --tests
 . scripts/pgo.sh
 cargo fmt --all --check
 cargo clippy --release --workspace --all-targets -- -D warnings
+RUSTDOCFLAGS="-D warnings" cargo doc --release --no-deps --quiet -p nulltrack
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 cargo test --release --all-targets 2>&1 | tee "$log"

@@ -1,15 +1,7 @@
 //! A pinhole camera looking from `eye` at `target`, with a vertical field of view and a box
-//! pixel filter (uniform jitter inside each pixel); and the shutter, when a frame's samples
-//! are taken.
+//! pixel filter (uniform jitter inside each pixel), and the `[camera]` keys that also set the
+//! shutter ([`crate::shutter`]), when a frame's samples are taken.
 //!
-//! ```toml
-//! [camera]
-//! shutter = [-0.25, 0.25]     # open and close, in frames from the frame [Blender's: 0.5, centred]
-//! fps = 24.0                  # frames per second [24]
-//! [camera.close]              # optional: the camera moves over the shutter
-//! eye = [4.2, -6.0, 3.0]      # eye and target at shutter close (`eye`, `target`: at open)
-//! target = [1.2, 1.2, 1.6]
-//! ```
 //! A sample's time is drawn only where something moves (`[motion]`, `camera.close`): without
 //! either, `shutter` and `fps` change nothing. Times are stratified per pixel, and the other
 //! random numbers of a path are those of a still render: under the Sobol sequence
@@ -19,8 +11,10 @@
 //! pixel's samples (every pass) spreads over the whole shutter.
 
 use crate::check::{MAX_COORDINATE, check};
+use crate::shutter::Shutter;
 use anyhow::Result;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug)]
@@ -62,33 +56,6 @@ impl Pose {
     }
 }
 
-/// The shutter: open and close in frames from the frame, and the frame rate.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Shutter {
-    pub open: f32,
-    pub close: f32,
-    pub fps: f32,
-}
-
-impl Shutter {
-    /// The largest `|t|` of the shutter (frames).
-    pub fn longest(&self) -> f32 {
-        self.open.abs().max(self.close.abs())
-    }
-
-    /// The fraction of the shutter (in [0, 1)) of sample `index` of a pixel whose offset is
-    /// `offset` (in [0, 1)): the radical inverse of `index` rotated by `offset`.
-    pub fn fraction(index: u32, offset: f32) -> f32 {
-        let u = (index.reverse_bits() as f64 / 4294967296.0) as f32 + offset;
-        if u >= 1.0 { u - 1.0 } else { u }
-    }
-
-    /// The time (frames from the frame) at fraction `s` of the shutter.
-    pub fn time(&self, s: f32) -> f32 {
-        self.open + (self.close - self.open) * s
-    }
-}
-
 /// The smallest length of `a + s (b - a)` for `s` in [0, 1].
 fn smallest_between(a: Vec3, b: Vec3) -> f32 {
     let d = b - a;
@@ -100,46 +67,55 @@ fn smallest_between(a: Vec3, b: Vec3) -> f32 {
     (a + s * d).length()
 }
 
-/// The eye and target at shutter close.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[camera.close]`: the camera at shutter close, where it moves over the shutter (`eye` and
+/// `target` of `[camera]` are then its pose at shutter open).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CloseSpec {
+    /// The eye at shutter close, in world units.
     pub eye: [f32; 3],
+    /// The point looked at at shutter close, in world units.
     pub target: [f32; 3],
 }
 
 /// Blender's default shutter: half a frame, centred on the frame.
-pub const BLENDER_SHUTTER: [f32; 2] = [-0.25, 0.25];
-const DEFAULT_FPS: f32 = 24.0;
+const BLENDER_SHUTTER: [f32; 2] = [-0.25, 0.25];
+const FPS: f32 = 24.0;
+defaults! {
+    UP: [f32; 3] = [0.0, 1.0, 0.0];
+    FOV: f32 = 40.0;
+    pub RESOLUTION: [u32; 2] = [512, 512];
+}
 /// Shutters longer than this many frames from the frame are refused.
 const MAX_SHUTTER: f32 = 1000.0;
 
-fn default_up() -> [f32; 3] {
-    [0.0, 1.0, 0.0]
-}
-fn default_fov() -> f32 {
-    40.0
-}
-pub(crate) fn default_resolution() -> [u32; 2] {
-    [512, 512]
-}
-
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[camera]`: a pinhole camera looking from `eye` at `target`, and its shutter.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// Where the camera is, in world units (at shutter open, where it moves).
     pub eye: [f32; 3],
+    /// The point it looks at, in world units.
     pub target: [f32; 3],
-    #[serde(default = "default_up")]
+    /// The direction that is up in the image (Blender's files are Z-up: `[0, 0, 1]`).
+    #[serde(default = "default::UP")]
     pub up: [f32; 3],
-    /// Vertical field of view in degrees.
-    #[serde(default = "default_fov")]
+    /// Vertical field of view, in degrees.
+    #[serde(default = "default::FOV")]
     pub fov: f32,
-    #[serde(default = "default_resolution")]
+    /// Image width and height, in pixels.
+    #[serde(default = "default::RESOLUTION")]
     pub resolution: [u32; 2],
+    /// Shutter open and close, in frames from the frame. Read only where something moves
+    /// (`[motion]`, `[camera.close]`). Default: Blender's, half a frame centred on the frame,
+    /// `[-0.25, 0.25]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shutter: Option<[f32; 2]>,
+    /// Frames per second, which turn the shutter's frames into seconds for velocities.
+    /// Default: 24.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fps: Option<f32>,
+    /// The camera at shutter close, where it moves (`[camera.close]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub close: Option<CloseSpec>,
 }
@@ -151,7 +127,7 @@ impl CameraSpec {
         Shutter {
             open,
             close,
-            fps: self.fps.unwrap_or(DEFAULT_FPS),
+            fps: self.fps.unwrap_or(FPS),
         }
     }
 }
@@ -291,5 +267,60 @@ impl Camera {
         let sy = (1.0 - 2.0 * (y as f32 + v) / self.height as f32) * self.half_h;
         let d = (pose.forward + sx * pose.right + sy * pose.up).normalize();
         (pose.eye, d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn camera_rays_span_the_field_of_view() {
+        let spec: CameraSpec = toml::from_str(
+            "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nfov = 60.0\nresolution = [200, 100]",
+        )
+        .unwrap();
+        let cam = Camera::new(&spec).unwrap();
+        let dir = |x, y| cam.ray(x, y, 0.0, 0.0, 0.0).1;
+        let forward = Vec3::NEG_Z;
+        let centre = dir(100, 50);
+        assert!(centre.abs_diff_eq(forward, 1e-6));
+        // Top edge: half the vertical field of view; right edge: by the aspect ratio.
+        let top = dir(100, 0);
+        assert!((top.angle_between(forward).to_degrees() - 30.0).abs() < 1e-3 && top.y > 0.0);
+        let right = dir(200, 50);
+        let expected = (2.0 * 30f32.to_radians().tan()).atan().to_degrees();
+        assert!(
+            (right.angle_between(forward).to_degrees() - expected).abs() < 1e-3 && right.x > 0.0
+        );
+    }
+
+    /// A camera with `camera.close` is at its open pose at the shutter's start, at its close
+    /// pose at the end, and between them (eye and target interpolated) halfway.
+    #[test]
+    fn a_moving_camera_goes_from_its_open_pose_to_its_close_pose() {
+        let spec: CameraSpec = toml::from_str(
+            "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nresolution = [9, 9]\n\
+             close = { eye = [2, 0, 0], target = [2, 0, -3] }",
+        )
+        .unwrap();
+        let cam = Camera::new(&spec).unwrap();
+        assert!(cam.moves());
+        for (s, eye) in [(0.0, 0.0), (0.5, 1.0), (1.0, 2.0)] {
+            let (o, d) = cam.ray(4, 4, 0.5, 0.5, s);
+            assert!(o.abs_diff_eq(Vec3::new(eye, 0.0, 0.0), 1e-6), "{s}: {o}");
+            assert!(d.abs_diff_eq(Vec3::NEG_Z, 1e-6), "{s}: {d}");
+        }
+        // Turning: the target swings from -z to +x, halfway the view is along their mean.
+        let spec: CameraSpec = toml::from_str(
+            "eye = [0, 0, 0]\ntarget = [0, 0, -1]\nup = [0, 1, 0]\nresolution = [9, 9]\n\
+             close = { eye = [0, 0, 0], target = [1, 0, 0] }",
+        )
+        .unwrap();
+        let d = Camera::new(&spec).unwrap().ray(4, 4, 0.5, 0.5, 0.5).1;
+        assert!(
+            d.abs_diff_eq(Vec3::new(1.0, 0.0, -1.0).normalize(), 1e-6),
+            "{d}"
+        );
     }
 }

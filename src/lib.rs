@@ -2,15 +2,16 @@
 //! without baking them, by progressive null tracking.
 //!
 //! The modules from the ground up (each imports only those listed before it):
-//! - `bbox`, `check`, `rng`, `files`: boxes and intervals, errors that name a key, random
-//!   numbers, images on disk and atomic writes;
+//! - `keys`, `bbox`, `check`, `rng`, `shutter`, `files`: scene keys' named defaults, boxes and
+//!   intervals, errors that name a key, random numbers, the shutter's times, images on disk
+//!   and atomic writes;
 //! - `vdb`: the OpenVDB bridge (the only C++), with `info` and `export`;
 //! - `field`: the density graph (grids, noise, arithmetic, shapes, warps) and baking;
 //! - `medium`: sigma_t, albedo, emission (blackbody), the phase function and motion blur over
 //!   the graph;
 //! - `tracking`: majorant segments, the estimators and the one tracking driver;
 //! - `majorant`: majorants as segments along a ray, and the progressive learner;
-//! - `camera`, `light`: the pinhole camera and its shutter, the sun and the environment (HDR
+//! - `camera`, `light`: the pinhole camera (and the keys of its shutter), the sun and the environment (HDR
 //!   maps);
 //! - `film`: the pixels' sums, and the layers beside the beauty (alpha, light layers, albedo,
 //!   depth) with the `[film]` keys;
@@ -21,10 +22,14 @@
 //!   partial renders that merge exactly (farm work), the live preview;
 //! - `measure`: benchmarks, convergence runs, image comparison, charts, quadrature.
 
+#[macro_use]
+mod keys;
+
 pub mod bbox;
 pub mod check;
 pub mod files;
 pub mod rng;
+pub mod shutter;
 
 pub mod vdb;
 

@@ -7,6 +7,7 @@
 
 use crate::rng::Rng;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// One stretch of a ray with a constant majorant; `cell` names the majorant cell it lies in
@@ -20,7 +21,7 @@ pub struct Segment {
 }
 
 /// How tracking treats density above the majorant (`render.estimator`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Estimator {
     /// Density clamped to the majorant: delta and ratio tracking of the clamped medium.
@@ -295,11 +296,11 @@ pub fn importance_ratio_tracking(
 /// The transmittance estimator of shadow rays and of a path's last flight
 /// (`render.transmittance`; an emitting medium's last flight is tracked instead, to collect
 /// the emission on the way).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Transmittance {
     /// Ratio tracking: the default. Under the learned grid majorant it beats importance
-    /// sampling on the shipped assets (`nulltrack bench transmittance` and the README).
+    /// sampling on the shipped assets (`nulltrack bench transmittance`, docs/measurements.md).
     #[default]
     Ratio,
     /// Importance-sampled ratio tracking: fewer lookups, a better cost x variance under loose

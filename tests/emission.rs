@@ -607,34 +607,6 @@ fn a_blender_cache_renders_with_its_split_colour_grids_and_z_up() {
     assert_eq!(plain.camera.up, [0.0, 1.0, 0.0]);
 }
 
-/// Blender's Cycles (Debian's blender 3.4; its Principled Volume's blackbody is the same as
-/// 5.3's, scripts/blender/blackbody_slab.py) renders a slab that absorbs (sigma_a = 1, unit
-/// thickness) and emits at a uniform temperature as nulltrack renders the same slab (sigma_a
-/// = 0.5 over 2 units): both see `E (1 - exp(-1))`. Cycles integrates a homogeneous slab in
-/// closed form (its 64 pixels agree to 1e-6), so the tolerance is nulltrack's 4 sigma plus
-/// the difference between Cycles' fit of the blackbody and the CIE table's integral, 1e-3 of
-/// the value (measured: at most 4e-4 from 1500 K up). Cycles emits its fit's negative blue
-/// below about 1900 K, where nulltrack emits none: compared as 0.
-#[test]
-fn cycles_renders_an_emitting_slab_as_nulltrack_does() {
-    let dir = tempfile::tempdir().unwrap();
-    let kelvins = [1500, 3000, 6000];
-    let mut args = vec![dir.path().to_str().unwrap().to_string(), "4".to_string()];
-    args.extend(kelvins.map(|k| k.to_string()));
-    run_blender("blackbody_slab.py", &args);
-    for k in kelvins {
-        let img = RgbImage::read_exr(&dir.path().join(format!("K{k}.exr"))).unwrap();
-        let cycles = (img.rgb.iter().copied().sum::<Vec3>() / img.rgb.len() as f32).max(Vec3::ZERO);
-        let text = emitting_cube(0.5, 0.0, &format!("[emission]\ntemperature = {k}.0"));
-        let (ours, var) = pixel(&text, 40_000);
-        let allowed = 4.0 * var.powf(0.5) + 1e-3 * cycles.abs();
-        assert!(
-            ((ours - cycles).abs() - allowed).max_element() <= 0.0,
-            "{k} K: nulltrack {ours}, Cycles {cycles} (allowed {allowed})"
-        );
-    }
-}
-
 /// A temperature grid whose voxel layers alternate between 1000 K and 3000 K along x, seen
 /// along y halfway between two layers through a box of absorbing density: the default look
 /// emits the blackbody of the interpolated 2000 K, Blender's the mean of the two layers'
@@ -675,5 +647,41 @@ fn blenders_look_averages_the_voxels_blackbody_where_the_default_interpolates() 
         let (got, var) = pixel(&cube_scene(0.5, 0.0, &extra, [0.05, 0.0]), 40_000);
         let z = z_max(got, le * opacity, var);
         assert!(z < 4.0, "{look}: {got} against {} (z = {z})", le * opacity);
+    }
+}
+
+/// Tests that run a tool beside nulltrack (Blender, a scheduler, pip's packages), which
+/// `scripts/setup.sh --tests` installs: the full suite runs them, the quick tier
+/// (`scripts/test-quick.sh`) skips every `external::` test.
+mod external {
+    use super::*;
+
+    /// Blender's Cycles (Debian's blender 3.4; its Principled Volume's blackbody is the same as
+    /// 5.3's, scripts/blender/blackbody_slab.py) renders a slab that absorbs (sigma_a = 1, unit
+    /// thickness) and emits at a uniform temperature as nulltrack renders the same slab (sigma_a
+    /// = 0.5 over 2 units): both see `E (1 - exp(-1))`. Cycles integrates a homogeneous slab in
+    /// closed form (its 64 pixels agree to 1e-6), so the tolerance is nulltrack's 4 sigma plus
+    /// the difference between Cycles' fit of the blackbody and the CIE table's integral, 1e-3 of
+    /// the value (measured: at most 4e-4 from 1500 K up). Cycles emits its fit's negative blue
+    /// below about 1900 K, where nulltrack emits none: compared as 0.
+    #[test]
+    fn cycles_renders_an_emitting_slab_as_nulltrack_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let kelvins = [1500, 3000, 6000];
+        let mut args = vec![dir.path().to_str().unwrap().to_string(), "4".to_string()];
+        args.extend(kelvins.map(|k| k.to_string()));
+        run_blender("blackbody_slab.py", &args);
+        for k in kelvins {
+            let img = RgbImage::read_exr(&dir.path().join(format!("K{k}.exr"))).unwrap();
+            let cycles =
+                (img.rgb.iter().copied().sum::<Vec3>() / img.rgb.len() as f32).max(Vec3::ZERO);
+            let text = emitting_cube(0.5, 0.0, &format!("[emission]\ntemperature = {k}.0"));
+            let (ours, var) = pixel(&text, 40_000);
+            let allowed = 4.0 * var.powf(0.5) + 1e-3 * cycles.abs();
+            assert!(
+                ((ours - cycles).abs() - allowed).max_element() <= 0.0,
+                "{k} K: nulltrack {ours}, Cycles {cycles} (allowed {allowed})"
+            );
+        }
     }
 }

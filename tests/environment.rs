@@ -364,26 +364,33 @@ fn a_camera_looking_along_plus_x_sees_the_maps_centre_column_as_in_blender() {
     }
 }
 
-/// Blender itself (Debian's blender 3.4, Cycles) renders the same views of the same map
-/// (scripts/blender/envmap_views.py) and sees what nulltrack sees.
-#[test]
-fn blender_sees_a_map_along_each_direction_as_nulltrack_does() {
-    let dir = tempfile::tempdir().unwrap();
-    let (map, _) = column_map(dir.path());
-    let mut args = vec![
-        map.to_str().unwrap().to_string(),
-        dir.path().to_str().unwrap().to_string(),
-    ];
-    args.extend(views().map(|(name, azimuth, _)| format!("{name}:{azimuth}")));
-    run_blender("envmap_views.py", &args);
-    for (name, azimuth, _) in views() {
-        let img = RgbImage::read_exr(&dir.path().join(format!("{name}.exr"))).unwrap();
-        let ours = nulltrack_view(&map, azimuth);
-        for p in &img.rgb {
-            assert!(
-                (*p - ours).abs().max_element() < 1e-4,
-                "{name}: Blender sees {p}, nulltrack {ours}"
-            );
+/// Tests that run a tool beside nulltrack (Blender, a scheduler, pip's packages), which
+/// `scripts/setup.sh --tests` installs: the full suite runs them, the quick tier
+/// (`scripts/test-quick.sh`) skips every `external::` test.
+mod external {
+    use super::*;
+
+    /// Blender itself (Debian's blender 3.4, Cycles) renders the same views of the same map
+    /// (scripts/blender/envmap_views.py) and sees what nulltrack sees.
+    #[test]
+    fn blender_sees_a_map_along_each_direction_as_nulltrack_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let (map, _) = column_map(dir.path());
+        let mut args = vec![
+            map.to_str().unwrap().to_string(),
+            dir.path().to_str().unwrap().to_string(),
+        ];
+        args.extend(views().map(|(name, azimuth, _)| format!("{name}:{azimuth}")));
+        run_blender("envmap_views.py", &args);
+        for (name, azimuth, _) in views() {
+            let img = RgbImage::read_exr(&dir.path().join(format!("{name}.exr"))).unwrap();
+            let ours = nulltrack_view(&map, azimuth);
+            for p in &img.rgb {
+                assert!(
+                    (*p - ours).abs().max_element() < 1e-4,
+                    "{name}: Blender sees {p}, nulltrack {ours}"
+                );
+            }
         }
     }
 }

@@ -474,19 +474,26 @@ fn run_farm_script(name: &str, ok: &str) {
     );
 }
 
-#[test]
-fn the_open_job_description_job_runs_end_to_end() {
-    // scripts/farm/openjd.sh runs scripts/farm/openjd.yaml with `openjd run` (openjd-cli,
-    // which scripts/setup.sh --tests installs; missing, the script says so), three frames of pilots, partial renders and
-    // merges, and fails unless each merged frame equals one machine's render.
-    run_farm_script("openjd.sh", "OK: every merged frame equals");
-}
+/// Tests that run a tool beside nulltrack (Blender, a scheduler, pip's packages), which
+/// `scripts/setup.sh --tests` installs: the full suite runs them, the quick tier
+/// (`scripts/test-quick.sh`) skips every `external::` test.
+mod external {
+    use super::*;
 
-#[test]
-fn the_slurm_job_runs_end_to_end() {
-    // scripts/farm/slurm.sh starts a one-node Slurm cluster on the loopback address (as root,
-    // with Debian's slurm-wlm, which scripts/setup.sh --tests installs), submits a pilot, an array of partial
-    // renders and a merge with dependencies, and fails unless the merged frame equals one
-    // machine's render.
-    run_farm_script("slurm.sh", "OK: the merged frame equals");
+    #[test]
+    fn the_open_job_description_job_runs_end_to_end() {
+        // scripts/farm/openjd.sh runs scripts/farm/openjd.yaml with `openjd run` (openjd-cli,
+        // which scripts/setup.sh --tests installs; missing, the script says so), three frames of pilots, partial renders and
+        // merges, and fails unless each merged frame equals one machine's render.
+        run_farm_script("openjd.sh", "OK: every merged frame equals");
+    }
+
+    #[test]
+    fn the_slurm_job_runs_end_to_end() {
+        // scripts/farm/slurm.sh starts a one-node Slurm cluster on the loopback address (as root,
+        // with Debian's slurm-wlm, which scripts/setup.sh --tests installs), submits a pilot, an array of partial
+        // renders and a merge with dependencies, and fails unless the merged frame equals one
+        // machine's render.
+        run_farm_script("slurm.sh", "OK: the merged frame equals");
+    }
 }

@@ -163,136 +163,143 @@ fn the_light_layers_sum_to_the_beauty_and_hold_their_lights() {
     assert!(total(&single, "emission_indirect") > 0.0);
 }
 
-/// A render's EXR lists its layers under the documented names, as OpenEXR's own Python
-/// reader sees them (and no sum: those are in the partial beside it), and Blender's
-/// compositor reads them as passes; `--no-partial` writes no partial, and merge refuses it.
-#[test]
-fn the_layers_are_named_for_openexr_and_blenders_compositor() {
-    let dir = tempfile::tempdir().unwrap();
-    let exr = dir.path().join("fire.exr");
-    let fire = scene("fire.toml");
-    let layers = "film.layers=[\"lights\", \"albedo\", \"depth\"]";
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "render",
-            fire.to_str().unwrap(),
-            "--res",
-            "16x20",
-            "--spp",
-            "2",
-            "--no-png",
-            "--set",
-            layers,
-            "-o",
-            exr.to_str().unwrap(),
-        ];
-        args.extend(extra);
-        let out = nulltrack(&args);
+/// Tests that run a tool beside nulltrack (Blender, a scheduler, pip's packages), which
+/// `scripts/setup.sh --tests` installs: the full suite runs them, the quick tier
+/// (`scripts/test-quick.sh`) skips every `external::` test.
+mod external {
+    use super::*;
+
+    /// A render's EXR lists its layers under the documented names, as OpenEXR's own Python
+    /// reader sees them (and no sum: those are in the partial beside it), and Blender's
+    /// compositor reads them as passes; `--no-partial` writes no partial, and merge refuses it.
+    #[test]
+    fn the_layers_are_named_for_openexr_and_blenders_compositor() {
+        let dir = tempfile::tempdir().unwrap();
+        let exr = dir.path().join("fire.exr");
+        let fire = scene("fire.toml");
+        let layers = "film.layers=[\"lights\", \"albedo\", \"depth\"]";
+        let run = |extra: &[&str]| {
+            let mut args = vec![
+                "render",
+                fire.to_str().unwrap(),
+                "--res",
+                "16x20",
+                "--spp",
+                "2",
+                "--no-png",
+                "--set",
+                layers,
+                "-o",
+                exr.to_str().unwrap(),
+            ];
+            args.extend(extra);
+            let out = nulltrack(&args);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        };
+        run(&[]);
+        let python = std::env::var("NULLTRACK_PY_VENV").unwrap_or("/tmp/nulltrack-py-venv".into())
+            + "/bin/python";
+        let list = |path: &std::path::Path| {
+            let out = std::process::Command::new(&python)
+                .args([
+                    "-c",
+                    "import OpenEXR, sys\n\
+                     f = OpenEXR.File(sys.argv[1], separate_channels=True)\n\
+                     for p in f.parts: print(p.name(), ' '.join(sorted(p.channels)))",
+                    path.to_str().unwrap(),
+                ])
+                .output()
+                .unwrap_or_else(|e| panic!("{python}: {e} (scripts/setup.sh --tests installs it)"));
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            String::from_utf8(out.stdout).unwrap()
+        };
+        // The image: one part, every layer and no sum; the partial beside it holds the sums.
+        let parts = list(&exr);
+        let lines: Vec<&str> = parts.lines().collect();
+        assert_eq!(lines.len(), 1, "{parts}");
+        let image: Vec<&str> = lines[0].split(' ').collect();
+        for c in ["R", "G", "B", "A", "depth.Z", "albedo.R", "variance.G"] {
+            assert!(image.contains(&c), "{c}: {parts}");
+        }
+        for l in nulltrack::film::layers::LIGHT_LAYERS {
+            assert!(image.contains(&format!("{l}.R").as_str()), "{l}: {parts}");
+        }
+        assert!(!lines[0].contains(".hi"), "sums in the image: {parts}");
+        let sums = list(&nulltrack::job::partial::beside(&exr));
         assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+            sums.contains("sun_direct.sum0.hi") && sums.contains("sum.R.lo"),
+            "{sums}"
         );
-    };
-    run(&[]);
-    let python = std::env::var("NULLTRACK_PY_VENV").unwrap_or("/tmp/nulltrack-py-venv".into())
-        + "/bin/python";
-    let list = |path: &std::path::Path| {
-        let out = std::process::Command::new(&python)
+        // Blender's compositor: an Image node lists the layers as passes.
+        let script = dir.path().join("passes.py");
+        std::fs::write(
+            &script,
+            "import bpy, sys\n\
+             img = bpy.data.images.load(sys.argv[sys.argv.index('--') + 1])\n\
+             bpy.context.scene.use_nodes = True\n\
+             node = bpy.context.scene.node_tree.nodes.new('CompositorNodeImage')\n\
+             node.image = img\n\
+             print('PASSES', ' '.join(o.name for o in node.outputs if o.enabled))\n",
+        )
+        .unwrap();
+        let out = std::process::Command::new("blender")
             .args([
-                "-c",
-                "import OpenEXR, sys\n\
-                 f = OpenEXR.File(sys.argv[1], separate_channels=True)\n\
-                 for p in f.parts: print(p.name(), ' '.join(sorted(p.channels)))",
-                path.to_str().unwrap(),
+                "-b",
+                "--python",
+                script.to_str().unwrap(),
+                "--",
+                exr.to_str().unwrap(),
             ])
             .output()
-            .unwrap_or_else(|e| panic!("{python}: {e} (scripts/setup.sh --tests installs it)"));
+            .expect("blender (scripts/setup.sh --tests installs it)");
+        let said = String::from_utf8_lossy(&out.stdout);
+        let passes = said
+            .lines()
+            .find_map(|l| l.strip_prefix("PASSES "))
+            .unwrap_or_else(|| panic!("{said}"));
+        for p in [
+            "Combined",
+            "Alpha",
+            "sun_direct",
+            "emission_indirect",
+            "albedo",
+            "depth",
+        ] {
+            assert!(passes.split(' ').any(|x| x == p), "{p}: {passes}");
+        }
+        // A merge into a final frame writes no partial.
+        let last = dir.path().join("last.exr");
+        let out = nulltrack(&[
+            "merge",
+            exr.to_str().unwrap(),
+            "-o",
+            last.to_str().unwrap(),
+            "--no-partial",
+        ]);
         assert!(
             out.status.success(),
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        String::from_utf8(out.stdout).unwrap()
-    };
-    // The image: one part, every layer and no sum; the partial beside it holds the sums.
-    let parts = list(&exr);
-    let lines: Vec<&str> = parts.lines().collect();
-    assert_eq!(lines.len(), 1, "{parts}");
-    let image: Vec<&str> = lines[0].split(' ').collect();
-    for c in ["R", "G", "B", "A", "depth.Z", "albedo.R", "variance.G"] {
-        assert!(image.contains(&c), "{c}: {parts}");
-    }
-    for l in nulltrack::film::layers::LIGHT_LAYERS {
-        assert!(image.contains(&format!("{l}.R").as_str()), "{l}: {parts}");
-    }
-    assert!(!lines[0].contains(".hi"), "sums in the image: {parts}");
-    let sums = list(&nulltrack::job::partial::beside(&exr));
-    assert!(
-        sums.contains("sun_direct.sum0.hi") && sums.contains("sum.R.lo"),
-        "{sums}"
-    );
-    // Blender's compositor: an Image node lists the layers as passes.
-    let script = dir.path().join("passes.py");
-    std::fs::write(
-        &script,
-        "import bpy, sys\n\
-         img = bpy.data.images.load(sys.argv[sys.argv.index('--') + 1])\n\
-         bpy.context.scene.use_nodes = True\n\
-         node = bpy.context.scene.node_tree.nodes.new('CompositorNodeImage')\n\
-         node.image = img\n\
-         print('PASSES', ' '.join(o.name for o in node.outputs if o.enabled))\n",
-    )
-    .unwrap();
-    let out = std::process::Command::new("blender")
-        .args([
-            "-b",
-            "--python",
-            script.to_str().unwrap(),
-            "--",
+        assert!(last.exists() && !nulltrack::job::partial::beside(&last).exists());
+        // A final frame: no partial named in it (the earlier one beside it is not its); merge
+        // refuses it.
+        run(&["--no-partial"]);
+        let merged = dir.path().join("m.exr");
+        let out = nulltrack(&[
+            "merge",
             exr.to_str().unwrap(),
-        ])
-        .output()
-        .expect("blender (scripts/setup.sh --tests installs it)");
-    let said = String::from_utf8_lossy(&out.stdout);
-    let passes = said
-        .lines()
-        .find_map(|l| l.strip_prefix("PASSES "))
-        .unwrap_or_else(|| panic!("{said}"));
-    for p in [
-        "Combined",
-        "Alpha",
-        "sun_direct",
-        "emission_indirect",
-        "albedo",
-        "depth",
-    ] {
-        assert!(passes.split(' ').any(|x| x == p), "{p}: {passes}");
+            "-o",
+            merged.to_str().unwrap(),
+        ]);
+        assert_clean_failure(&out, &["not a partial"]);
     }
-    // A merge into a final frame writes no partial.
-    let last = dir.path().join("last.exr");
-    let out = nulltrack(&[
-        "merge",
-        exr.to_str().unwrap(),
-        "-o",
-        last.to_str().unwrap(),
-        "--no-partial",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(last.exists() && !nulltrack::job::partial::beside(&last).exists());
-    // A final frame: no partial named in it (the earlier one beside it is not its); merge
-    // refuses it.
-    run(&["--no-partial"]);
-    let merged = dir.path().join("m.exr");
-    let out = nulltrack(&[
-        "merge",
-        exr.to_str().unwrap(),
-        "-o",
-        merged.to_str().unwrap(),
-    ]);
-    assert_clean_failure(&out, &["not a partial"]);
 }

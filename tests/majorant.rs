@@ -7,7 +7,7 @@ use common::*;
 use glam::{UVec3, Vec3};
 use nulltrack::bbox::Aabb;
 use nulltrack::film::Film;
-use nulltrack::majorant::grid::MajorantGrid;
+use nulltrack::majorant::grid::CellGrid;
 use nulltrack::render::Renderer;
 use nulltrack::rng::Rng;
 use nulltrack::scene::Scene;
@@ -23,7 +23,7 @@ const GRID: &str = "render.majorant.kind=\"grid\"";
 const COLD: &str = "render.majorant.pilot=0";
 
 /// Brute force: every cell's own ray-box interval, sorted by entry.
-fn brute_force(g: &MajorantGrid, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Vec<(u32, f32, f32)> {
+fn brute_force(g: &CellGrid, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Vec<(u32, f32, f32)> {
     let mut cells: Vec<(u32, f32, f32)> = (0..g.len() as u32)
         .filter_map(|c| {
             let b = g.cell_box(c);
@@ -52,7 +52,7 @@ fn brute_force(g: &MajorantGrid, o: Vec3, d: Vec3, t0: f32, t1: f32) -> Vec<(u32
 #[test]
 fn dda_visits_exactly_the_cells_a_brute_force_walk_finds_in_order() {
     let bounds = Aabb::new(Vec3::new(-1.0, 0.0, -0.5), Vec3::new(2.0, 1.0, 0.5));
-    let g = MajorantGrid::constant(bounds, UVec3::new(7, 5, 3), 1.0);
+    let g = CellGrid::constant(bounds, UVec3::new(7, 5, 3), 1.0);
     let mut rng = Rng::new(30, 0);
     let axes = [
         Vec3::X,
@@ -111,7 +111,7 @@ fn dda_visits_exactly_the_cells_a_brute_force_walk_finds_in_order() {
 #[test]
 fn dda_skips_cells_whose_majorant_is_zero() {
     let bounds = Aabb::new(Vec3::ZERO, Vec3::ONE);
-    let mut g = MajorantGrid::constant(bounds, UVec3::new(4, 1, 1), 1.0);
+    let mut g = CellGrid::constant(bounds, UVec3::new(4, 1, 1), 1.0);
     g.values[1] = 0.0;
     let segs: Vec<_> = g
         .walk(Vec3::new(-1.0, 0.5, 0.5), Vec3::X, 1.0, 2.0)
@@ -125,7 +125,7 @@ fn dda_skips_cells_whose_majorant_is_zero() {
 /// Checks sigma_t <= majorant at every cell's corners and at random points inside it.
 fn assert_bounds(renderer: &Renderer, values: &[f32], what: &str) {
     let grid = &renderer.majorant.grid;
-    let mut s = renderer.medium.sampler();
+    let mut s = renderer.medium.eval();
     let mut rng = Rng::new(31, 0);
     for c in 0..grid.len() as u32 {
         let b = grid.cell_box(c);

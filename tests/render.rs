@@ -1,11 +1,11 @@
 //! The path tracer against closed forms and quadrature, determinism, images on disk, and
-//! bad scenes.
+//! bad scenes (the phase function, the random numbers and the camera are tested beside their
+//! sources).
 
 mod common;
 
 use common::*;
 use glam::Vec3;
-use nulltrack::camera::Camera;
 use nulltrack::files::image::RgbImage;
 use nulltrack::film::Film;
 use nulltrack::medium::phase::HenyeyGreenstein;
@@ -247,120 +247,6 @@ component = "r"
         );
         assert!(p.mean().y < 0.49 && p.mean().z < 0.49, "{}", p.mean());
     }
-}
-
-#[test]
-fn henyey_greenstein_is_normalised_and_samples_have_mean_cosine_g() {
-    let mut rng = Rng::new(20, 0);
-    let d = Vec3::new(0.3, -0.2, 0.9).normalize();
-    for g in [-0.7f32, 0.0, 0.3, 0.9] {
-        let hg = HenyeyGreenstein { g };
-        // Integral of the density over the sphere, by quadrature in cos(theta).
-        let n = 100_000;
-        let integral: f64 = (0..n)
-            .map(|i| {
-                let c = -1.0 + 2.0 * (i as f32 + 0.5) / n as f32;
-                let w = (c * d + (1.0 - c * c).sqrt() * nulltrack::medium::phase::basis(d).0)
-                    .normalize();
-                hg.eval(d, w) as f64 * 2.0 * std::f64::consts::PI * 2.0 / n as f64
-            })
-            .sum();
-        assert!((integral - 1.0).abs() < 1e-3, "g {g}: integral {integral}");
-        let m = 200_000;
-        let cosines: Vec<f64> = (0..m)
-            .map(|_| hg.sample(d, rng.next_f32(), rng.next_f32()).dot(d) as f64)
-            .collect();
-        let mean = cosines.iter().sum::<f64>() / m as f64;
-        let var = cosines.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
-        let zs = z(mean, g as f64, var / m as f64);
-        assert!(zs.abs() < 4.0, "g {g}: mean cosine {mean} (z = {zs})");
-    }
-}
-
-#[test]
-fn exponential_draws_follow_exp_minus_x_in_the_body_and_the_tail() {
-    // Chi-square over 64 bins of equal probability (edges -ln(1 - k/64)) and a tail bin
-    // beyond the ziggurat's base layer (x > 7.7, probability 4.5e-4) folded into the last;
-    // the statistic has 63 degrees of freedom: mean 63, standard deviation sqrt(126).
-    let mut rng = Rng::new(31, 0);
-    let (n, bins) = (4_000_000usize, 64usize);
-    let mut counts = vec![0u64; bins];
-    let (mut sum, mut beyond) = (0.0f64, 0u64);
-    for _ in 0..n {
-        let x = rng.exponential() as f64;
-        assert!(x.is_finite() && x >= 0.0, "draw {x}");
-        sum += x;
-        beyond += (x > 7.697117) as u64;
-        let b = ((1.0 - (-x).exp()) * bins as f64) as usize;
-        counts[b.min(bins - 1)] += 1;
-    }
-    let expected = n as f64 / bins as f64;
-    let chi2: f64 = counts
-        .iter()
-        .map(|c| (*c as f64 - expected).powi(2) / expected)
-        .sum();
-    let dof = (bins - 1) as f64;
-    assert!(
-        (chi2 - dof) / (2.0 * dof).sqrt() < 4.5,
-        "chi-square {chi2} for {dof} degrees of freedom: {counts:?}"
-    );
-    // The mean (variance 1) and the tail's share (binomial).
-    let zm = (sum / n as f64 - 1.0) * (n as f64).sqrt();
-    assert!(zm.abs() < 4.5, "mean {} (z = {zm})", sum / n as f64);
-    let p = (-7.697117f64).exp();
-    let zt = (beyond as f64 - n as f64 * p) / (n as f64 * p * (1.0 - p)).sqrt();
-    assert!(
-        zt.abs() < 4.5,
-        "{beyond} draws beyond the base layer (z = {zt})"
-    );
-}
-
-#[test]
-fn camera_rays_span_the_field_of_view() {
-    let spec: nulltrack::scene::CameraSpec = toml::from_str(
-        "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nfov = 60.0\nresolution = [200, 100]",
-    )
-    .unwrap();
-    let cam = Camera::new(&spec).unwrap();
-    let dir = |x, y| cam.ray(x, y, 0.0, 0.0, 0.0).1;
-    let forward = Vec3::NEG_Z;
-    let centre = dir(100, 50);
-    assert!(centre.abs_diff_eq(forward, 1e-6));
-    // Top edge: half the vertical field of view; right edge: by the aspect ratio.
-    let top = dir(100, 0);
-    assert!((top.angle_between(forward).to_degrees() - 30.0).abs() < 1e-3 && top.y > 0.0);
-    let right = dir(200, 50);
-    let expected = (2.0 * 30f32.to_radians().tan()).atan().to_degrees();
-    assert!((right.angle_between(forward).to_degrees() - expected).abs() < 1e-3 && right.x > 0.0);
-}
-
-/// A camera with `camera.close` is at its open pose at the shutter's start, at its close
-/// pose at the end, and between them (eye and target interpolated) halfway.
-#[test]
-fn a_moving_camera_goes_from_its_open_pose_to_its_close_pose() {
-    let spec: nulltrack::scene::CameraSpec = toml::from_str(
-        "eye = [0, 0, 0]\ntarget = [0, 0, -3]\nup = [0, 1, 0]\nresolution = [9, 9]\n\
-         close = { eye = [2, 0, 0], target = [2, 0, -3] }",
-    )
-    .unwrap();
-    let cam = Camera::new(&spec).unwrap();
-    assert!(cam.moves());
-    for (s, eye) in [(0.0, 0.0), (0.5, 1.0), (1.0, 2.0)] {
-        let (o, d) = cam.ray(4, 4, 0.5, 0.5, s);
-        assert!(o.abs_diff_eq(Vec3::new(eye, 0.0, 0.0), 1e-6), "{s}: {o}");
-        assert!(d.abs_diff_eq(Vec3::NEG_Z, 1e-6), "{s}: {d}");
-    }
-    // Turning: the target swings from -z to +x, halfway the view is along their mean.
-    let spec: nulltrack::scene::CameraSpec = toml::from_str(
-        "eye = [0, 0, 0]\ntarget = [0, 0, -1]\nup = [0, 1, 0]\nresolution = [9, 9]\n\
-         close = { eye = [0, 0, 0], target = [1, 0, 0] }",
-    )
-    .unwrap();
-    let d = Camera::new(&spec).unwrap().ray(4, 4, 0.5, 0.5, 0.5).1;
-    assert!(
-        d.abs_diff_eq(Vec3::new(1.0, 0.0, -1.0).normalize(), 1e-6),
-        "{d}"
-    );
 }
 
 fn small_plume(spp: u32) -> String {

@@ -6,7 +6,7 @@
 use glam::{UVec3, Vec3};
 use nulltrack::field::spec::GraphSpec;
 use nulltrack::field::{Field, FieldEval};
-use nulltrack::majorant::grid::MajorantGrid;
+use nulltrack::majorant::grid::CellGrid;
 use nulltrack::measure::quadrature::{adaptive_simpson, optical_depth};
 use nulltrack::rng::Rng;
 use nulltrack::tracking::Segment;
@@ -222,7 +222,7 @@ fn delta_and_ratio_tracking_with_a_bounding_majorant_estimate_exp_minus_tau() {
 fn ratio_tracking_over_dda_segments_of_a_bound_grid_estimates_exp_minus_tau() {
     let f = field();
     let scale = 3.0;
-    let grid = MajorantGrid::from_fn(
+    let grid = CellGrid::from_fn(
         f.support(),
         UVec3::splat(8),
         || (),

@@ -4,7 +4,7 @@ use super::{parse_res, rendering};
 use anyhow::Result;
 use clap::Subcommand;
 use nulltrack::measure::converge::Method;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct ConvergeArgs {
@@ -152,9 +152,10 @@ fn shipped(given: Option<PathBuf>, path: &str) -> PathBuf {
     given.unwrap_or_else(|| PathBuf::from(path))
 }
 
-pub fn bench(what: BenchWhat) -> Result<()> {
+pub fn bench(what: BenchWhat, report: Option<&Path>) -> Result<()> {
     use nulltrack::measure::bench;
-    match what {
+    let title = format!("nulltrack bench {}", what.name());
+    let written = match what {
         BenchWhat::Lookups {
             file,
             grid,
@@ -226,6 +227,26 @@ pub fn bench(what: BenchWhat) -> Result<()> {
         BenchWhat::Transmittance { output, runs } => bench::transmittance::run(&output, runs),
         BenchWhat::Graph { scene, evals } => {
             bench::graph::run(&shipped(scene, "scenes/plume_detail.toml"), evals)
+        }
+    }?;
+    match report {
+        Some(path) => written.write(path, &title),
+        None => Ok(()),
+    }
+}
+
+impl BenchWhat {
+    /// The benchmark's name on the command line.
+    fn name(&self) -> &'static str {
+        match self {
+            BenchWhat::Lookups { .. } => "lookups",
+            BenchWhat::Load { .. } => "load",
+            BenchWhat::Majorants { .. } => "majorants",
+            BenchWhat::Ladder { .. } => "ladder",
+            BenchWhat::Scaling { .. } => "scaling",
+            BenchWhat::Transmittance { .. } => "transmittance",
+            BenchWhat::Accuracy { .. } => "accuracy",
+            BenchWhat::Graph { .. } => "graph",
         }
     }
 }

@@ -67,10 +67,24 @@ enum Command {
         #[arg(long = "grid")]
         grids: Vec<String>,
     },
+    /// Write the scene format's reference (reference.md) and JSON Schema (scene.schema.json),
+    /// generated from the spec types' docs and defaults.
+    Schema {
+        /// The directory they go to.
+        #[arg(short, long, default_value = "docs")]
+        output: PathBuf,
+        /// Write nothing; fail if the files there are not what would be written.
+        #[arg(long)]
+        check: bool,
+    },
     /// Benchmarks, printed with their baselines from the same run.
     Bench {
         #[command(subcommand)]
         what: bench::BenchWhat,
+        /// Also write what it prints as a markdown file, with the command, commit, machine
+        /// and date (docs/bench/NAME.md is what docs/measurements.md links).
+        #[arg(long, global = true, value_name = "FILE")]
+        report: Option<PathBuf>,
     },
 }
 
@@ -133,7 +147,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Converge(args) => bench::converge(args),
         Command::Compare(args) => tools::compare(args),
         Command::ExportVol { file, grid, output } => tools::export_vol(&file, &grid, &output),
-        Command::Bench { what } => bench::bench(what),
+        Command::Schema { output, check } => tools::schema(&output, check),
+        Command::Bench { what, report } => bench::bench(what, report.as_deref()),
     }
 }
 

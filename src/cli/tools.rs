@@ -107,3 +107,25 @@ pub fn export_vol(file: &Path, grid: &str, output: &Path) -> Result<()> {
     );
     Ok(())
 }
+
+/// `schema`: the scene reference and JSON Schema written into `dir`, or checked there.
+pub fn schema(dir: &Path, check: bool) -> Result<()> {
+    use nulltrack::scene::reference;
+    if !check {
+        reference::write(dir)?;
+        println!(
+            "wrote {} and {}",
+            dir.join(reference::REFERENCE).display(),
+            dir.join(reference::SCHEMA).display()
+        );
+        return Ok(());
+    }
+    let stale = reference::stale(dir);
+    anyhow::ensure!(
+        stale.is_empty(),
+        "{} not what the spec types make: run `nulltrack schema -o {}`",
+        stale.join(" and "),
+        dir.display()
+    );
+    Ok(())
+}

@@ -5,14 +5,10 @@
 //! kind = "mul"
 //! inputs = ["smoke", "detail"]
 //! ```
-//! Kinds and keys (defaults in brackets):
-//! - `constant`: `value`.
-//! - `add`, `mul`, `min`, `max`: `inputs` (2 to 64), folded left to right;
-//!   `sub`: `inputs = [a, b]` is `a - b`. A product that is zero skips its other inputs.
-//! - `clamp`: `input`, `min` [0], `max` [1]. `affine`: `input`, `scale` [1], `bias` [0].
-//! - `remap`, `smoothstep`: `input`, `from = [lo, hi]`, `to = [lo, hi]` [[0,1]]: maps `from`
-//!   onto `to`, clamped at both ends; `smoothstep` eases with `3t^2 - 2t^3`.
-//! - `pow`: `input`, `exponent` (> 0); negative inputs count as 0.
+//! Kinds: `constant`; the folds `add`, `sub`, `mul`, `min`, `max` (folded left to right; a
+//! product that is zero skips its other inputs); the maps `clamp`, `affine`, `remap`,
+//! `smoothstep` (`3t^2 - 2t^3` eased) and `pow` (negative inputs count as 0). Their keys are
+//! the spec types' below.
 //!
 //! Ranges: folds combine their inputs' intervals; maps are monotonic, so they map the ends.
 
@@ -20,11 +16,14 @@ use super::{Field, FieldEval, Node, Op, check, finite};
 use crate::bbox::{Aabb, Interval};
 use anyhow::Result;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "constant"`: one value everywhere.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ConstantSpec {
+    /// The value everywhere.
     pub value: f32,
 }
 
@@ -58,9 +57,11 @@ pub(super) fn keeps_zero(support: Aabb, zero_maps_to: f32) -> Aabb {
     }
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "add"`, `"sub"`, `"mul"`, `"min"`, `"max"`: inputs folded left to right.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FoldSpec {
+    /// The nodes it folds, 2 to 64 (`sub`: exactly 2, `a - b`).
     pub inputs: Vec<String>,
 }
 
@@ -222,47 +223,59 @@ impl Node for Fold {
     }
 }
 
-fn one() -> f32 {
-    1.0
-}
-fn unit() -> [f32; 2] {
-    [0.0, 1.0]
+defaults! {
+    ONE: f32 = 1.0;
+    UNIT: [f32; 2] = [0.0, 1.0];
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "clamp"`: `input` clamped to [`min`, `max`].
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ClampSpec {
+    /// The node it maps.
     pub input: String,
+    /// The least value.
     #[serde(default)]
     pub min: f32,
-    #[serde(default = "one")]
+    /// The largest value (at least `min`).
+    #[serde(default = "default::ONE")]
     pub max: f32,
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "affine"`: `scale * input + bias`.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AffineSpec {
+    /// The node it maps.
     pub input: String,
-    #[serde(default = "one")]
+    /// The factor.
+    #[serde(default = "default::ONE")]
     pub scale: f32,
+    /// Added after the factor.
     #[serde(default)]
     pub bias: f32,
 }
 
-/// `remap` and `smoothstep`.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "remap"` and `kind = "smoothstep"`: `from` mapped onto `to`, clamped at both ends.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RemapSpec {
+    /// The node it maps.
     pub input: String,
+    /// The input's interval `[lo, hi]`.
     pub from: [f32; 2],
-    #[serde(default = "unit")]
+    /// The interval `[lo, hi]` it maps onto.
+    #[serde(default = "default::UNIT")]
     pub to: [f32; 2],
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "pow"`: `input^exponent`; negative inputs count as 0.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PowSpec {
+    /// The node it maps.
     pub input: String,
+    /// The exponent (positive).
     pub exponent: f32,
 }
 

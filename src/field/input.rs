@@ -7,12 +7,16 @@ use super::{Field, FieldEval};
 use crate::bbox::Aabb;
 use anyhow::Result;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+/// A number, or the name of a density graph node read at each point.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum Input {
+    /// A constant.
     Value(f32),
+    /// The name of a node of `[density.nodes]`.
     Node(String),
 }
 

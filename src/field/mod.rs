@@ -2,7 +2,7 @@
 //! one scalar field, compiled from its scene description into a flat list of nodes (inputs
 //! before the nodes that read them) and evaluated on the fly at every density lookup.
 //!
-//! Each node answers three questions ([`Node`]): its value at a point, the box outside of
+//! Each node answers three questions (`Node`): its value at a point, the box outside of
 //! which it is zero (its support), and a conservative range of its values over any box
 //! (interval arithmetic down to the VDB trees' own min/max). Each family of kinds keeps its
 //! scene keys, checks and those three answers side by side in its own file: [`vdb`],

@@ -6,8 +6,7 @@
 //! kind = "fbm"                # or "ridged", "turbulence"
 //! frequency = 4.0
 //! ```
-//! Keys (defaults in brackets): `frequency` [1], `octaves` [5], `lacunarity` [2], `gain`
-//! [0.5], `amplitude` [1], `offset` [0], `seed` [0]. fbm sums `n` (values in offset ± A),
+//! Its keys are [`NoiseSpec`]'s. fbm sums `n` (values in offset ± A),
 //! ridged `(1-|n|)^2` and turbulence `|n|` (values in offset + [0, A]), with
 //! `A = sum amplitude gain^o`.
 //!
@@ -27,6 +26,7 @@ use super::{Field, FieldEval, Node, check, finite};
 use crate::bbox::{Aabb, Interval};
 use anyhow::Result;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Slope bound of the base noise along one axis (see the module doc).
@@ -226,35 +226,38 @@ impl FractalNoise {
     }
 }
 
-pub(super) fn one() -> f32 {
-    1.0
-}
-fn five() -> u32 {
-    5
-}
-pub(super) fn two() -> f32 {
-    2.0
-}
-pub(super) fn half() -> f32 {
-    0.5
+defaults! {
+    pub(super) FREQUENCY: f32 = 1.0;
+    OCTAVES: u32 = 5;
+    pub(super) LACUNARITY: f32 = 2.0;
+    pub(super) GAIN: f32 = 0.5;
+    AMPLITUDE: f32 = 1.0;
 }
 
-/// The keys of `fbm`, `ridged` and `turbulence` nodes.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// The keys of `fbm`, `ridged` and `turbulence` nodes: octave `o` of gradient noise has
+/// frequency `frequency * lacunarity^o` and amplitude `amplitude * gain^o`.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
-    #[serde(default = "one")]
+    /// The first octave's frequency, in cycles per world unit (positive).
+    #[serde(default = "default::FREQUENCY")]
     pub frequency: f32,
-    #[serde(default = "five")]
+    /// Octaves, 1 to 24.
+    #[serde(default = "default::OCTAVES")]
     pub octaves: u32,
-    #[serde(default = "two")]
+    /// Each octave's frequency over the one before (at least 1).
+    #[serde(default = "default::LACUNARITY")]
     pub lacunarity: f32,
-    #[serde(default = "half")]
+    /// Each octave's amplitude over the one before (positive).
+    #[serde(default = "default::GAIN")]
     pub gain: f32,
-    #[serde(default = "one")]
+    /// The first octave's amplitude.
+    #[serde(default = "default::AMPLITUDE")]
     pub amplitude: f32,
+    /// Added to the sum.
     #[serde(default)]
     pub offset: f32,
+    /// Which noise: each seed is another permutation.
     #[serde(default)]
     pub seed: u64,
 }

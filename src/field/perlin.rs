@@ -9,7 +9,7 @@
 //! cheap: each gather fetches a pair of neighbouring permutation entries (`perm[i]` and
 //! `perm[i + 1]`, packed in one word), so the 14 table reads an octave needs take 7 gathers,
 //! and the gradient is chosen from the hash by bit operations (Perlin's reference `grad`)
-//! instead of a table. Measured by `nulltrack bench graph` (one thread): see the README.
+//! instead of a table. Measured by `nulltrack bench graph` (one thread; docs/measurements.md).
 //! Machines without AVX2, and fractals of one or two octaves (where a half-empty register
 //! costs more than it saves), use the reference.
 

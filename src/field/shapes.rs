@@ -8,9 +8,7 @@
 //! radius = 1.0
 //! edge = 0.2
 //! ```
-//! Kinds and keys (defaults in brackets):
-//! - `sphere`: `center` [0,0,0], `radius`, `edge` [0];
-//! - `box`: `center` [0,0,0], `size` ([x,y,z], full widths), `edge` [0].
+//! Kinds: `sphere` and `box` (their keys are [`SphereSpec`]'s and [`BoxSpec`]'s).
 //!
 //! Ranges: the signed distances reachable from a box, mapped through the (monotonic) profile.
 
@@ -19,24 +17,33 @@ use super::{Field, FieldEval, Node, check, finite};
 use crate::bbox::{Aabb, Interval};
 use anyhow::Result;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "sphere"`: 1 inside a ball, 0 outside.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SphereSpec {
+    /// The centre, in world units.
     #[serde(default)]
     pub center: [f32; 3],
+    /// The radius, in world units.
     pub radius: f32,
+    /// The distance inside the surface over which the value eases from 1 to 0.
     #[serde(default)]
     pub edge: f32,
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "box"`: 1 inside an axis-aligned box, 0 outside.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BoxSpec {
+    /// The centre, in world units.
     #[serde(default)]
     pub center: [f32; 3],
+    /// The full widths `[x, y, z]`, in world units.
     pub size: [f32; 3],
+    /// The distance inside the surface over which the value eases from 1 to 0.
     #[serde(default)]
     pub edge: f32,
 }

@@ -19,11 +19,11 @@
 //! inputs = ["smoke", "detail"]
 //! ```
 //!
-//! Each family of kinds documents its keys where it is defined: `vdb` in [`super::vdb`];
-//! `constant`, `add`, `sub`, `mul`, `min`, `max`, `clamp`, `affine`, `remap`, `smoothstep`,
-//! `pow` in [`super::arith`]; `fbm`, `ridged`, `turbulence` in [`super::noise`]; `sphere`,
-//! `box` in [`super::shapes`]; `warp`, `transform` in [`super::warp`]. A new kind is a
-//! variant here and a line in each match below. A graph may be at most 256 nodes deep (the
+//! Each family of kinds documents its keys on its spec type, where it is defined: `vdb` in
+//! [`super::vdb`]; `constant`, `add`, `sub`, `mul`, `min`, `max`, `clamp`, `affine`, `remap`,
+//! `smoothstep`, `pow` in [`super::arith`]; `fbm`, `ridged`, `turbulence` in
+//! [`super::noise`]; `sphere`, `box` in [`super::shapes`]; `warp`, `transform` in
+//! [`super::warp`]. A new kind is a documented variant here and a line in each match below. A graph may be at most 256 nodes deep (the
 //! longest chain of inputs; `compile::MAX_DEPTH`).
 
 use super::Op;
@@ -35,37 +35,60 @@ use super::shapes::{BoxSpec, SphereSpec};
 use super::vdb::{Loader, VdbSpec};
 use super::warp::{TransformSpec, WarpSpec};
 use anyhow::Result;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[density]`: a table of named nodes, and the one whose value is the medium's density.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GraphSpec {
+    /// The node whose value is the density.
     pub output: String,
+    /// The nodes by name (`[density.nodes.NAME]`), each with its `kind`; at most 256 deep.
     pub nodes: BTreeMap<String, NodeSpec>,
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum NodeSpec {
+    /// A grid of a VDB file.
     Vdb(VdbSpec),
+    /// One value everywhere.
     Constant(ConstantSpec),
+    /// Fractal Brownian motion: the octaves' sum, in `offset ± A` (`A`: the amplitudes' sum).
     Fbm(NoiseSpec),
+    /// Ridged noise: the octaves' `(1 - |n|)^2` summed, sharp crests, in `offset + [0, A]`.
     Ridged(NoiseSpec),
+    /// Turbulence: the octaves' `|n|` summed, in `offset + [0, A]`.
     Turbulence(NoiseSpec),
+    /// The sum of the inputs.
     Add(FoldSpec),
+    /// The first input minus the second.
     Sub(FoldSpec),
+    /// The product of the inputs (a zero skips the rest).
     Mul(FoldSpec),
+    /// The least of the inputs.
     Min(FoldSpec),
+    /// The largest of the inputs.
     Max(FoldSpec),
+    /// The input clamped to an interval.
     Clamp(ClampSpec),
+    /// The input times a scale plus a bias.
     Affine(AffineSpec),
+    /// The input's interval mapped linearly onto another, clamped.
     Remap(RemapSpec),
+    /// As `remap`, eased with `3t^2 - 2t^3`.
     Smoothstep(RemapSpec),
+    /// The input to a power.
     Pow(PowSpec),
+    /// A ball mask.
     Sphere(SphereSpec),
+    /// A box mask.
     Box(BoxSpec),
+    /// The input displaced by noise.
     Warp(WarpSpec),
+    /// The input moved by a placement.
     Transform(TransformSpec),
 }
 

@@ -6,11 +6,7 @@
 //! file = "assets/smoke_plume_res64_f60_full.vdb"   # relative to the scene file
 //! grid = "density"
 //! ```
-//! Keys (defaults in brackets): `file`, `grid` ["density"], `component` (a channel of a vec3
-//! grid, such as a colour: "r", "g", "b" or "x", "y", "z") [none: a float or double grid],
-//! `translate` [0,0,0], `rotate`
-//! (degrees about x, then y, then z) [0,0,0], `scale` (number or [x,y,z]) [1] — placing the
-//! grid in the scene; `value_scale` [1], `value_offset` [0] — applied to the values read.
+//! Its keys are [`VdbSpec`]'s.
 //!
 //! A channel of a staggered grid (its class `staggered`: Blender's `velocity`, each component
 //! stored on the face below its voxel, OpenVDB's MAC layout) is read at its faces' positions,
@@ -26,39 +22,54 @@ use crate::bbox::{Aabb, Interval};
 use crate::vdb::{Precision, ScalarGrid, VdbFile};
 use anyhow::{Context, Result};
 use glam::{Affine3A, Vec3};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-fn one() -> f32 {
-    1.0
+defaults! {
+    VALUE_SCALE: f32 = 1.0;
 }
-fn density() -> String {
-    "density".into()
-}
+const GRID: &str = "density";
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "vdb"`: a scalar grid of a VDB file (or a channel of a vec3 grid), placed in the
+/// scene, sampled trilinearly.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VdbSpec {
+    /// The `.vdb` file, relative to the scene file; `####` (or `%04d`) in its name is the
+    /// frame number of a sequence (`--frames`).
     pub file: PathBuf,
-    #[serde(default = "density")]
+    /// The grid's name in the file.
+    #[serde(default = "grid")]
     pub grid: String,
+    /// A channel of a vec3 grid (a colour, a velocity). Default: none, a float or double
+    /// grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub component: Option<Channel>,
+    /// The grid's translation in the scene, in world units (after `rotate` and `scale`).
     #[serde(default)]
     pub translate: [f32; 3],
+    /// The grid's rotation, in degrees about x, then y, then z.
     #[serde(default)]
     pub rotate: [f32; 3],
+    /// The grid's scale: a number or per axis `[x, y, z]`.
     #[serde(default)]
     pub scale: ScaleSpec,
-    #[serde(default = "one")]
+    /// Multiplies the values read.
+    #[serde(default = "default::VALUE_SCALE")]
     pub value_scale: f32,
+    /// Added to the values read, after `value_scale`.
     #[serde(default)]
     pub value_offset: f32,
 }
 
-/// A channel of a vec3 grid.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+fn grid() -> String {
+    GRID.into()
+}
+
+/// A channel of a vec3 grid: `r`, `g`, `b` or, the same channels, `x`, `y`, `z`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Channel {
     R,

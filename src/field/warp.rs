@@ -9,11 +9,9 @@
 //! rotate = [0.0, 0.0, 30.0]   # degrees about x, then y, then z
 //! scale = 2.0                 # or [x, y, z]
 //! ```
-//! Kinds and keys (defaults in brackets):
-//! - `transform`: `input`, `translate` [0,0,0], `rotate` [0,0,0], `scale` [1]: moves `input`;
-//! - `warp`: `input`, `amplitude` [0.1] (world units), `frequency` [1], `octaves` [3],
-//!   `lacunarity` [2], `gain` [0.5], `seed` [0]: evaluates `input` at `p + amplitude * v(p)`,
-//!   `v` a vector of three fbm noises.
+//! Kinds (their keys are [`TransformSpec`]'s and [`WarpSpec`]'s):
+//! - `transform` moves `input`;
+//! - `warp` evaluates `input` at `p + amplitude * v(p)`, `v` a vector of three fbm noises.
 //!
 //! Ranges: a transform maps the box into its input's space; a warp widens the box by the
 //! largest displacement its noise can reach.
@@ -23,13 +21,16 @@ use super::{Field, FieldEval, Node, check, finite};
 use crate::bbox::{Aabb, Interval};
 use anyhow::Result;
 use glam::{Affine3A, EulerRot, Quat, Vec3};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// A uniform scale or one per axis.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum ScaleSpec {
+    /// One factor for every axis.
     Uniform(f32),
+    /// A factor per axis, `[x, y, z]`.
     Axes([f32; 3]),
 }
 
@@ -107,14 +108,19 @@ pub(crate) fn placement(translate: [f32; 3], rotate: [f32; 3], scale: ScaleSpec)
     )
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "transform"`: `input` scaled, rotated and translated (in that order).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TransformSpec {
+    /// The node it moves.
     pub input: String,
+    /// The translation, in world units.
     #[serde(default)]
     pub translate: [f32; 3],
+    /// The rotation, in degrees about x, then y, then z.
     #[serde(default)]
     pub rotate: [f32; 3],
+    /// The scale: a number or per axis `[x, y, z]`.
     #[serde(default)]
     pub scale: ScaleSpec,
 }
@@ -164,27 +170,34 @@ impl Node for Transform {
     }
 }
 
-fn tenth() -> f32 {
-    0.1
-}
-fn three() -> u32 {
-    3
+defaults! {
+    AMPLITUDE: f32 = 0.1;
+    OCTAVES: u32 = 3;
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `kind = "warp"`: `input` evaluated at `p + amplitude * v(p)`, `v` a vector of three fbm
+/// noises (one a seed apart per axis).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WarpSpec {
+    /// The node it displaces.
     pub input: String,
-    #[serde(default = "tenth")]
+    /// The largest displacement, in world units.
+    #[serde(default = "default::AMPLITUDE")]
     pub amplitude: f32,
-    #[serde(default = "super::noise::one")]
+    /// The displacement noise's first frequency, in cycles per world unit.
+    #[serde(default = "super::noise::default::FREQUENCY")]
     pub frequency: f32,
-    #[serde(default = "three")]
+    /// The displacement noise's octaves.
+    #[serde(default = "default::OCTAVES")]
     pub octaves: u32,
-    #[serde(default = "super::noise::two")]
+    /// Each octave's frequency over the one before.
+    #[serde(default = "super::noise::default::LACUNARITY")]
     pub lacunarity: f32,
-    #[serde(default = "super::noise::half")]
+    /// Each octave's amplitude over the one before.
+    #[serde(default = "super::noise::default::GAIN")]
     pub gain: f32,
+    /// Which noise.
     #[serde(default)]
     pub seed: u64,
 }

@@ -2,11 +2,6 @@
 //! it) and the albedo and depth a denoiser or a comp uses; and the `[film]` keys that choose
 //! them.
 //!
-//! ```toml
-//! [film]
-//! transparent = true            # the environment seen directly leaves RGB (Cycles' name) [false]
-//! layers = ["lights", "albedo", "depth"]   # [none]: beauty and alpha only
-//! ```
 //! Definitions (each a per-sample value the film averages, so every layer but `depth`, a
 //! ratio, is an unbiased estimate of its expectation, and all merge like the beauty):
 //! - `A`: 1 minus the camera ray's transmittance through the medium, as tracking estimates
@@ -34,13 +29,20 @@
 use crate::check::check;
 use anyhow::Result;
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+/// `[film]`: what the EXR holds beside the beauty.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FilmSpec {
+    /// The environment seen directly leaves RGB (Cycles' Film > Transparent): RGBA is then
+    /// premultiplied, to go over a plate in the comp.
     #[serde(default)]
     pub transparent: bool,
+    /// Layers beside the beauty and alpha: any of `background`, `sun_direct`,
+    /// `sun_indirect`, `environment_direct`, `environment_indirect`, `emission_direct`,
+    /// `emission_indirect`, `lights` (all seven light layers), `albedo`, `depth`.
     #[serde(default)]
     pub layers: Vec<String>,
 }

@@ -11,40 +11,47 @@ use crate::light::envmap::EnvMap;
 use crate::medium::phase::basis;
 use anyhow::{Context, Result};
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[sun]`: a directional light, with an optional angular radius, sampled by next-event
+/// estimation.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SunSpec {
-    /// The direction the light travels (from the sun towards the scene).
+    /// The direction the light travels (from the sun towards the scene); need not be unit.
     pub direction: [f32; 3],
+    /// Irradiance on a surface facing the sun, linear Rec.709 RGB (W/m² in Blender's terms).
     pub irradiance: [f32; 3],
-    /// Angular radius of the sun's disc in degrees (0: a directional light).
+    /// Angular radius of the sun's disc, in degrees (0: a directional light; Blender's `angle`
+    /// is the diameter).
     #[serde(default)]
     pub angular_radius: f32,
 }
 
-fn white() -> [f32; 3] {
-    [1.0; 3]
-}
-fn z_up() -> [f32; 3] {
-    [0.0, 0.0, 1.0]
+defaults! {
+    RADIANCE: [f32; 3] = [1.0; 3];
+    Z_UP: [f32; 3] = [0.0, 0.0, 1.0];
 }
 
-/// `[environment]`: `radiance` (constant, or the map's multiplier) [1,1,1]; `map`, a lat-long
-/// EXR relative to the scene file; `rotate`, degrees about `up` [0]; `up`, the map's zenith
-/// [0,0,1] (see `envmap` for the orientation).
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[environment]`: light from every direction, seen by paths that escape the medium:
+/// constant, or a lat-long HDR map times `radiance` (importance-sampled; see `envmap` for the
+/// orientation).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EnvironmentSpec {
-    #[serde(default = "white")]
+    /// Radiance, linear Rec.709 RGB: the environment's, or the map's multiplier.
+    #[serde(default = "default::RADIANCE")]
     pub radiance: [f32; 3],
+    /// A lat-long EXR map (Blender's orientation), relative to the scene file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map: Option<PathBuf>,
+    /// The map's rotation about `up`, in degrees.
     #[serde(default)]
     pub rotate: f32,
-    #[serde(default = "z_up")]
+    /// The map's zenith.
+    #[serde(default = "default::Z_UP")]
     pub up: [f32; 3],
 }
 
@@ -55,7 +62,7 @@ impl EnvironmentSpec {
             radiance,
             map: None,
             rotate: 0.0,
-            up: z_up(),
+            up: Z_UP,
         }
     }
 

@@ -6,17 +6,14 @@
 //! only: where a bound is loose or missing (0, or not finite: counted as 0) the estimate
 //! stays unbiased, tracking then carries the weight there.
 
-use crate::majorant::grid::MajorantGrid;
+use crate::majorant::grid::{self, CellGrid};
 use crate::medium::Medium;
 use anyhow::{Context, Result};
-use glam::{UVec3, Vec3};
-
-/// Cells per axis at most (a cell is about 4 voxels of the finest grid, as the majorant's).
-const MAX_CELLS_PER_AXIS: f32 = 64.0;
+use glam::Vec3;
 
 pub struct VolumeLight {
     /// Each cell's bound of `sigma_a * Le` (0 where it emits nothing).
-    grid: MajorantGrid,
+    grid: CellGrid,
     /// The cells that emit, and the running sum of their bounds (the last is the total).
     cells: Vec<u32>,
     cdf: Vec<f64>,
@@ -32,12 +29,8 @@ impl VolumeLight {
             return Ok(None);
         }
         let extent = medium.bounds.max - medium.bounds.min;
-        let cell = match medium.field.finest_voxel() {
-            Some(v) => (4.0 * v).max(extent.max_element() / MAX_CELLS_PER_AXIS),
-            None => extent.max_element() / 32.0,
-        };
-        let res: UVec3 = (extent / cell).ceil().max(Vec3::ONE).as_uvec3();
-        let grid = MajorantGrid::try_from_fn(medium.bounds, res, |b| {
+        let res = grid::default_resolution(extent, medium.field.finest_voxel());
+        let grid = CellGrid::try_from_fn(medium.bounds, res, |b| {
             let v = medium.emission_bound(&b)?;
             Ok(if v.is_finite() && v > 0.0 { v } else { 0.0 })
         })
@@ -92,7 +85,7 @@ impl VolumeLight {
     }
 
     /// The grid of per-cell bounds.
-    pub fn grid(&self) -> &MajorantGrid {
+    pub fn grid(&self) -> &CellGrid {
         &self.grid
     }
 }

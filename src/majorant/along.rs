@@ -4,7 +4,7 @@
 //! initial guess (not settled), a learning lookup with probability `learn_rate` (see `learn`).
 
 use super::Majorant;
-use crate::medium::MediumSampler;
+use crate::medium::MediumEval;
 use crate::rng::Rng;
 use crate::tracking::{Extinction, Segment};
 use glam::Vec3;
@@ -21,7 +21,7 @@ pub struct LookupStats {
 
 pub struct Along<'r, 'a> {
     majorant: &'a Majorant,
-    sampler: &'r mut MediumSampler<'a>,
+    sampler: &'r mut MediumEval<'a>,
     stats: &'r mut LookupStats,
     /// sigma_t is clamped to the segment's majorant (the clamped estimator).
     clamp: bool,
@@ -35,7 +35,7 @@ impl Majorant {
     #[inline]
     pub fn along<'r, 'a>(
         &'a self,
-        sampler: &'r mut MediumSampler<'a>,
+        sampler: &'r mut MediumEval<'a>,
         stats: &'r mut LookupStats,
         clamp: bool,
         o: Vec3,

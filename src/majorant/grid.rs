@@ -1,22 +1,52 @@
-//! A uniform grid of majorant cells over the medium's bounds, built in parallel from a
+//! The cell grid: a uniform grid of cells over the medium's bounds, built in parallel from a
 //! per-cell function, and walked along a ray by 3D DDA (Amanatides and Woo 1987), yielding
-//! one segment per non-zero cell, with no allocation per step.
+//! one segment per non-zero cell, with no allocation per step; and the one rule for its
+//! resolution where none is given, which majorants and the emission light share.
 
 use super::Segment;
 use crate::bbox::Aabb;
 use glam::{UVec3, Vec3};
 use rayon::prelude::*;
 
+/// Voxels of the finest VDB input a cell spans where a grid's resolution is not given.
+pub const VOXELS_PER_CELL: f32 = 4.0;
+/// Cells along the longest axis where a grid's resolution is not given: at most this many
+/// with VDB inputs, exactly this many without. Past it a cell's DDA step costs more than the
+/// tighter majorant saves (`nulltrack bench majorants`, docs/measurements.md).
+pub const DEFAULT_CELLS: u32 = 64;
+
+/// The one rule for a cell grid over a box of `extent` whose resolution is not given (every
+/// majorant grid, the emission light's): cells of `VOXELS_PER_CELL` of the finest VDB input's
+/// voxels, at most `DEFAULT_CELLS` along an axis; `DEFAULT_CELLS` along the longest axis
+/// without VDB inputs.
+pub fn default_resolution(extent: Vec3, finest_voxel: Option<f32>) -> UVec3 {
+    match finest_voxel {
+        Some(v) => {
+            let cell = (VOXELS_PER_CELL * v).max(extent.max_element() / DEFAULT_CELLS as f32);
+            (extent / cell).ceil().max(Vec3::ONE).as_uvec3()
+        }
+        None => along_longest(extent, DEFAULT_CELLS),
+    }
+}
+
+/// Cubic cells, `n` along the longest axis of `extent`.
+pub fn along_longest(extent: Vec3, n: u32) -> UVec3 {
+    let cell = extent.max_element() / n as f32;
+    (extent / cell).ceil().max(Vec3::ONE).as_uvec3()
+}
+
+/// A uniform grid of per-cell values over a box: the majorants' (one majorant of sigma_t a
+/// cell) and the emission light's (one bound of the emission a cell).
 #[derive(Clone, Debug)]
-pub struct MajorantGrid {
+pub struct CellGrid {
     pub bounds: Aabb,
     pub res: UVec3,
     cell_size: Vec3,
-    /// One majorant of sigma_t per cell, x fastest.
+    /// One value per cell, x fastest.
     pub values: Vec<f32>,
 }
 
-impl MajorantGrid {
+impl CellGrid {
     /// A grid whose cell `c` holds `f(state, c, box of c)`, evaluated in parallel with one
     /// `init()` state per worker.
     pub fn from_fn<S>(
@@ -24,8 +54,8 @@ impl MajorantGrid {
         res: UVec3,
         init: impl Fn() -> S + Sync + Send,
         f: impl Fn(&mut S, u32, Aabb) -> f32 + Sync + Send,
-    ) -> MajorantGrid {
-        let mut g = MajorantGrid::constant(bounds, res, 0.0);
+    ) -> CellGrid {
+        let mut g = CellGrid::constant(bounds, res, 0.0);
         g.values = (0..g.len() as u32)
             .into_par_iter()
             .map_init(&init, |s, c| f(s, c, g.cell_box(c)))
@@ -39,9 +69,9 @@ impl MajorantGrid {
         bounds: Aabb,
         res: UVec3,
         f: impl Fn(Aabb) -> anyhow::Result<f32> + Sync + Send,
-    ) -> anyhow::Result<MajorantGrid> {
+    ) -> anyhow::Result<CellGrid> {
         let failed = std::sync::Mutex::new(None);
-        let g = MajorantGrid::from_fn(
+        let g = CellGrid::from_fn(
             bounds,
             res,
             || (),
@@ -58,9 +88,9 @@ impl MajorantGrid {
         }
     }
 
-    pub fn constant(bounds: Aabb, res: UVec3, value: f32) -> MajorantGrid {
+    pub fn constant(bounds: Aabb, res: UVec3, value: f32) -> CellGrid {
         let n = (res.x * res.y * res.z) as usize;
-        MajorantGrid {
+        CellGrid {
             bounds,
             res,
             cell_size: (bounds.max - bounds.min) / res.as_vec3(),

@@ -1,49 +1,18 @@
 //! The majorant as written in a scene (`[render.majorant]`): a kind, and for a grid a source,
 //! each with only the keys that apply to it (any other key is refused, naming it), their
 //! defaults, and the checks that need nothing but the values (run when the scene is parsed).
+//! The table parses itself (the kind and the source choose the keys), so its JSON Schema is
+//! written here too ([`MajorantSpec`]'s `JsonSchema`), from the variants' own.
 //!
 //! ```toml
 //! [render.majorant]
-//! kind = "grid"               # "global" | "grid" ["global"]
-//! source = "progressive"      # grid only: "bound" | "bake" | "progressive" | "fixed" ["bound"]
+//! kind = "grid"
+//! source = "progressive"
 //! ```
-//! Keys (defaults in brackets):
-//! - every kind: `reference`, the majorant the statistics compare with: `lattice` (per cell,
-//!   the maximum of sigma_t at the finest axis-aligned VDB input's voxel lattice and the
-//!   cell's faces: the supremum of a trilinear grid, a lower bound of it for a graph),
-//!   `bound`, `none`, or `auto` (`lattice` for a pure VDB medium whose majorant can fall
-//!   short of it, else `none`: a majorant that starts at its bound, as the default one of a
-//!   pure VDB does, bounds every cell by construction) [`auto`]; `load`, `save`: a grid to
-//!   start from / to write after the render;
-//! - `kind = "global"`: one value; `value`, a fixed majorant of sigma_t [the graph's bound:
-//!   exact for VDBs];
-//! - `kind = "grid"`: cells over the medium's bounds; `resolution`, cells along the longest
-//!   axis or [x, y, z] [4 voxels of the finest VDB input per cell, at most 64 along an axis;
-//!   64 along the longest without VDB inputs]; and a `source`:
-//!   - `bound`: an interval bound per cell;
-//!   - `bake`: per-cell maxima of the density baked at `voxel_size` [the field's default bake
-//!     voxel size, `Field::bake_voxel`], widened by one voxel;
-//!   - `progressive`: learned. `initial`: the start of a cell where the pilot finds nothing,
-//!     and the least value of any learned cell below its cap (> 0: a cell at 0 is never
-//!     sampled and never learns; cells still at it are probed until they settle, see
-//!     `learn`) [0.01]; `pilot`: density lookups
-//!     per cell at random points before the first pass, whose maximum, raised by the rule
-//!     and capped, is the cell's start; 0: every cell starts at `initial`, as in the paper [a
-//!     pure VDB medium starts from its tree's range (exact); a graph with an axis-aligned VDB
-//!     input from its maxima at that grid's voxel lattice and the cells' faces, if that takes
-//!     at most about 4M lookups in all; otherwise 64 random lookups per cell, fewer within
-//!     that budget, at least 4]; `rule`: `relative` (`observed * (1 + eps)`) or `margin`
-//!     (`observed + margin`) [`relative`], `eps` [0.1], `margin` [0.2]; `learn_rate`: the
-//!     probability of a learning lookup per traversed cell still at its initial guess
-//!     (until it settles) [0.25]; `grow`: raised cells raise their neighbours [false];
-//!     `cap`: learning never exceeds the bound [true]; `snap`: a raised value within this
-//!     factor of the cap goes to the cap (1: never) [0.25 for a pure VDB medium, whose bound
-//!     is tight; 1 otherwise, where a loose bound would cost null collisions];
-//!   - `fixed`: every cell at `initial` [0.01], never learned (the clamped baseline), no
-//!     higher than the bound where `cap` [true].
 
 use crate::check::check;
 use anyhow::Result;
+use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
 use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::path::PathBuf;
@@ -70,9 +39,12 @@ impl Default for Kind {
     }
 }
 
-#[derive(Clone, Debug, Default, Deserialize, Serialize)]
+/// `kind = "global"`: one majorant for the whole medium.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GlobalSpec {
+    /// A fixed majorant of sigma_t. Default: the graph's bound over the medium (exact for a
+    /// pure VDB medium: the tree's own maximum).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value: Option<f32>,
 }
@@ -93,90 +65,124 @@ pub enum Source {
     Fixed(FixedSpec),
 }
 
-#[derive(Clone, Debug, Default, Deserialize, Serialize)]
+/// `source = "bake"`: per-cell maxima of the density baked at a voxel size, widened by one
+/// voxel (the baked-grid exact majorant).
+#[derive(Clone, Debug, Default, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BakeSpec {
+    /// The bake's voxel size, in world units. Default: the field's default bake voxel
+    /// (`Field::bake_voxel`: a pure VDB medium's own voxels).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub voxel_size: Option<f32>,
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `source = "progressive"`: learned while rendering (see `learn`): a pilot's start, raised
+/// between passes where lookups exceed it.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LearnSpec {
-    #[serde(default = "initial")]
+    /// The start of a cell where the pilot finds nothing, and the least value of any learned
+    /// cell below its cap (> 0: a cell at 0 is never sampled and never learns; cells still at
+    /// it are probed until they settle).
+    #[serde(default = "default::INITIAL")]
     pub initial: f32,
+    /// Density lookups per cell at random points before the first pass (at most 4096),
+    /// whose maximum, raised by the rule and capped, is the cell's start; 0: every cell starts
+    /// at `initial`, as in the paper. Default: a pure VDB medium starts from its tree's range
+    /// (exact); a graph with an axis-aligned VDB input from its maxima at that grid's voxel
+    /// lattice and the cells' faces, if that takes at most about 4M lookups in all; otherwise
+    /// 64 random lookups per cell, fewer within that budget, at least 4.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pilot: Option<u32>,
+    /// How a cell is raised above what a lookup observed.
     #[serde(default)]
     pub rule: RuleKind,
-    #[serde(default = "eps")]
+    /// The `relative` rule's factor: a cell goes to `observed * (1 + eps)`.
+    #[serde(default = "default::EPS")]
     pub eps: f32,
-    #[serde(default = "margin")]
+    /// The `margin` rule's margin: a cell goes to `observed + margin` (sigma_t).
+    #[serde(default = "default::MARGIN")]
     pub margin: f32,
-    #[serde(default = "learn_rate")]
+    /// The probability, in [0, 1], of a learning lookup per traversed cell still at its
+    /// initial guess (until it settles).
+    #[serde(default = "default::LEARN_RATE")]
     pub learn_rate: f32,
+    /// Raised cells raise their neighbours.
     #[serde(default)]
     pub grow: bool,
-    #[serde(default = "yes")]
+    /// Learning never exceeds the cell's bound.
+    #[serde(default = "default::YES")]
     pub cap: bool,
+    /// A raised value within this factor of the cap goes to the cap, in (0, 1] (1: never).
+    /// Default: 0.25 for a pure VDB medium, whose bound is tight; 1 otherwise, where a loose
+    /// bound would cost null collisions.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub snap: Option<f32>,
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `source = "fixed"`: every cell at `initial`, never learned (the clamped baseline).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FixedSpec {
-    #[serde(default = "initial")]
+    /// Every cell's value (positive), sigma_t.
+    #[serde(default = "default::INITIAL")]
     pub initial: f32,
-    #[serde(default = "yes")]
+    /// No cell above its bound.
+    #[serde(default = "default::YES")]
     pub cap: bool,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+/// How a learned cell is raised above what a lookup observed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum RuleKind {
+    /// `observed * (1 + eps)`.
     #[default]
     Relative,
+    /// `observed + margin`, the paper's prototype's rule.
     Margin,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+/// The majorant the per-pass statistics compare with ("bounding": the fraction of visited
+/// cells at or above it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Reference {
+    /// `lattice` for a pure VDB medium whose majorant can fall short of it, else `none` (a
+    /// majorant that starts at its bound, as a pure VDB's default does, bounds every cell by
+    /// construction).
     #[default]
     Auto,
-    /// Called `exact` before it was named for what it is.
+    /// Per cell, the maximum of sigma_t at the finest axis-aligned VDB input's voxel lattice
+    /// and the cell's faces: the supremum of a trilinear grid, a lower bound of it for a
+    /// graph. (Also read as `exact`, its former name.)
     #[serde(alias = "exact")]
     Lattice,
+    /// The interval bound per cell.
     Bound,
+    /// No reference, no statistic.
     None,
 }
 
 /// A grid resolution: cells along the longest axis, or per axis.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum ResolutionSpec {
+    /// Cubic cells, this many along the longest axis.
     Longest(u32),
+    /// Cells per axis, `[x, y, z]`.
     Axes([u32; 3]),
 }
 
-/// Cells per axis are refused past this.
-pub const MAX_CELLS_PER_AXIS: u32 = 1024;
+/// The largest `resolution` a scene may ask for, in cells per axis.
+pub const MAX_RESOLUTION: u32 = 1024;
 
-fn initial() -> f32 {
-    0.01
-}
-fn eps() -> f32 {
-    0.1
-}
-fn margin() -> f32 {
-    0.2
-}
-fn learn_rate() -> f32 {
-    0.25
-}
-fn yes() -> bool {
-    true
+defaults! {
+    INITIAL: f32 = 0.01;
+    EPS: f32 = 0.1;
+    MARGIN: f32 = 0.2;
+    LEARN_RATE: f32 = 0.25;
+    YES: bool = true;
 }
 
 impl Default for LearnSpec {
@@ -191,14 +197,18 @@ impl Default for FixedSpec {
     }
 }
 
-/// The keys every kind takes, and the grid's own.
-#[derive(Deserialize, Serialize)]
+/// The keys every kind takes.
+#[derive(Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct Shared {
+    /// The majorant the per-pass statistics compare with.
     #[serde(default)]
     reference: Reference,
+    /// A majorant grid to start from (`nulltrack learn` or `save` wrote it; the same
+    /// resolution and bounds), relative to the scene file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     load: Option<PathBuf>,
+    /// Where to write the majorant grid after the render, relative to the scene file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     save: Option<PathBuf>,
 }
@@ -357,6 +367,85 @@ fn own_keys<T: Serialize + Default>(spec: &T) -> Result<toml::Table, toml::ser::
     Ok(t)
 }
 
+/// `resolution`'s doc: a grid's own key, parsed by hand with the tags.
+const RESOLUTION_DOC: &str = "Cells along the longest axis (cubic cells), or per axis `[x, y, z]`, \
+    at most 1024 an axis and 67M in all. Default: cells of 4 voxels of the finest VDB input, at \
+    most 64 along an axis; 64 along the longest axis without VDB inputs (`grid::default_resolution`).";
+
+impl JsonSchema for MajorantSpec {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "MajorantSpec".into()
+    }
+
+    /// One object per kind and source: the tags that choose it, its own keys and the shared
+    /// ones, as `from_table` reads them.
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let shared = Shared::json_schema(generator);
+        let mut resolution = generator.subschema_for::<Option<ResolutionSpec>>();
+        resolution.insert("description".into(), RESOLUTION_DOC.into());
+        let grid = json_schema!({ "properties": { "resolution": resolution } });
+        let bound = json_schema!({
+            "description": "`source = \"bound\"`: an interval bound of sigma_t per cell (interval \
+                arithmetic over the density graph, down to the VDB trees' maxima)."
+        });
+        let global = ("kind", "global", true);
+        let tags = |source: &'static str| {
+            [
+                ("kind", "grid", false),
+                ("source", source, source == "bound"),
+            ]
+        };
+        json_schema!({
+            "description": "The majorant: one value (`kind = \"global\"`) or a grid of cells \
+                walked by DDA (`kind = \"grid\"`), whose values come from a `source`. Under \
+                motion blur `bound` and `bake` bound the blurred medium.",
+            "oneOf": [
+                variant_schema(&[global], &[GlobalSpec::json_schema(generator), shared.clone()]),
+                variant_schema(&tags("bound"), &[bound, grid.clone(), shared.clone()]),
+                variant_schema(&tags("bake"), &[BakeSpec::json_schema(generator), grid.clone(), shared.clone()]),
+                variant_schema(&tags("progressive"), &[LearnSpec::json_schema(generator), grid.clone(), shared.clone()]),
+                variant_schema(&tags("fixed"), &[FixedSpec::json_schema(generator), grid, shared]),
+            ]
+        })
+    }
+}
+
+/// An object of `tags` (key, value, whether it is the key's default) and the properties of
+/// `parts`, the first one's description its own; no other key.
+fn variant_schema(tags: &[(&str, &str, bool)], parts: &[Schema]) -> Schema {
+    let mut properties = serde_json::Map::new();
+    let mut required = Vec::new();
+    for &(key, value, default) in tags {
+        let mut tag = json_schema!({ "type": "string", "const": value });
+        if default {
+            tag.insert("default".into(), value.into());
+        } else {
+            required.push(serde_json::Value::from(key));
+        }
+        properties.insert(key.into(), tag.into());
+    }
+    for part in parts {
+        if let Some(p) = part.get("properties").and_then(|p| p.as_object()) {
+            properties.extend(p.clone());
+        }
+        if let Some(r) = part.get("required").and_then(|r| r.as_array()) {
+            required.extend(r.iter().cloned());
+        }
+    }
+    let mut v = json_schema!({
+        "type": "object",
+        "properties": properties,
+        "additionalProperties": false,
+    });
+    if let Some(d) = parts.first().and_then(|p| p.get("description")) {
+        v.insert("description".into(), d.clone());
+    }
+    if !required.is_empty() {
+        v.insert("required".into(), required.into());
+    }
+    v
+}
+
 impl<'de> Deserialize<'de> for MajorantSpec {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         MajorantSpec::from_table(toml::Table::deserialize(d)?).map_err(D::Error::custom)
@@ -431,7 +520,7 @@ impl MajorantSpec {
                 ResolutionSpec::Axes(a) => a,
             };
             check(
-                axes.iter().all(|n| (1..=MAX_CELLS_PER_AXIS).contains(n)),
+                axes.iter().all(|n| (1..=MAX_RESOLUTION).contains(n)),
                 &format!("{K}.resolution"),
                 "between 1 and 1024 cells per axis",
                 r,

@@ -6,3 +6,4 @@ pub mod chart;
 pub mod compare;
 pub mod converge;
 pub mod quadrature;
+pub mod report;

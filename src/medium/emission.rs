@@ -1,17 +1,6 @@
 //! Emission: the radiance `Le` the medium emits at each point, fed by outputs of the density
 //! graph (a temperature grid, a flame grid) or constants, in Principled Volume's terms.
 //!
-//! ```toml
-//! [emission]
-//! temperature = "heat"            # kelvin: a density node (scale it with its value_scale) or a number
-//! blackbody_intensity = 1.0       # a node or a number [1]
-//! blackbody_tint = [1.0, 1.0, 1.0]
-//! strength = "flame"              # a node or a number [0]
-//! color = [1.0, 0.5, 0.2]         # [1, 1, 1]
-//! look = "blender"                # how the inputs read grids ["interpolated"]
-//! sampling = "light"              # how paths find it ["tracking"]
-//! convention = "coefficient"      # Le per unit length, as Cycles ["absorption": sigma_a * Le]
-//! ```
 //! `Le(x) = blackbody_intensity(x) * blackbody_tint * B(temperature(x)) + strength(x) * color`,
 //! where `B` is [`crate::medium::blackbody::radiance`] (Stefan-Boltzmann's radiance in 1e-6 W/m^2/sr
 //! times Planck's colour at luminance 1: Cycles' normalisation at intensity 1). Inputs that
@@ -66,41 +55,51 @@ use crate::field::{Field, FieldEval};
 use crate::medium::blackbody;
 use anyhow::{Result, bail};
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-fn one() -> Input {
-    Input::Value(1.0)
-}
-fn zero() -> Input {
-    Input::Value(0.0)
-}
-fn white() -> [f32; 3] {
-    [1.0; 3]
+defaults! {
+    ONE: Input = Input::Value(1.0);
+    ZERO: Input = Input::Value(0.0);
+    WHITE: [f32; 3] = [1.0; 3];
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[emission]`: the radiance the medium emits, `Le(x) = blackbody_intensity(x) *
+/// blackbody_tint * B(temperature(x)) + strength(x) * color`, in Principled Volume's terms.
+/// Each input is a number or the name of a density node; one that reads negative or NaN
+/// counts as 0 there (and in the render's report of bad values).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EmissionSpec {
+    /// The temperature in kelvin, for blackbody emission (scale a grid with its node's
+    /// `value_scale`). Default: none, no blackbody emission.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temperature: Option<Input>,
-    #[serde(default = "one")]
+    /// The blackbody's multiplier (Principled Volume's Blackbody Intensity).
+    #[serde(default = "default::ONE")]
     pub blackbody_intensity: Input,
-    #[serde(default = "white")]
+    /// The blackbody's colour filter, linear RGB.
+    #[serde(default = "default::WHITE")]
     pub blackbody_tint: [f32; 3],
-    #[serde(default = "zero")]
+    /// Emission strength (Principled Volume's Emission Strength), times `color`.
+    #[serde(default = "default::ZERO")]
     pub strength: Input,
-    #[serde(default = "white")]
+    /// Emission colour, linear RGB.
+    #[serde(default = "default::WHITE")]
     pub color: [f32; 3],
+    /// How the inputs read their grids.
     #[serde(default)]
     pub look: Look,
+    /// How paths find the emission.
     #[serde(default)]
     pub sampling: Sampling,
+    /// What `Le` is: emitted where the medium absorbs, or a coefficient.
     #[serde(default)]
     pub convention: Convention,
 }
 
 /// What `Le` is (see the module's notes).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Convention {
     /// The medium emits `sigma_a * Le` (the transfer equation's form, pbrt-v4's).
@@ -112,12 +111,13 @@ pub enum Convention {
 }
 
 /// How paths find the emission (see `render::integrator`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Sampling {
     /// Collected by tracking alone, at the tentative collisions of every flight: the default
     /// (on the shipped fire sampling as a light costs 1.8x for a 9% lower error: the points
-    /// it picks in the flame are mostly hidden by the flame's own density, see the README).
+    /// it picks in the flame are mostly hidden by the flame's own density; `scripts/peers.sh
+    /// --fire`).
     #[default]
     Tracking,
     /// Also sampled as a light at every scattering event (next-event estimation from a grid
@@ -128,7 +128,7 @@ pub enum Sampling {
 }
 
 /// How the emission's inputs read grids (see the module's notes).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Look {
     /// Trilinear lookups: the blackbody of the interpolated temperature.
@@ -144,9 +144,9 @@ impl EmissionSpec {
     pub fn flame() -> EmissionSpec {
         EmissionSpec {
             temperature: None,
-            blackbody_intensity: one(),
-            blackbody_tint: white(),
-            strength: zero(),
+            blackbody_intensity: ONE,
+            blackbody_tint: WHITE,
+            strength: ZERO,
             color: [4.0, 1.6, 0.4],
             look: Look::Interpolated,
             sampling: Sampling::Tracking,
@@ -201,8 +201,8 @@ impl EmissionSpec {
         }
         non_negative("emission.blackbody_tint", self.blackbody_tint)?;
         non_negative("emission.color", self.color)?;
-        let blackbody = self.temperature.is_some() && self.blackbody_intensity != zero();
-        let flat = self.strength != zero() && self.color.iter().any(|c| *c > 0.0);
+        let blackbody = self.temperature.is_some() && self.blackbody_intensity != ZERO;
+        let flat = self.strength != ZERO && self.color.iter().any(|c| *c > 0.0);
         if !blackbody && !flat {
             bail!(
                 "scene key 'emission': nothing emits: give a temperature (blackbody) or a strength \

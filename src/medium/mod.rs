@@ -1,16 +1,9 @@
 //! The medium: `sigma_t,c(x) = density_scale * extinction_c * density(x)` per channel c over
 //! the density graph's support, an RGB albedo (`sigma_s = albedo * sigma_t`, `sigma_a =
 //! sigma_t - sigma_s`), a Henyey-Greenstein phase function, and optionally emission
-//! (`sigma_a * Le`, see [`crate::emission`]), and optionally motion blur ([`motion`]: every
+//! (`sigma_a * Le`, see [`emission`]), and optionally motion blur ([`motion`]: every
 //! lookup at the sample's time reads the graph where the velocity carries from).
 //!
-//! ```toml
-//! [medium]
-//! density_scale = 8.0
-//! extinction = [1.0, 0.8, 0.6]    # per channel [1, 1, 1]: a chromatic medium
-//! albedo = [0.9, 0.9, 0.9]        # each a number in [0, 1] or a density node [0.9]
-//! g = 0.3                         # [0]
-//! ```
 //! Tracking sees one extinction, the largest channel's, `sigma(x) = density_scale *
 //! max(extinction) * density(x)`, and the channels as fixed fractions of it
 //! (`chroma = extinction / max(extinction)`): the majorant bounds that one value, and
@@ -34,23 +27,31 @@ use crate::medium::motion::Motion;
 use crate::medium::phase::HenyeyGreenstein;
 use anyhow::Result;
 use glam::{IVec3, Vec3};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-pub(crate) fn default_albedo() -> [Input; 3] {
-    MediumSpec::grey(0.9)
-}
-fn white() -> [f32; 3] {
-    [1.0; 3]
+defaults! {
+    EXTINCTION: [f32; 3] = [1.0; 3];
+    pub(crate) ALBEDO: [Input; 3] = [Input::Value(0.9), Input::Value(0.9), Input::Value(0.9)];
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[medium]`: what the density graph's value means. `sigma_t,c(x) = density_scale *
+/// extinction_c * density(x)` per channel c, `sigma_s = albedo * sigma_t`.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MediumSpec {
+    /// Extinction per unit density, in inverse world units (of the VDB's transform).
     pub density_scale: f32,
-    #[serde(default = "white")]
+    /// Each channel's extinction relative to the others (not all 0): `[1, 1, 1]` is grey
+    /// smoke; otherwise a chromatic medium, tracked by its largest channel.
+    #[serde(default = "default::EXTINCTION")]
     pub extinction: [f32; 3],
-    #[serde(default = "default_albedo")]
+    /// The single-scattering albedo per channel: each a number in [0, 1], or the name of a
+    /// density node read at each collision (clamped to [0, 1]).
+    #[serde(default = "default::ALBEDO")]
     pub albedo: [Input; 3],
+    /// The Henyey-Greenstein phase function's anisotropy, strictly between -1 and 1 (0:
+    /// isotropic; > 0: forward scattering).
     #[serde(default)]
     pub g: f32,
 }
@@ -223,8 +224,8 @@ impl Medium {
         Ok(per_le * e.bound(&self.field, b)?)
     }
 
-    pub fn sampler(&self) -> MediumSampler<'_> {
-        MediumSampler {
+    pub fn eval(&self) -> MediumEval<'_> {
+        MediumEval {
             eval: self.field.evaluator(),
             scale: self.sigma_scale,
             albedo: self.albedo,
@@ -243,7 +244,7 @@ impl Medium {
 const DENSITY_PICKS: u64 = 0x6465_6e73;
 
 /// How tracking reads the density (`render.interpolation`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Interpolation {
     /// One voxel of the 8 a trilinear lookup weighs, picked with its weight (stochastic
@@ -262,7 +263,7 @@ pub enum Interpolation {
 }
 
 /// One thread's density lookups.
-pub struct MediumSampler<'a> {
+pub struct MediumEval<'a> {
     eval: FieldEval<'a>,
     scale: f32,
     albedo: Albedo,
@@ -279,7 +280,7 @@ pub struct MediumSampler<'a> {
     one_tap: bool,
 }
 
-impl MediumSampler<'_> {
+impl MediumEval<'_> {
     /// From now on `sigma_t` reads one voxel of a trilinear lookup's 8 (`on`), or all of them.
     /// Only where the majorant bounds every voxel (see [`Interpolation::Stochastic`]).
     pub fn set_one_tap(&mut self, on: bool) {

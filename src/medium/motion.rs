@@ -3,13 +3,6 @@
 //! (frames from the frame, `camera.shutter`); every lookup the medium makes at `p` (density,
 //! albedo, emission) reads the graph at the point the velocity carries to `p` by then.
 //!
-//! ```toml
-//! [motion]
-//! velocity = ["vel_x", "vel_y", "vel_z"]   # per axis a density node or a number
-//! velocity_scale = 1.0                      # [1]
-//! velocity_unit = "second"                  # or "frame": scene units per ... ["second"]
-//! steps = 2                                 # advection steps [2]
-//! ```
 //! Velocity nodes are usually the channels of a vec3 grid (`kind = "vdb"`, `component = "x"`
 //! ...; a staggered grid is read at its faces, see `field::vdb`). Cycles' volume settings name
 //! the scale and the unit the same way; a per-second velocity moves `velocity / fps` per
@@ -34,40 +27,47 @@
 //! emission's light bounds take.
 
 use crate::bbox::Aabb;
-use crate::camera::Shutter;
 use crate::check::{MAX_COORDINATE, check};
 use crate::field::Field;
 use crate::field::input::{Input, Source};
+use crate::shutter::Shutter;
 use anyhow::{Result, bail};
 use glam::{IVec3, Vec3, Vec3A};
 use rayon::prelude::*;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-fn one() -> f32 {
-    1.0
-}
-fn two() -> u32 {
-    2
+defaults! {
+    VELOCITY_SCALE: f32 = 1.0;
+    STEPS: u32 = 2;
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[motion]`: velocity blur over the camera's shutter (`camera.shutter`, `camera.fps`).
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MotionSpec {
+    /// The velocity per axis: a density node (usually a vec3 grid's channel, `kind = "vdb"`
+    /// with `component`) or a number, in scene units per `velocity_unit`.
     pub velocity: [Input; 3],
-    #[serde(default = "one")]
+    /// The velocity's multiplier (Cycles' `velocity_scale`).
+    #[serde(default = "default::VELOCITY_SCALE")]
     pub velocity_scale: f32,
+    /// What the velocity is per.
     #[serde(default)]
     pub velocity_unit: VelocityUnit,
-    #[serde(default = "two")]
+    /// Advection steps per lookup, 1 to 8 (Cycles' scheme is 2).
+    #[serde(default = "default::STEPS")]
     pub steps: u32,
 }
 
 /// What the velocity is per (Cycles' `velocity_unit`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum VelocityUnit {
+    /// Scene units per second: a frame moves `velocity / fps` (Mantaflow's, Houdini's).
     #[default]
     Second,
+    /// Scene units per frame.
     Frame,
 }
 

@@ -26,7 +26,7 @@ use crate::light::volume::VolumeLight;
 use crate::light::{Environment, Sun};
 use crate::majorant::Majorant;
 use crate::majorant::along::LookupStats;
-use crate::medium::{Medium, MediumSampler};
+use crate::medium::{Medium, MediumEval};
 use crate::rng::Rng;
 use crate::tracking::{Estimator, Extinction, Segment, Transmittance, free_flight};
 use glam::Vec3;
@@ -63,7 +63,7 @@ impl std::ops::AddAssign for PathStats {
 
 /// One thread's state: its density sampler and counters.
 pub struct PathContext<'a> {
-    sampler: MediumSampler<'a>,
+    sampler: MediumEval<'a>,
     lookups: LookupStats,
     pub stats: PathStats,
 }
@@ -107,16 +107,16 @@ pub struct Integrator<'a> {
 /// survivors carry it (a weight window). Playing on every path after a few events, at odds of
 /// its throughput (pbrt's and Mitsuba's rule), cuts paths that still carry most of the light
 /// in a bright medium: at albedo 0.92 it doubled the relMSE of the shipped smoke and cloud at
-/// equal samples for a few percent less time (the README's efficiency section).
+/// equal samples for a few percent less time (`scripts/peers.sh`, docs/bench/levers.md).
 const RR_THRESHOLD: f32 = 0.25;
 
 /// Shadow rays (and a path's last flight, where ratio tracking estimates its escape) play
 /// Russian roulette once their transmittance falls below this (`tracking::roulette`): the
 /// lookups spent on the dim end of a shadow ray cost more than the noise the roulette adds.
-/// On the shipped smoke and cloud (the README's efficiency settings) 0.1 saved a quarter of
+/// On the shipped smoke and cloud (`scripts/peers.sh`'s settings) 0.1 saved a quarter of
 /// the lookups at relMSE within noise of walking every ray to its end; 0.4 saves more, at
 /// 1.6% / 2% more relMSE for 0.94x / 0.92x the wall time (0.3 to 0.5 all within a percent
-/// or two of each other, 0.6 and above worse: the README's lever table).
+/// or two of each other, 0.6 and above worse: docs/bench/levers.md).
 const SHADOW_ROULETTE: f32 = 0.4;
 
 /// The power heuristic's weight (exponent 2) of a strategy of density `a` against one of `b`.
@@ -131,7 +131,7 @@ impl<'a> Integrator<'a> {
     }
 
     pub fn context(&self) -> PathContext<'a> {
-        let mut sampler = self.medium.sampler();
+        let mut sampler = self.medium.eval();
         sampler.set_one_tap(self.one_tap);
         PathContext {
             sampler,

@@ -10,7 +10,7 @@
 
 pub mod integrator;
 
-use crate::camera::{Camera, Shutter};
+use crate::camera::Camera;
 use crate::film::Film;
 use crate::film::layers::{Layers, Sample};
 use crate::light::volume::VolumeLight;
@@ -19,8 +19,9 @@ use crate::majorant::{Majorant, PassUpdate};
 use crate::medium::Medium;
 use crate::medium::emission::Sampling;
 use crate::render::integrator::{Integrator, PathStats};
-use crate::rng::{Rng, Sequence};
+use crate::rng::{Rng, Sampler};
 use crate::scene::Scene;
+use crate::shutter::Shutter;
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -63,7 +64,7 @@ pub struct Renderer {
     pub interpolation: crate::medium::Interpolation,
     pub seed: u64,
     /// How samples draw their numbers (`render.sampler`).
-    pub sequence: Sequence,
+    pub sampler: Sampler,
     /// The shutter, where something moves (the medium or the camera): samples then take
     /// times in it (see `camera`).
     pub shutter: Option<Shutter>,
@@ -179,7 +180,7 @@ impl Renderer {
             transmittance: r.transmittance,
             interpolation: r.interpolation,
             seed: r.seed,
-            sequence: r.sampler,
+            sampler: r.sampler,
             shutter,
             pass_spp: r.pass_spp(),
             samples_done: 0,
@@ -380,7 +381,7 @@ impl Renderer {
                                 self.seed,
                                 index,
                                 first_sample.wrapping_add(i),
-                                self.sequence,
+                                self.sampler,
                             );
                             // The fraction of the shutter of this sample: the sequence's own
                             // dimension for it, or the pixel's rotated radical inverse.

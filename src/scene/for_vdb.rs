@@ -48,7 +48,7 @@ const VELOCITY_GRIDS: [&str; 3] = ["velocity", "vel", "v"];
 /// (its Mantaflow cache's grid metadata, or a creator naming Blender), else y; a file Blender
 /// wrote emits in Blender's look (`emission.look`). With `motion_blur`, the velocity grid
 /// (`velocity`, `vel`, `v`) blurs the medium over Blender's default shutter (see
-/// [`velocity_of`]). Also returns a sentence saying what it chose.
+/// `velocity_of`). Also returns a sentence saying what it chose.
 pub fn scene_for_vdb(
     path: &Path,
     grid: Option<&str>,
@@ -272,7 +272,7 @@ fn framed(
             chose += "; a darker sky and sun and smoke of albedo 0.6 so the fire reads";
             (0.25, MediumSpec::grey(0.6))
         }
-        None => (1.0, crate::medium::default_albedo()),
+        None => (1.0, crate::medium::ALBEDO),
     };
     let albedo = albedo.unwrap_or(grey);
     let motion = if motion_blur {
@@ -301,7 +301,7 @@ fn framed(
             target: center.to_array(),
             up: up_v,
             fov,
-            resolution: crate::camera::default_resolution(),
+            resolution: crate::camera::RESOLUTION,
             shutter: None,
             fps: None,
             close: None,

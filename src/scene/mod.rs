@@ -1,60 +1,11 @@
-//! The scene file (TOML), parsed in one place. Paths inside it are relative to the file.
-//!
-//! ```toml
-//! [camera]
-//! eye = [4.0, -6.0, 3.0]
-//! target = [1.2, 1.2, 1.6]
-//! up = [0.0, 0.0, 1.0]        # Blender files are Z-up
-//! fov = 35.0                  # vertical field of view, degrees
-//! resolution = [640, 480]
-//!
-//! [sun]                       # optional
-//! direction = [-0.4, 0.6, -0.7]   # where the light travels
-//! irradiance = [3.0, 2.9, 2.7]
-//! angular_radius = 0.27       # degrees [0]
-//!
-//! [environment]               # optional: constant radiance from every direction
-//! radiance = [0.3, 0.4, 0.6]  # or a lat-long HDR map times it: map = "sky.exr", rotate, up
-//!
-//! [medium]
-//! density_scale = 8.0         # sigma_t = density_scale * density(x)
-//! albedo = [0.9, 0.9, 0.9]
-//! g = 0.3                     # Henyey-Greenstein anisotropy, |g| < 1
-//!
-//! [emission]                 # optional: fire (see emission)
-//! temperature = "heat"        # a density node, in kelvin, or a number
-//! strength = "flame"          # a density node or a number, times `color`
-//!
-//! [motion]                   # optional: motion blur (see medium::motion; camera.shutter)
-//! velocity = ["vel_x", "vel_y", "vel_z"]   # density nodes (a vec3 grid's channels) or numbers
-//!
-//! [film]                     # optional: see film::layers
-//! transparent = true          # the environment seen directly leaves RGB (alpha in A)
-//! layers = ["lights", "albedo", "depth"]
-//!
-//! [render]
-//! spp = 64                    # samples per pixel in all
-//! pass_spp = 4                # samples per pixel per pass
-//! max_depth = 64              # scattering events per path
-//! seed = 0
-//! sampler = "sobol"           # or "independent" (see rng)
-//! output = "plume.exr"        # relative to the scene file [scene name + .exr]
-//!
-//! estimator = "clamped"       # or "unclamped"
-//! transmittance = "ratio"     # shadow rays; or "importance" (importance-sampled ratio tracking)
-//! interpolation = "stochastic" # one voxel a lookup where the majorant bounds every voxel; or
-//!                             # "trilinear" (see medium::Interpolation)
-//!
-//! [render.majorant]           # see majorant::spec
-//! kind = "global"
-//! value = 10.0                # optional: the majorant of sigma_t
-//!
-//! [density]                   # the density graph: see field::spec
-//! ```
-//! Every value can be overridden on the command line with `--set key.path=value`.
+//! The scene file (TOML), parsed in one place: [`SceneFile`] and the spec type of each of its
+//! tables, whose doc comments and named defaults are the one description of every key
+//! (`nulltrack schema` writes them as docs/reference.md and docs/scene.schema.json:
+//! [`reference`](mod@reference)). Paths inside it are relative to the file.
 
 mod for_vdb;
 mod frames;
+pub mod reference;
 pub mod usd;
 
 pub use for_vdb::{Up, scene_for_vdb, single_vdb_graph};
@@ -70,45 +21,55 @@ pub use crate::medium::MediumSpec;
 pub use crate::medium::emission::EmissionSpec;
 pub use crate::medium::motion::MotionSpec;
 use anyhow::{Context, Result, anyhow, bail};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-fn default_spp() -> u32 {
-    16
-}
-fn default_pass_spp() -> u32 {
-    1
-}
-fn default_max_depth() -> u32 {
-    64
+defaults! {
+    SPP: u32 = 16;
+    PASS_SPP: u32 = 1;
+    MAX_DEPTH: u32 = 64;
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// `[render]`: how many samples, how they are drawn and tracked, and where the image goes.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSpec {
-    #[serde(default = "default_spp")]
+    /// Samples per pixel in all (at most 16777216).
+    #[serde(default = "default::SPP")]
     pub spp: u32,
-    #[serde(default = "default_pass_spp")]
+    /// Samples per pixel per pass: the majorant learns between passes, and every pass is a
+    /// unit of farm work and of `--write-every` (shrunk to `spp` where larger).
+    #[serde(default = "default::PASS_SPP")]
     pub pass_spp: u32,
-    #[serde(default = "default_max_depth")]
+    /// Scattering events per path, at most 100000.
+    #[serde(default = "default::MAX_DEPTH")]
     pub max_depth: u32,
+    /// The seed of every random decision: the same seed gives the same image for any number
+    /// of threads and any split into farm parts.
     #[serde(default)]
     pub seed: u64,
-    /// "sobol" (the default) or "independent" (`rng::Sequence`).
+    /// How a sample draws its random numbers.
     #[serde(default)]
-    pub sampler: crate::rng::Sequence,
+    pub sampler: crate::rng::Sampler,
+    /// The image's path, relative to the scene file. Default: the scene file's name with
+    /// `.exr`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub output: Option<PathBuf>,
+    /// The majorant (`[render.majorant]`): one value or a grid of cells, and where a grid's
+    /// values come from.
     #[serde(default)]
     pub majorant: MajorantSpec,
+    /// How tracking treats density above the majorant.
     #[serde(default)]
     pub estimator: crate::tracking::Estimator,
+    /// The transmittance estimator of shadow rays and of a path's last flight.
     #[serde(default)]
     pub transmittance: crate::tracking::Transmittance,
-    /// "stochastic" (the default) or "trilinear" (`medium::Interpolation`).
+    /// How tracking reads the density between voxels.
     #[serde(default)]
     pub interpolation: crate::medium::Interpolation,
-    /// How float grids hold their values: "auto", "full", "half" or "fp8" (`vdb::Precision`).
+    /// How float grids hold their values in memory.
     #[serde(default)]
     pub precision: crate::vdb::Precision,
 }
@@ -116,9 +77,9 @@ pub struct RenderSpec {
 impl Default for RenderSpec {
     fn default() -> Self {
         RenderSpec {
-            spp: default_spp(),
-            pass_spp: default_pass_spp(),
-            max_depth: default_max_depth(),
+            spp: SPP,
+            pass_spp: PASS_SPP,
+            max_depth: MAX_DEPTH,
             seed: 0,
             sampler: Default::default(),
             output: None,
@@ -131,24 +92,35 @@ impl Default for RenderSpec {
     }
 }
 
-/// A scene as written in its file.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+/// A scene as written in its file: TOML, its paths relative to the file. Every value can be
+/// overridden on the command line with `--set key.path=value`.
+#[derive(Clone, Debug, Deserialize, Serialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
+    /// The camera and its shutter.
     pub camera: CameraSpec,
+    /// A sun: a directional light.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sun: Option<SunSpec>,
+    /// Light from every direction: constant or an HDR map.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub environment: Option<EnvironmentSpec>,
+    /// What the density graph's value means: extinction, albedo, phase function.
     pub medium: MediumSpec,
+    /// Emission (fire): temperature as blackbody light, and emission strength and colour.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub emission: Option<EmissionSpec>,
+    /// Motion blur by a velocity field over the camera's shutter.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<MotionSpec>,
+    /// What the EXR holds beside the beauty: alpha on a transparent film, light layers,
+    /// albedo, depth.
     #[serde(default, skip_serializing_if = "FilmSpec::is_default")]
     pub film: FilmSpec,
+    /// Samples, estimators, the majorant and the output.
     #[serde(default)]
     pub render: RenderSpec,
+    /// The density graph: named nodes and the one whose value is the density.
     pub density: GraphSpec,
 }
 
@@ -495,7 +467,7 @@ impl Scene {
         if framing.motion_blur {
             bail!(
                 "--motion-blur (motion_blur in Python) is for a .vdb input; {} is not one: \
-                 blur a scene file with a [motion] table (see the README's \"Motion blur\")",
+                 blur a scene file with a [motion] table (docs/motion-blur.md)",
                 input.display()
             );
         }

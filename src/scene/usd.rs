@@ -1,6 +1,6 @@
 //! A USD stage as a scene (`render FILE.usda|usdc|usdz`): its first volume (a `UsdVolVolume`
 //! prim, `def Volume`) whose `field:` relationships point at `OpenVDBAsset` prims (a file, a
-//! field name, a field index), framed and lit as a bare `.vdb` file is ([`scene_for_vdb`]),
+//! field name, a field index), framed and lit as a bare `.vdb` file is ([`scene_for_vdb`](super::scene_for_vdb)),
 //! placed by the prim's world transform, seen through the stage's first camera if it has one
 //! (else framed), with the stage's up axis. Read by the `openusd` crate (Rust, usda, usdc
 //! and usdz, with composition).

@@ -285,7 +285,7 @@ fn slot_index(block: u32, c: IVec3) -> usize {
     ((block as usize) << 12) | (l(c.x) << 8) | (l(c.y) << 4) | l(c.z)
 }
 
-/// One thread's trilinear sampler (world space) over a grid's [`FlatTree`]: it keeps the
+/// One thread's trilinear sampler (world space) over a grid's `FlatTree`: it keeps the
 /// 2x2x2 block of leaves around the last cell, so lookups along a ray rarely search.
 pub struct Sampler {
     tree: Arc<FlatTree>,

@@ -148,7 +148,16 @@ impl Reader {
 /// a scale spanning its values, each value rounded to within 1/510 of the leaf's range).
 /// Double and vec3 grids, and grids of files older than 2013, are held at full precision.
 #[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Deserialize, serde::Serialize,
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    Hash,
+    Default,
+    serde::Deserialize,
+    serde::Serialize,
+    schemars::JsonSchema,
 )]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
@@ -158,6 +167,7 @@ pub enum Precision {
     /// else full.
     #[default]
     Auto,
+    /// 32-bit floats, as the file's.
     Full,
     /// Half; a grid with a value beyond half's range is refused.
     Half,

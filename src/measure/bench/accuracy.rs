@@ -3,6 +3,7 @@
 
 use crate::measure::compare::agreement;
 use crate::measure::converge::Method;
+use crate::measure::report::Report;
 use crate::render::Renderer;
 use crate::scene::Scene;
 use crate::vdb::Precision;
@@ -22,7 +23,7 @@ pub fn run(
     spp: u32,
     pass_sizes: &[u32],
     block: u32,
-) -> Result<()> {
+) -> Result<Report> {
     if spp == 0 || block == 0 || pass_sizes.contains(&0) {
         anyhow::bail!("the accuracy benchmark needs spp, block and pass sizes of at least 1");
     }
@@ -49,23 +50,35 @@ pub fn run(
     };
     let full = Some(Precision::Full);
     let (exact, _, _) = render(Method::Bound, 1, spp, full)?;
-    println!(
-        "{spp} spp, {}x{}, {block}x{block} blocks, against an exact (bound grid) render at full \
-         precision; progressive at precision {}",
+    let mut report = Report::default();
+    report.text(format!(
+        "{}: {spp} spp, {}x{}, {block}x{block} blocks, against an exact (bound grid) render at \
+         full precision; progressive at precision {}",
+        path.display(),
         exact.camera.width,
         exact.camera.height,
         scene.file.render.precision.as_str()
-    );
-    println!(
-        "{:<26} {:>11} {:>9} {:>14} {:>9} {:>12} {:>9}",
-        "render", "mean ratio", "± se", "block relMSE", "block z2", "1st image s", "total s"
-    );
-    let row = |name: String, (r, first, total): (Renderer, f64, f64)| {
+    ));
+    report.header(&[
+        "render",
+        "mean ratio",
+        "± se",
+        "block relMSE",
+        "block z2",
+        "1st image s",
+        "total s",
+    ]);
+    let mut row = |name: String, (r, first, total): (Renderer, f64, f64)| {
         let a = agreement(r.film(), exact.film(), block);
-        println!(
-            "{name:<26} {:>11.5} {:>9.5} {:>14.3e} {:>9.3} {first:>12.3} {total:>9.3}",
-            a.mean_ratio, a.mean_ratio_se, a.block_rel_mse, a.block_z2
-        );
+        report.row(&[
+            name,
+            format!("{:.5}", a.mean_ratio),
+            format!("{:.5}", a.mean_ratio_se),
+            format!("{:.3e}", a.block_rel_mse),
+            format!("{:.3}", a.block_z2),
+            format!("{first:.3}"),
+            format!("{total:.3}"),
+        ]);
     };
     row(
         "exact, another seed".into(),
@@ -81,5 +94,6 @@ pub fn run(
             render(Method::Progressive, 2, *p, None)?,
         );
     }
-    Ok(())
+    report.end_table();
+    Ok(report)
 }

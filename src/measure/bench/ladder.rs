@@ -4,8 +4,9 @@
 use super::{peak_rss_bytes, reset_peak_rss};
 use crate::measure::chart::Series;
 use crate::measure::converge::Method;
+use crate::measure::report::Report;
 use crate::render::Renderer;
-use crate::rng::Sequence;
+use crate::rng::Sampler;
 use crate::scene::Scene;
 use anyhow::{Context, Result};
 use std::path::Path;
@@ -25,7 +26,7 @@ pub fn run(
     spp: u32,
     ref_spp: u32,
     out: &Path,
-) -> Result<()> {
+) -> Result<Report> {
     if levels == 0 || spp == 0 || ref_spp == 0 {
         anyhow::bail!("the bake ladder needs at least one level and one sample per pixel");
     }
@@ -35,7 +36,7 @@ pub fn run(
     // Independent numbers: bias^2 subtracts the films' per-pixel variances, which are those
     // of independent samples; a Sobol-stratified pixel's mean is less noisy than they say,
     // and bias^2 came out about -1e-4 on the default scene, below every bake's true bias.
-    base.file.render.sampler = Sequence::Independent;
+    base.file.render.sampler = Sampler::Independent;
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot make the output directory {}", out.display()))?;
     let never = super::never();
@@ -61,13 +62,13 @@ pub fn run(
             crate::measure::compare::excess_rel_mse(a, b),
         )
     };
-    println!(
+    let mut out_report = Report::default();
+    out_report.text(format!(
         "{}: {spp} spp in passes of 1 against an unbaked {ref_spp}-spp reference; bias^2 is the \
          relMSE beyond both renders' noise",
         path.display()
-    );
-    println!(
-        "{:<24} {:>11} {:>8} {:>9} {:>9} {:>12} {:>8} {:>10} {:>10}",
+    ));
+    out_report.header(&[
         "render",
         "voxels",
         "bake s",
@@ -76,21 +77,24 @@ pub fn run(
         "1st image s",
         "total s",
         "relMSE",
-        "bias^2"
-    );
+        "bias^2",
+    ]);
     let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
     reset_peak_rss();
     let (r, first, total) = render(&base, spp)?;
     let (rel, bias) = error(&r);
     let progressive = (first, rel);
-    println!(
-        "{:<24} {:>11} {:>8} {:>9} {:>9.0} {first:>12.3} {total:>8.3} {rel:>10.3e} {bias:>10.2e}",
-        "progressive, unbaked",
-        "-",
-        "-",
-        "-",
-        mib(peak_rss_bytes())
-    );
+    out_report.row(&[
+        "progressive, unbaked".into(),
+        "-".into(),
+        "-".into(),
+        "-".into(),
+        format!("{:.0}", mib(peak_rss_bytes())),
+        format!("{first:.3}"),
+        format!("{total:.3}"),
+        format!("{rel:.3e}"),
+        format!("{bias:.2e}"),
+    ]);
     drop(r);
     let dir = crate::files::TempDir::new("bench")?;
     let field = base.field()?;
@@ -106,18 +110,21 @@ pub fn run(
         Method::BakedGrid.configure(&mut twin.file, 0.0);
         let (r, first, total) = render(&twin, spp)?;
         let (rel, bias) = error(&r);
-        println!(
-            "{:<24} {:>11} {bake:>8.3} {:>9.1} {:>9.0} {:>12.3} {:>8.3} {rel:>10.3e} {bias:>10.2e}",
+        out_report.row(&[
             format!("baked at {hk}"),
-            report.active_voxels,
-            mib(report.file_bytes),
-            mib(peak_rss_bytes()),
-            bake + first,
-            bake + total
-        );
+            report.active_voxels.to_string(),
+            format!("{bake:.3}"),
+            format!("{:.1}", mib(report.file_bytes)),
+            format!("{:.0}", mib(peak_rss_bytes())),
+            format!("{:.3}", bake + first),
+            format!("{:.3}", bake + total),
+            format!("{rel:.3e}"),
+            format!("{bias:.2e}"),
+        ]);
         baked.push((bake + first, rel));
         finest = Some((hk, report));
     }
+    out_report.end_table();
     if let (Some(lambda), Some((hk, report))) = (field.finest_wavelength(), finest) {
         // Active voxels grow as the inverse cube of the voxel size where the medium is
         // resolved already; the bytes per voxel are the last bake's.
@@ -129,12 +136,12 @@ pub fn run(
         } else {
             format!("scaled from the bake at {hk}: not attempted")
         };
-        println!(
-            "a bake resolving the finest noise octave (wavelength {lambda}, 2 voxels per \
+        out_report.text(format!(
+            "A bake resolving the finest noise octave (wavelength {lambda}, 2 voxels per \
              wavelength: voxel size {h_equal}) holds about {n:.2e} voxels, {:.0} MiB of voxel \
-             data ({how})",
+             data ({how}).",
             n * bytes / (1u64 << 20) as f64,
-        );
+        ));
     }
     crate::measure::chart::write(
         &out.join("ladder"),
@@ -152,6 +159,6 @@ pub fn run(
         ],
         None,
     )?;
-    println!("wrote {}", out.join("ladder.png").display());
-    Ok(())
+    out_report.text(format!("The chart: {}.", out.join("ladder.png").display()));
+    Ok(out_report)
 }

@@ -4,13 +4,14 @@
 //! its peak memory.
 
 use super::{peak_rss_bytes, reset_peak_rss};
+use crate::measure::report::Report;
 use crate::vdb::{Precision, Reader, VdbFile};
 use anyhow::Result;
 use std::path::Path;
 use std::time::Instant;
 
 /// Medians of `runs` runs of each step over `grids` of `file` (all grids if none named).
-pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
+pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<Report> {
     if runs == 0 {
         anyhow::bail!("the load benchmark needs at least one run");
     }
@@ -18,14 +19,15 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
     let size = std::fs::metadata(file)
         .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?
         .len();
-    println!(
+    let mut report = Report::default();
+    report.text(format!(
         "{} ({:.1} MiB), {}; medians of {runs} runs, {} threads",
         file.display(),
         size as f64 / (1 << 20) as f64,
         grids.map_or("every grid".into(), |g| format!("grids {}", g.join(", "))),
         rayon::current_num_threads()
-    );
-    println!("{:<44} {:>9} {:>12}", "step", "seconds", "peak MiB");
+    ));
+    report.header(&["step", "seconds", "peak MiB"]);
     type Step<'a> = (&'a str, Box<dyn Fn() -> Result<()> + 'a>);
     let ours = |p| move || VdbFile::open_unchecked(file, grids, Reader::Nulltrack(p)).map(drop);
     let steps: [Step; 5] = [
@@ -63,15 +65,16 @@ pub fn run(file: &Path, grids: &[String], runs: usize) -> Result<()> {
         times.sort_by(f64::total_cmp);
         peaks.sort_unstable();
         seconds[i] = times[runs / 2];
-        println!(
-            "{label:<44} {:>9.3} {:>12.0}",
-            seconds[i],
-            peaks[runs / 2] as f64 / (1 << 20) as f64
-        );
+        report.row(&[
+            label.to_string(),
+            format!("{:.3}", seconds[i]),
+            format!("{:.0}", peaks[runs / 2] as f64 / (1 << 20) as f64),
+        ]);
     }
-    println!(
-        "opening as the renderer does (check + read): {:.2}x OpenVDB's read",
+    report.end_table();
+    report.text(format!(
+        "Opening as the renderer does (check + read): {:.2}x OpenVDB's read.",
         (seconds[0] + seconds[1]) / seconds[4]
-    );
-    Ok(())
+    ));
+    Ok(report)
 }

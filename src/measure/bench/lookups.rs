@@ -1,6 +1,7 @@
 //! `bench lookups`: ns per trilinear lookup, OpenVDB's BoxSampler against the flat index's
 //! sampler, on coherent and random points.
 
+use crate::measure::report::Report;
 use crate::rng::Rng;
 use crate::vdb::{Sampler, ScalarGrid, VdbFile};
 use anyhow::Result;
@@ -64,20 +65,27 @@ fn ns_all_threads(pts: &[Vec3], grid: &ScalarGrid) -> f64 {
 }
 
 /// `n` lookups in grid `grid` of `file`.
-pub fn run(file: &Path, grid: &str, n: usize) -> Result<()> {
+pub fn run(file: &Path, grid: &str, n: usize) -> Result<Report> {
+    let mut r = Report::default();
     let vdb = VdbFile::open(file)?;
     let info = vdb.grid_info(grid)?;
     let (lo, hi) = info.world_bounds();
     let voxel = info.voxel_size.x as f32;
+    let name = grid;
     let grid = &vdb.scalar_grid(grid)?;
-    println!(
-        "trilinear lookups, {n} points, ns per lookup (best of 5 single-threaded runs; {} threads)",
+    r.text(format!(
+        "{}, grid {name}: trilinear lookups, {n} points, ns per lookup (best of 5 \
+         single-threaded runs; all threads: {})",
+        file.display(),
         rayon::current_num_threads()
-    );
-    println!(
-        "{:<10} {:>14} {:>14} {:>10} {:>14}",
-        "points", "BoxSampler", "flat tree", "speed-up", "all threads"
-    );
+    ));
+    r.header(&[
+        "points",
+        "BoxSampler",
+        "flat tree",
+        "speed-up",
+        "all threads",
+    ]);
     for coherent in [true, false] {
         let pts = lookup_points(lo, hi, voxel, n, coherent, 7);
         let mut openvdb = grid.box_sampler()?;
@@ -86,10 +94,14 @@ pub fn run(file: &Path, grid: &str, n: usize) -> Result<()> {
         let fast = ns_per_lookup(&pts, 5, |p| ours.sample(p));
         let all = ns_all_threads(&pts, grid);
         let label = if coherent { "coherent" } else { "random" };
-        println!(
-            "{label:<10} {base:>14.1} {fast:>14.1} {:>9.1}x {all:>14.1}",
-            base / fast
-        );
+        r.row(&[
+            label.into(),
+            format!("{base:.1}"),
+            format!("{fast:.1}"),
+            format!("{:.1}x", base / fast),
+            format!("{all:.1}"),
+        ]);
     }
-    Ok(())
+    r.end_table();
+    Ok(r)
 }

@@ -1,6 +1,7 @@
 //! `bench majorants`: each majorant kind on one scene against bake-then-render.
 
 use crate::measure::converge::Method;
+use crate::measure::report::Report;
 use crate::render::Renderer;
 use crate::scene::Scene;
 use anyhow::Result;
@@ -49,7 +50,7 @@ fn time_method(
 /// Each majorant on one scene, in this process: build time (bakes included), time to the
 /// first image, time per pass (first, and averaged over the second half of the passes), and
 /// density lookups per path in the last pass; then the ratios the targets are stated in.
-pub fn run(path: &Path, overrides: &[String], passes: u32, pass_spp: u32) -> Result<()> {
+pub fn run(path: &Path, overrides: &[String], passes: u32, pass_spp: u32) -> Result<Report> {
     if passes == 0 || pass_spp == 0 {
         anyhow::bail!(
             "the majorant benchmark needs at least one pass of at least 1 spp (got {passes} passes of {pass_spp})"
@@ -85,32 +86,39 @@ pub fn run(path: &Path, overrides: &[String], passes: u32, pass_spp: u32) -> Res
         pass_spp,
         bake_seconds,
     )?);
-    println!(
-        "{passes} passes of {pass_spp} spp; bake of the twin at voxel size {}: {bake_seconds:.3} s",
+    let mut report = Report::default();
+    report.text(format!(
+        "{}: {passes} passes of {pass_spp} spp; bake of the twin at voxel size {}: \
+         {bake_seconds:.3} s",
+        path.display(),
         scene.field()?.bake_voxel()
-    );
-    println!(
-        "{:<34} {:>9} {:>12} {:>11} {:>14} {:>13}",
-        "method", "build s", "1st image s", "1st pass s", "later pass s", "lookups/path"
-    );
+    ));
+    report.header(&[
+        "method",
+        "build s",
+        "1st image s",
+        "1st pass s",
+        "later pass s",
+        "lookups/path",
+    ]);
     for r in &runs {
-        println!(
-            "{:<34} {:>9.3} {:>12.3} {:>11.3} {:>14.3} {:>13.2}",
-            r.name, r.build, r.first_image, r.pass_first, r.pass_converged, r.lookups_per_path
-        );
+        report.row(&[
+            r.name.clone(),
+            format!("{:.3}", r.build),
+            format!("{:.3}", r.first_image),
+            format!("{:.3}", r.pass_first),
+            format!("{:.3}", r.pass_converged),
+            format!("{:.2}", r.lookups_per_path),
+        ]);
     }
+    report.end_table();
     let (exact, bound, prog, baked) = (&runs[1], &runs[2], &runs[3], &runs[4]);
-    println!(
-        "converged progressive pass / bound pass: {:.3}",
-        prog.pass_converged / bound.pass_converged
-    );
-    println!(
-        "converged progressive pass / exact pass: {:.3}",
-        prog.pass_converged / exact.pass_converged
-    );
-    println!(
-        "bake-then-render first image / progressive first image: {:.1}x",
+    report.text(format!(
+        "Converged progressive pass / bound pass: {:.3}. Converged progressive pass / exact \
+         pass: {:.3}. Bake-then-render's first image / the progressive one's: {:.1}x.",
+        prog.pass_converged / bound.pass_converged,
+        prog.pass_converged / exact.pass_converged,
         baked.first_image / prog.first_image
-    );
-    Ok(())
+    ));
+    Ok(report)
 }

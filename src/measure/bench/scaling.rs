@@ -2,6 +2,7 @@
 //! threads.
 
 use super::{peak_rss_bytes, reset_peak_rss};
+use crate::measure::report::Report;
 use crate::render::Renderer;
 use crate::scene::Scene;
 use crate::vdb::Precision;
@@ -25,7 +26,7 @@ pub fn run(
     pass_spp: u32,
     runs: usize,
     big: bool,
-) -> Result<()> {
+) -> Result<Report> {
     if passes == 0 || pass_spp == 0 || runs == 0 {
         anyhow::bail!("the scaling benchmark needs at least one run of one pass of at least 1 spp");
     }
@@ -80,14 +81,14 @@ pub fn run(
         }
         rows.push((label.into(), twin, voxels, all, passes));
     }
-    println!(
+    let mut report = Report::default();
+    report.text(format!(
         "{} at {w}x{hgt}, {passes} passes of {pass_spp} spp, {all} threads, precision {}; \
          medians of {runs} runs",
         path.display(),
         base.file.render.precision.as_str()
-    );
-    println!(
-        "{:<30} {:>9} {:>5} {:>11} {:>7} {:>9} {:>9} {:>9} {:>9} {:>13}",
+    ));
+    report.header(&[
         "setting",
         "pixels",
         "spp",
@@ -97,8 +98,8 @@ pub fn run(
         "first s",
         "render s",
         "peak MiB",
-        "cpu ns/sample"
-    );
+        "cpu ns/sample",
+    ]);
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
@@ -133,12 +134,22 @@ pub fn run(
         let spp = n * pass_spp;
         let render = median(render);
         let voxels = voxels.map_or("the asset's".into(), |v| v.to_string());
-        println!(
-            "{label:<30} {pixels:>9} {spp:>5} {voxels:>11} {threads:>7} {:>9.3} {:>9.3} {render:>9.3} {peak:>9.0} {:>13.0}",
-            median(setup),
-            median(first),
-            render * threads as f64 * 1e9 / (pixels * spp as u64) as f64
-        );
+        report.row(&[
+            label,
+            pixels.to_string(),
+            spp.to_string(),
+            voxels,
+            threads.to_string(),
+            format!("{:.3}", median(setup)),
+            format!("{:.3}", median(first)),
+            format!("{render:.3}"),
+            format!("{peak:.0}"),
+            format!(
+                "{:.0}",
+                render * threads as f64 * 1e9 / (pixels * spp as u64) as f64
+            ),
+        ]);
     }
-    Ok(())
+    report.end_table();
+    Ok(report)
 }

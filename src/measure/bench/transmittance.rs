@@ -2,6 +2,7 @@
 //! extinctions.
 
 use crate::measure::chart::Series;
+use crate::measure::report::Report;
 use crate::rng::Rng;
 use crate::tracking::{Extinction, Segment, Transmittance};
 use anyhow::Result;
@@ -25,7 +26,7 @@ impl Extinction for Line {
 /// with the majorant at 1.5x the maximum: the relMSE of the mean of N estimates (N from 8 to
 /// 65,536; `runs` repetitions each) against the lookups spent, charted into `out` as
 /// `transmittance.{svg,png}`, and each estimator's variance x lookups per estimate.
-pub fn run(out: &Path, runs: usize) -> Result<()> {
+pub fn run(out: &Path, runs: usize) -> Result<Report> {
     type Profile = (&'static str, fn(f32) -> f32);
     let extinctions: [Profile; 4] = [
         ("constant", |_| 2.0),
@@ -37,10 +38,20 @@ pub fn run(out: &Path, runs: usize) -> Result<()> {
         }),
     ];
     std::fs::create_dir_all(out)?;
-    println!(
-        "{:<10} {:>9} {:<11} {:>12} {:>14} {:>16} {:>8}",
-        "extinction", "T", "estimator", "variance", "lookups/est.", "variance x cost", "gain"
-    );
+    let mut report = Report::default();
+    report.text(format!(
+        "1D extinctions over [0, 1] under a majorant at 1.5x their maximum; {runs} \
+         repetitions a sample count"
+    ));
+    report.header(&[
+        "extinction",
+        "T",
+        "estimator",
+        "variance",
+        "lookups/est.",
+        "variance x cost",
+        "gain",
+    ]);
     let mut series = Vec::new();
     for (name, sigma) in extinctions {
         let tau = crate::measure::quadrature::adaptive_simpson(
@@ -97,10 +108,15 @@ pub fn run(out: &Path, runs: usize) -> Result<()> {
             if k == 0 {
                 baseline = product;
             }
-            println!(
-                "{name:<10} {t_exact:>9.5} {est_name:<11} {variance:>12.4e} {per_estimate:>14.3} {product:>16.4e} {:>7.2}x",
-                baseline / product
-            );
+            report.row(&[
+                name.into(),
+                format!("{t_exact:.5}"),
+                est_name.into(),
+                format!("{variance:.4e}"),
+                format!("{per_estimate:.3}"),
+                format!("{product:.4e}"),
+                format!("{:.2}x", baseline / product),
+            ]);
             series.push(Series {
                 name: format!("{name}, {est_name}"),
                 points,
@@ -115,6 +131,7 @@ pub fn run(out: &Path, runs: usize) -> Result<()> {
         &series,
         None,
     )?;
-    println!("wrote {}.svg and .png", stem.display());
-    Ok(())
+    report.end_table();
+    report.text(format!("The chart: {}.svg and .png.", stem.display()));
+    Ok(report)
 }

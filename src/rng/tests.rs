@@ -1,10 +1,10 @@
-//! The samples' numbers (`rng`): the shifted Sobol points are uniform for every sample (so
+//! The random numbers: the ziggurat's exponentials follow exp(-x), and the samples' numbers: the shifted Sobol points are uniform for every sample (so
 //! each estimate stays unbiased), a pixel's samples are stratified (an integral converges
 //! faster than independent numbers' 1/N in every dimension and in the first two
 //! together), and what is not drawn from the sequence is PCG.
 //! Fixed seeds; tolerances from the estimators' own variance.
 
-use nulltrack::rng::{Rng, SOBOL_DIMS, Sequence};
+use super::{Rng, SOBOL_DIMS, Sampler};
 
 /// What a pixel's samples integrate, each over its own dimensions: for every dimension d the
 /// step u_d < 0.3 (1D: a (0,1)-sequence's rate, n^-2), and for every pair (2k, 2k + 1) the
@@ -16,13 +16,13 @@ const NS: [usize; 4] = [16, 64, 256, 1024];
 
 /// Per pixel (an independent replicate), per sample count in NS (the first n samples), the
 /// means of the SOBOL_DIMS steps then the PAIRS disks.
-fn estimates(sequence: Sequence, pixels: u64) -> Vec<[[f64; SOBOL_DIMS + PAIRS]; NS.len()]> {
+fn estimates(sampler: Sampler, pixels: u64) -> Vec<[[f64; SOBOL_DIMS + PAIRS]; NS.len()]> {
     (0..pixels)
         .map(|pixel| {
             let mut sums = [0.0f64; SOBOL_DIMS + PAIRS];
             let mut out = [[0.0; SOBOL_DIMS + PAIRS]; NS.len()];
             for i in 0..NS[NS.len() - 1] {
-                let mut rng = Rng::for_sample(7, pixel, i as u32, sequence);
+                let mut rng = Rng::for_sample(7, pixel, i as u32, sampler);
                 let u: [f32; SOBOL_DIMS] = std::array::from_fn(|_| rng.next_f32());
                 for d in 0..SOBOL_DIMS {
                     sums[d] += (u[d] < 0.3) as u8 as f64;
@@ -60,7 +60,7 @@ fn shifted_sobol_points_are_uniform_in_every_dimension_and_index() {
         for dim in [Some(0usize), Some(1), Some(7), Some(SOBOL_DIMS - 1), None] {
             let mut counts = vec![0u64; bins];
             for pixel in 0..pixels {
-                let mut rng = Rng::for_sample(11, pixel, index, Sequence::Sobol);
+                let mut rng = Rng::for_sample(11, pixel, index, Sampler::Sobol);
                 let u = match dim {
                     Some(d) => {
                         for _ in 0..d {
@@ -104,8 +104,8 @@ fn a_pixels_samples_are_stratified_and_unbiased() {
     // deviation, sqrt(2 / 399)), which moves a slope fitted over n = 16 .. 1024 by about 0.02.
     // Independent numbers' variance is the binomial p (1 - p) / n: a rate of n^-1.
     let pixels = 400;
-    let sobol = estimates(Sequence::Sobol, pixels);
-    let iid = estimates(Sequence::Independent, pixels);
+    let sobol = estimates(Sampler::Sobol, pixels);
+    let iid = estimates(Sampler::Independent, pixels);
     let se = (2.0 / (pixels as f64 - 1.0)).sqrt();
     for slot in 0..SOBOL_DIMS + PAIRS {
         let (what, p) = if slot < SOBOL_DIMS {
@@ -138,7 +138,7 @@ fn a_pixels_samples_are_stratified_and_unbiased() {
             // every dimension alone is a (0,1)-sequence, and dimensions 0 and 1 a
             // (0,2)-sequence. (Other pairs carry no such promise: dimensions 14 and 15 give
             // the disk 1.65x independent numbers' variance at n = 1024, measured; the renders
-            // gain anyway, README.)
+            // gain anyway: docs/bench/levers.md.)
             if slot <= SOBOL_DIMS {
                 assert!(
                     v.ln() < vi.ln() + 4.5 * se * 2f64.sqrt(),
@@ -165,8 +165,8 @@ fn a_pixels_samples_are_stratified_and_unbiased() {
 #[test]
 fn the_sequence_lasts_its_dimensions_and_next_events_draw_from_pcg() {
     for index in [0u32, 9, 2047] {
-        let sobol = || Rng::for_sample(3, 42, index, Sequence::Sobol);
-        let pcg = || Rng::for_sample(3, 42, index, Sequence::Independent);
+        let sobol = || Rng::for_sample(3, 42, index, Sampler::Sobol);
+        let pcg = || Rng::for_sample(3, 42, index, Sampler::Independent);
         // What `independent` draws is PCG's stream, and the sequence resumes after it.
         let (mut a, mut b) = (sobol(), pcg());
         let inner: Vec<u32> = a.independent(|r| (0..5).map(|_| r.next_f32().to_bits()).collect());
@@ -198,12 +198,12 @@ fn exponentials_from_the_sequence_follow_exp_minus_x_and_take_one_dimension() {
     for index in [0u32, 17] {
         let mut counts = vec![0u64; bins];
         for pixel in 0..pixels {
-            let mut rng = Rng::for_sample(5, pixel, index, Sequence::Sobol);
+            let mut rng = Rng::for_sample(5, pixel, index, Sampler::Sobol);
             let x = rng.exponential() as f64;
             assert!(x.is_finite() && (0.0..=16.7).contains(&x), "draw {x}");
             let b = ((1.0 - (-x).exp()) * bins as f64) as usize;
             counts[b.min(bins - 1)] += 1;
-            let mut plain = Rng::for_sample(5, pixel, index, Sequence::Sobol);
+            let mut plain = Rng::for_sample(5, pixel, index, Sampler::Sobol);
             plain.next_f32();
             assert_eq!(rng.next_f32(), plain.next_f32(), "pixel {pixel}");
         }
@@ -221,10 +221,48 @@ fn past_the_table_a_pixel_takes_a_fresh_shift() {
     for pixel in 0..1000u64 {
         for i in [0u32, 5, 1023] {
             let first = |index| {
-                let mut r = Rng::for_sample(9, pixel, index, Sequence::Sobol);
+                let mut r = Rng::for_sample(9, pixel, index, Sampler::Sobol);
                 [r.next_f32(), r.next_f32()]
             };
             assert_ne!(first(i), first(i + 1024), "pixel {pixel}, index {i}");
         }
     }
+}
+
+#[test]
+fn exponential_draws_follow_exp_minus_x_in_the_body_and_the_tail() {
+    // Chi-square over 64 bins of equal probability (edges -ln(1 - k/64)) and a tail bin
+    // beyond the ziggurat's base layer (x > 7.7, probability 4.5e-4) folded into the last;
+    // the statistic has 63 degrees of freedom: mean 63, standard deviation sqrt(126).
+    let mut rng = Rng::new(31, 0);
+    let (n, bins) = (4_000_000usize, 64usize);
+    let mut counts = vec![0u64; bins];
+    let (mut sum, mut beyond) = (0.0f64, 0u64);
+    for _ in 0..n {
+        let x = rng.exponential() as f64;
+        assert!(x.is_finite() && x >= 0.0, "draw {x}");
+        sum += x;
+        beyond += (x > 7.697117) as u64;
+        let b = ((1.0 - (-x).exp()) * bins as f64) as usize;
+        counts[b.min(bins - 1)] += 1;
+    }
+    let expected = n as f64 / bins as f64;
+    let chi2: f64 = counts
+        .iter()
+        .map(|c| (*c as f64 - expected).powi(2) / expected)
+        .sum();
+    let dof = (bins - 1) as f64;
+    assert!(
+        (chi2 - dof) / (2.0 * dof).sqrt() < 4.5,
+        "chi-square {chi2} for {dof} degrees of freedom: {counts:?}"
+    );
+    // The mean (variance 1) and the tail's share (binomial).
+    let zm = (sum / n as f64 - 1.0) * (n as f64).sqrt();
+    assert!(zm.abs() < 4.5, "mean {} (z = {zm})", sum / n as f64);
+    let p = (-7.697117f64).exp();
+    let zt = (beyond as f64 - n as f64 * p) / (n as f64 * p * (1.0 - p)).sqrt();
+    assert!(
+        zt.abs() < 4.5,
+        "{beyond} draws beyond the base layer (z = {zt})"
+    );
 }

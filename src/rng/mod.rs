@@ -13,8 +13,8 @@
 //! dimension alone, and the first two together, perfectly). Indices past 1024 start a fresh
 //! shift every 1024 samples (an independent replicate of the same net).
 //!
-//! Measured on the shipped assets (README, the lever table): Owen scrambling instead of the
-//! shift gave the same error (`sobol_burley::sample_4d`, at 1.2x the render's time), and
+//! Measured on the shipped assets (`scripts/peers.sh`, docs/bench/levers.md): Owen
+//! scrambling instead of the shift gave the same error (`sobol_burley::sample_4d`, at 1.2x the render's time), and
 //! Burley's padding (independent shuffled 2D sets of the sequence's first two dimensions,
 //! whose pairs measured no worse than independent numbers) less of the gain on the cloud.
 //! The price of the whole sequence: not every pair of its dimensions is a good 2D net
@@ -30,15 +30,20 @@
 //! ([`Rng::independent`]), so that the path's own decisions, where the error is, keep more of
 //! the sequence's dimensions, the same ones whatever the learner does.
 
+#[cfg(test)]
+mod tests;
+
 use glam::Vec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
 
 /// How a render's samples draw their numbers (`render.sampler`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
-pub enum Sequence {
-    /// The first [`SOBOL_DIMS`] from a shifted Sobol point, then PCG32.
+pub enum Sampler {
+    /// A sample's first 32 numbers ([`SOBOL_DIMS`]) from its point of a shifted Sobol
+    /// sequence, the rest from PCG32.
     #[default]
     Sobol,
     /// Every number from PCG32 (the baseline).
@@ -128,9 +133,9 @@ impl Rng {
     }
 
     /// The numbers of sample `index` of pixel `pixel` of a render seeded by `seed`.
-    pub fn for_sample(seed: u64, pixel: u64, index: u32, sequence: Sequence) -> Self {
+    pub fn for_sample(seed: u64, pixel: u64, index: u32, sampler: Sampler) -> Self {
         let mut r = Rng::new(mix(seed) ^ index as u64, pixel);
-        if sequence == Sequence::Sobol {
+        if sampler == Sampler::Sobol {
             r.point = &sobol_table()[(index % TABLE) as usize];
             r.shift = mix(mix(seed ^ 0x736f626f6c) ^ pixel ^ (((index / TABLE) as u64) << 40));
             r.dims = SOBOL_DIMS as u32;
@@ -169,7 +174,7 @@ impl Rng {
     }
 
     /// The sample's time in the shutter, in [0, 1), from a dimension of the sequence kept for
-    /// it (`None` with independent numbers: see `camera::Shutter::fraction`).
+    /// it (`None` with independent numbers: see `shutter::Shutter::fraction`).
     pub fn shutter(&self) -> Option<f32> {
         (self.dims > 0).then(|| unit(self.dimension(SHUTTER_DIM as u32)))
     }

@@ -1,0 +1,206 @@
+//! The documentation against the code: the generated scene reference and JSON Schema are what
+//! the spec types make, and every TOML block in the docs (README.md, docs/, and the code's own
+//! doc comments) is a scene or tables of one, with only real keys and values of their types.
+
+use nulltrack::scene::{Scene, SceneFile, reference};
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_committed_reference_and_schema_are_what_the_spec_types_make() {
+    let docs = root().join("docs");
+    let stale = reference::stale(&docs);
+    assert!(
+        stale.is_empty(),
+        "{stale:?} are stale: run `cargo run --release -- schema` and commit docs/"
+    );
+}
+
+#[test]
+fn the_reference_lists_every_key_of_every_scene_table() {
+    // Every key the schema knows appears in the page as a row, every table as a section.
+    let page = reference::markdown();
+    let schema = reference::json_schema();
+    fn keys(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Object(o) => {
+                if let Some(p) = o.get("properties").and_then(|p| p.as_object()) {
+                    out.extend(p.keys().cloned());
+                }
+                o.values().for_each(|x| keys(x, out));
+            }
+            serde_json::Value::Array(a) => a.iter().for_each(|x| keys(x, out)),
+            _ => {}
+        }
+    }
+    // The scene's own keys are its tables, each a section; every other key a row.
+    let tables: Vec<String> = schema["properties"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    for t in &tables {
+        assert!(
+            page.contains(&format!("## `[{t}]`")),
+            "no section for [{t}]"
+        );
+    }
+    let mut all = Vec::new();
+    keys(&schema["properties"], &mut all);
+    keys(&schema["$defs"], &mut all);
+    all.retain(|k| !tables.contains(k));
+    for key in [
+        "spp",
+        "transmittance",
+        "precision",
+        "extinction",
+        "voxel_size",
+        "velocity_unit",
+    ] {
+        assert!(all.iter().any(|k| k == key), "the schema lacks {key}");
+    }
+    for key in &all {
+        assert!(
+            page.contains(&format!("| `{key}` |")),
+            "no row for key {key}"
+        );
+    }
+    for table in [
+        "[camera]",
+        "[render.majorant]",
+        "[density.nodes.NAME]",
+        "[camera.close]",
+    ] {
+        assert!(
+            page.contains(&format!("`{table}")),
+            "no section for {table}"
+        );
+    }
+}
+
+/// The TOML blocks of a markdown text (```toml fences), or of a Rust file's doc comments.
+fn toml_blocks(text: &str, rust: bool) -> Vec<(usize, String)> {
+    let mut blocks = Vec::new();
+    let mut current: Option<(usize, String)> = None;
+    for (n, line) in text.lines().enumerate() {
+        let line = match rust {
+            true => match line
+                .trim_start()
+                .strip_prefix("//!")
+                .or_else(|| line.trim_start().strip_prefix("///"))
+            {
+                Some(l) => l.strip_prefix(' ').unwrap_or(l),
+                None => continue,
+            },
+            false => line,
+        };
+        match &mut current {
+            None if line.trim() == "```toml" => current = Some((n + 1, String::new())),
+            Some(_) if line.trim() == "```" => blocks.extend(current.take()),
+            Some((_, b)) => {
+                b.push_str(line);
+                b.push('\n');
+            }
+            None => {}
+        }
+    }
+    assert!(current.is_none(), "an unclosed ```toml block");
+    blocks
+}
+
+fn files(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            files(&p, ext, out);
+        } else if p.extension().is_some_and(|x| x == ext) {
+            out.push(p);
+        }
+    }
+}
+
+/// `over` laid over `base`, table by table.
+fn overlay(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => overlay(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+#[test]
+fn every_toml_block_in_the_docs_is_a_scene_or_tables_of_one() {
+    let root = root();
+    let mut sources = vec![root.join("README.md")];
+    files(&root.join("docs"), "md", &mut sources);
+    let mut rust = Vec::new();
+    files(&root.join("src"), "rs", &mut rust);
+    let base: toml::Table = r#"
+        [camera]
+        eye = [0.0, -4.0, 0.0]
+        target = [0.0, 0.0, 0.0]
+        [medium]
+        density_scale = 1.0
+        [density]
+        output = "d"
+        [density.nodes.d]
+        kind = "constant"
+        value = 1.0
+    "#
+    .parse()
+    .unwrap();
+    let mut whole_scenes = 0;
+    let mut failures = Vec::new();
+    for (path, is_rust) in sources
+        .iter()
+        .map(|p| (p, false))
+        .chain(rust.iter().map(|p| (p, true)))
+    {
+        let text = std::fs::read_to_string(path).unwrap();
+        for (line, block) in toml_blocks(&text, is_rust) {
+            let at = format!("{}:{line}", path.strip_prefix(&root).unwrap().display());
+            let table: toml::Table = match block.parse() {
+                Ok(t) => t,
+                Err(e) => {
+                    failures.push(format!("{at}: not TOML: {e}"));
+                    continue;
+                }
+            };
+            let whole = ["camera", "medium", "density"]
+                .iter()
+                .all(|k| table.contains_key(*k));
+            whole_scenes += whole as u32;
+            let result = if whole {
+                // A whole scene: parsed and checked as `render` would, before any file opens.
+                Scene::parse(&block, &root.join("scenes/doc.toml"), &[]).map(|_| ())
+            } else {
+                let mut scene = base.clone();
+                overlay(&mut scene, table);
+                serde_path_to_error::deserialize::<_, SceneFile>(toml::Value::Table(scene))
+                    .map(|_| ())
+                    .map_err(|e| anyhow::anyhow!("key {}: {}", e.path(), e.inner()))
+            };
+            if let Err(e) = result {
+                failures.push(format!("{at}: {e:#}"));
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "TOML blocks that are not scenes:\n{}",
+        failures.join("\n")
+    );
+    // The scene format's guide opens with a whole scene: a search that found none would
+    // prove nothing.
+    assert!(
+        whole_scenes >= 1,
+        "no whole scene among the docs' TOML blocks"
+    );
+}
