@@ -1,7 +1,8 @@
 //! nulltrack: a volume renderer that renders OpenVDB grids combined with procedural noise
 //! without baking them, by progressive null tracking.
 //!
-//! The modules from the ground up (each imports only those listed before it):
+//! The modules from the ground up: each imports only those declared before it (a test in
+//! tests/docs.rs reads the imports and holds this true).
 //! - `keys`, `bbox`, `check`, `rng`, `shutter`, `files`: scene keys' named defaults, boxes and
 //!   intervals, errors that name a key, random numbers, the shutter's times, images on disk
 //!   and atomic writes;
@@ -11,8 +12,8 @@
 //!   the graph;
 //! - `tracking`: majorant segments, the estimators and the one tracking driver;
 //! - `majorant`: majorants as segments along a ray, and the progressive learner;
-//! - `camera`, `light`: the pinhole camera (and the keys of its shutter), the sun and the environment (HDR
-//!   maps);
+//! - `camera`, `light`: the pinhole camera (and the keys of its shutter), the sun and the
+//!   environment (HDR maps);
 //! - `film`: the pixels' sums, and the layers beside the beauty (alpha, light layers, albedo,
 //!   depth) with the `[film]` keys;
 //! - `scene`: the scene file, parsed and validated in one place, and the scenes made for a bare
@@ -36,8 +37,9 @@ pub mod vdb;
 pub mod field;
 pub mod medium;
 
-pub mod majorant;
 pub mod tracking;
+
+pub mod majorant;
 
 pub mod camera;
 pub mod film;

@@ -82,6 +82,52 @@ fn the_reference_lists_every_key_of_every_scene_table() {
     }
 }
 
+#[test]
+fn no_module_imports_one_declared_after_it_in_lib_rs() {
+    // The layers of docs/architecture.md: lib.rs declares the modules from the ground up.
+    let root = root();
+    let lib = std::fs::read_to_string(root.join("src/lib.rs")).unwrap();
+    let order: Vec<&str> = lib
+        .lines()
+        .filter_map(|l| l.strip_prefix("pub mod ").or(l.strip_prefix("mod ")))
+        .map(|l| l.trim_end_matches(';'))
+        .collect();
+    assert!(order.len() > 10, "lib.rs declares {order:?}");
+    let mut sources = Vec::new();
+    files(&root.join("src"), "rs", &mut sources);
+    let mut back = Vec::new();
+    for path in sources {
+        let rel = path.strip_prefix(root.join("src")).unwrap();
+        let module = rel
+            .iter()
+            .next()
+            .unwrap()
+            .to_string_lossy()
+            .trim_end_matches(".rs")
+            .to_owned();
+        let Some(level) = order.iter().position(|m| *m == module) else {
+            continue;
+        };
+        let text = std::fs::read_to_string(&path).unwrap();
+        for line in text.lines().filter(|l| !l.trim_start().starts_with("//")) {
+            for (i, _) in line.match_indices("crate::") {
+                let name: String = line[i + 7..]
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                if order
+                    .iter()
+                    .position(|m| *m == name)
+                    .is_some_and(|l| l > level)
+                {
+                    back.push(format!("{} uses crate::{name}", rel.display()));
+                }
+            }
+        }
+    }
+    assert!(back.is_empty(), "imports that run back up: {back:?}");
+}
+
 /// The TOML blocks of a markdown text (```toml fences), or of a Rust file's doc comments.
 fn toml_blocks(text: &str, rust: bool) -> Vec<(usize, String)> {
     let mut blocks = Vec::new();
