@@ -56,13 +56,6 @@ fn assert_within_noise(name: &str) {
 }
 
 #[test]
-fn the_procedural_cloudscape_renders_within_noise_of_the_exact_majorant_at_64_spp() {
-    // Kilometres of noise down to 1 m, no file: the progressive majorant learns what the
-    // pilot's random lookups missed in 62 m cells.
-    assert_within_noise("cloudscape.toml");
-}
-
-#[test]
 fn a_pure_vdb_renders_within_noise_of_the_exact_majorant_at_64_spp() {
     assert_within_noise("cloud_vdb.toml");
 }
@@ -197,5 +190,18 @@ fn one_voxel_lookups_render_within_noise_of_trilinear_ones_and_never_above_the_m
         assert_eq!(above, 0, "{name}: one-voxel lookups above the majorant");
         let p = agreement(r.film(), exact.film(), BLOCK);
         assert_agrees(&p, &noise, &format!("{name}, one-voxel lookups"));
+    }
+}
+
+/// Tests that take half a minute or more alone on a 2-core machine: the full suite runs them,
+/// the quick tier (`scripts/test-quick.sh`) skips every `slow::` test.
+mod slow {
+    use super::*;
+
+    #[test]
+    fn the_procedural_cloudscape_renders_within_noise_of_the_exact_majorant_at_64_spp() {
+        // Kilometres of noise down to 1 m, no file: the progressive majorant learns what the
+        // pilot's random lookups missed in 62 m cells.
+        assert_within_noise("cloudscape.toml");
     }
 }

@@ -92,43 +92,6 @@ fn check(out: &Output, what: &str, names: &[&str]) -> bool {
     }
 }
 
-#[test]
-fn mutated_vdb_files_are_clear_errors_or_render_finite_images() {
-    let dir = tempfile::tempdir().unwrap();
-    let sources = [
-        asset(SMOKE),
-        asset(CLOUD),
-        test_data("pyopenvdb_fixtures.vdb"),
-    ];
-    let mut rng = Rng::new(2026, 15);
-    let (mut cases, mut rendered) = (0, 0);
-    for (s, source) in sources.iter().enumerate() {
-        let bytes = std::fs::read(source).unwrap();
-        for k in 0..100 {
-            let path = dir.path().join(format!("m{s}_{k}.vdb"));
-            std::fs::write(&path, mutate(&bytes, k % 5, &mut rng)).unwrap();
-            let p = path.to_str().unwrap();
-            let exr = dir.path().join("out.exr");
-            let what = format!("{} mutation {k} (kind {})", source.display(), k % 5);
-            check(&nulltrack_within(LIMIT, &["info", p]), &what, &[p]);
-            let out = render_tiny(p, &exr, &[]);
-            if check(&out, &what, &[p]) {
-                let img = RgbImage::read_exr(&exr).unwrap();
-                assert!(
-                    img.rgb.iter().all(|c| c.is_finite()),
-                    "{what}: non-finite pixels"
-                );
-                std::fs::remove_file(&exr).unwrap();
-                rendered += 1;
-            }
-            cases += 1;
-        }
-    }
-    assert_no_temp_files(dir.path());
-    assert_eq!(cases, 300);
-    eprintln!("{cases} mutated files, {rendered} rendered, the rest refused");
-}
-
 /// Renders the shipped scene `name` with `cases` random `--set key=value` of `keys` and bad
 /// values: each a clean failure naming the key, or finite pixels; more than half refused.
 fn fuzz_scene_keys(name: &str, keys: &[&str], cases: usize, stream: u64) {
@@ -733,4 +696,47 @@ fn mutated_usd_stages_are_clear_errors_or_render_finite_images() {
     assert_no_temp_files(d);
     eprintln!("usd stages: {outcomes:?}");
     assert_eq!(outcomes.ok + outcomes.refused, 120);
+}
+
+/// Tests that take half a minute or more alone on a 2-core machine: the full suite runs them,
+/// the quick tier (`scripts/test-quick.sh`) skips every `slow::` test.
+mod slow {
+    use super::*;
+
+    #[test]
+    fn mutated_vdb_files_are_clear_errors_or_render_finite_images() {
+        let dir = tempfile::tempdir().unwrap();
+        let sources = [
+            asset(SMOKE),
+            asset(CLOUD),
+            test_data("pyopenvdb_fixtures.vdb"),
+        ];
+        let mut rng = Rng::new(2026, 15);
+        let (mut cases, mut rendered) = (0, 0);
+        for (s, source) in sources.iter().enumerate() {
+            let bytes = std::fs::read(source).unwrap();
+            for k in 0..100 {
+                let path = dir.path().join(format!("m{s}_{k}.vdb"));
+                std::fs::write(&path, mutate(&bytes, k % 5, &mut rng)).unwrap();
+                let p = path.to_str().unwrap();
+                let exr = dir.path().join("out.exr");
+                let what = format!("{} mutation {k} (kind {})", source.display(), k % 5);
+                check(&nulltrack_within(LIMIT, &["info", p]), &what, &[p]);
+                let out = render_tiny(p, &exr, &[]);
+                if check(&out, &what, &[p]) {
+                    let img = RgbImage::read_exr(&exr).unwrap();
+                    assert!(
+                        img.rgb.iter().all(|c| c.is_finite()),
+                        "{what}: non-finite pixels"
+                    );
+                    std::fs::remove_file(&exr).unwrap();
+                    rendered += 1;
+                }
+                cases += 1;
+            }
+        }
+        assert_no_temp_files(dir.path());
+        assert_eq!(cases, 300);
+        eprintln!("{cases} mutated files, {rendered} rendered, the rest refused");
+    }
 }

@@ -118,46 +118,6 @@ fn assert_within_noise(got: &Film, reference: &Film, noise: &Agreement, what: &s
     assert_agrees(&agreement(got, reference, BLOCK), noise, what);
 }
 
-/// The blurred ball against the average of 16 still renders at the midpoints of 16 equal
-/// parts of the shutter (the ball at x = t), with the bound, bake and progressive majorants,
-/// and the still ball seen by a camera moving the other way; the bound majorant bounds every
-/// lookup (none above it). The sub-frames' spacing is 1/16
-/// of the ball's travel, whose quadrature error (of order 1e-3 relative) lies far below the
-/// renders' noise.
-#[test]
-fn a_blob_moving_uniformly_renders_as_the_average_of_its_frames_over_the_shutter() {
-    let reference = frames_average(16, 64, 100);
-    let noise = agreement(&frames_average(16, 64, 200), &reference, BLOCK);
-    for (name, majorant) in [
-        ("bound", "kind = \"grid\"\nsource = \"bound\""),
-        ("bake", "kind = \"grid\"\nsource = \"bake\""),
-        ("progressive", "kind = \"grid\"\nsource = \"progressive\""),
-    ] {
-        let text = with_shutter(&blob(0.0, MOVING, majorant, 7));
-        let (film, above) = render(&text, 1024);
-        assert_within_noise(&film, &reference, &noise, name);
-        if name == "bound" {
-            assert_eq!(above, 0, "lookups above the bound majorant");
-        }
-    }
-    // The still ball seen by a camera that moves from x = 0.5 to -0.5 over the shutter: the
-    // same image (the sun and the sky are the same everywhere).
-    let panning = with_shutter(&blob(0.0, "", "kind = \"global\"", 7))
-        .replace("eye = [0.0, -4.0, 0.0]\ntarget = [0.0, 0.0, 0.0]", PANNING);
-    assert!(panning.contains("close"), "{panning}");
-    let (film, _) = render(&panning, 1024);
-    assert_within_noise(&film, &reference, &noise, "a moving camera");
-    // The still ball is not that image: the test can tell a blur from none.
-    let (still, _) = render(&blob(0.0, "", "kind = \"global\"", 7), 1024);
-    let a = agreement(&still, &reference, BLOCK);
-    assert!(
-        a.block_z2 > 10.0 * noise.block_z2,
-        "the still ball's block z^2 is only {} (noise {})",
-        a.block_z2,
-        noise.block_z2
-    );
-}
-
 /// Without anything that moves, a shutter changes nothing: the same pixels, bit for bit, as
 /// the render without one; and a velocity of zero renders the still image too.
 #[test]
@@ -414,4 +374,50 @@ fn each_frame_of_a_sequence_blurs_with_its_own_velocity() {
     let out = dir.path().join("moving.exr");
     let said = render_ok(&path, &["--frames", "1-3"], &out);
     assert_eq!(said.matches("motion blur:").count(), 3, "{said}");
+}
+
+/// Tests that take half a minute or more alone on a 2-core machine: the full suite runs them,
+/// the quick tier (`scripts/test-quick.sh`) skips every `slow::` test.
+mod slow {
+    use super::*;
+
+    /// The blurred ball against the average of 16 still renders at the midpoints of 16 equal
+    /// parts of the shutter (the ball at x = t), with the bound, bake and progressive majorants,
+    /// and the still ball seen by a camera moving the other way; the bound majorant bounds every
+    /// lookup (none above it). The sub-frames' spacing is 1/16
+    /// of the ball's travel, whose quadrature error (of order 1e-3 relative) lies far below the
+    /// renders' noise.
+    #[test]
+    fn a_blob_moving_uniformly_renders_as_the_average_of_its_frames_over_the_shutter() {
+        let reference = frames_average(16, 64, 100);
+        let noise = agreement(&frames_average(16, 64, 200), &reference, BLOCK);
+        for (name, majorant) in [
+            ("bound", "kind = \"grid\"\nsource = \"bound\""),
+            ("bake", "kind = \"grid\"\nsource = \"bake\""),
+            ("progressive", "kind = \"grid\"\nsource = \"progressive\""),
+        ] {
+            let text = with_shutter(&blob(0.0, MOVING, majorant, 7));
+            let (film, above) = render(&text, 1024);
+            assert_within_noise(&film, &reference, &noise, name);
+            if name == "bound" {
+                assert_eq!(above, 0, "lookups above the bound majorant");
+            }
+        }
+        // The still ball seen by a camera that moves from x = 0.5 to -0.5 over the shutter: the
+        // same image (the sun and the sky are the same everywhere).
+        let panning = with_shutter(&blob(0.0, "", "kind = \"global\"", 7))
+            .replace("eye = [0.0, -4.0, 0.0]\ntarget = [0.0, 0.0, 0.0]", PANNING);
+        assert!(panning.contains("close"), "{panning}");
+        let (film, _) = render(&panning, 1024);
+        assert_within_noise(&film, &reference, &noise, "a moving camera");
+        // The still ball is not that image: the test can tell a blur from none.
+        let (still, _) = render(&blob(0.0, "", "kind = \"global\"", 7), 1024);
+        let a = agreement(&still, &reference, BLOCK);
+        assert!(
+            a.block_z2 > 10.0 * noise.block_z2,
+            "the still ball's block z^2 is only {} (noise {})",
+            a.block_z2,
+            noise.block_z2
+        );
+    }
 }
