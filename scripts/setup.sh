@@ -9,7 +9,8 @@
 #                              Blender's own renders (and its compositor reading our EXR
 #                              layers), pip's OpenEXR, pytest, numpy and usd-core (into
 #                              $NULLTRACK_PY_VENV: the Python module's tests, Pixar's USD
-#                              writing their stages, and a reader of our EXR layers)
+#                              writing their stages, a reader of our EXR layers, and a
+#                              validator of the scene format's JSON Schema)
 set -euo pipefail
 missing=()
 command -v c++ >/dev/null 2>&1 || missing+=(g++)
@@ -38,9 +39,9 @@ if $tests; then
         "$venv/bin/pip" install -q openjd-cli
     fi
     py=${NULLTRACK_PY_VENV:-/tmp/nulltrack-py-venv}
-    if ! "$py/bin/python" -c 'import OpenEXR, pytest, numpy, pxr' >/dev/null 2>&1; then
-        echo "setup: installing OpenEXR's Python reader, pytest, numpy and usd-core into $py" >&2
+    if ! "$py/bin/python" -c 'import OpenEXR, pytest, numpy, pxr, jsonschema' >/dev/null 2>&1; then
+        echo "setup: installing OpenEXR's Python reader, pytest, numpy, usd-core and jsonschema into $py" >&2
         python3 -m venv "$py"
-        "$py/bin/pip" install -q openexr pytest numpy usd-core
+        "$py/bin/pip" install -q openexr pytest numpy usd-core jsonschema
     fi
 fi

@@ -92,6 +92,21 @@ fn check(out: &Output, what: &str, names: &[&str]) -> bool {
     }
 }
 
+/// Whether a render ended well (`check`), and then that its image `exr` is finite; the image
+/// is removed.
+fn rendered_finite(out: &Output, exr: &std::path::Path, what: &str, names: &[&str]) -> bool {
+    if !check(out, what, names) {
+        return false;
+    }
+    let img = RgbImage::read_exr(exr).unwrap();
+    assert!(
+        img.rgb.iter().all(|c| c.is_finite()),
+        "{what}: non-finite pixels"
+    );
+    std::fs::remove_file(exr).unwrap();
+    true
+}
+
 /// Renders the shipped scene `name` with `cases` random `--set key=value` of `keys` and bad
 /// values: each a clean failure naming the key, or finite pixels; more than half refused.
 fn fuzz_scene_keys(name: &str, keys: &[&str], cases: usize, stream: u64) {
@@ -126,13 +141,7 @@ fn fuzz_scene_keys(name: &str, keys: &[&str], cases: usize, stream: u64) {
         let out = render_tiny(scene_path.to_str().unwrap(), &exr, &["--set", &set]);
         let what = format!("{name}, case {case}: --set {set}");
         let last = key.rsplit('.').next().unwrap();
-        if check(&out, &what, &[key, last, "fuzz.toml"]) {
-            let img = RgbImage::read_exr(&exr).unwrap();
-            assert!(
-                img.rgb.iter().all(|c| c.is_finite()),
-                "{what}: non-finite pixels"
-            );
-        } else {
+        if !rendered_finite(&out, &exr, &what, &[key, last, "fuzz.toml"]) {
             failed += 1;
         }
     }
@@ -217,13 +226,7 @@ fn mutated_velocity_grids_are_clear_errors_or_render_finite_images() {
         let p = path.to_str().unwrap();
         let exr = dir.path().join("out.exr");
         let what = format!("fire mutation {k} (kind {}), --motion-blur", k % 5);
-        if check(&render_tiny(p, &exr, &["--motion-blur"]), &what, &[p]) {
-            let img = RgbImage::read_exr(&exr).unwrap();
-            assert!(
-                img.rgb.iter().all(|c| c.is_finite()),
-                "{what}: non-finite pixels"
-            );
-            std::fs::remove_file(&exr).unwrap();
+        if rendered_finite(&render_tiny(p, &exr, &["--motion-blur"]), &exr, &what, &[p]) {
             rendered += 1;
         }
     }
@@ -722,14 +725,7 @@ mod slow {
                 let exr = dir.path().join("out.exr");
                 let what = format!("{} mutation {k} (kind {})", source.display(), k % 5);
                 check(&nulltrack_within(LIMIT, &["info", p]), &what, &[p]);
-                let out = render_tiny(p, &exr, &[]);
-                if check(&out, &what, &[p]) {
-                    let img = RgbImage::read_exr(&exr).unwrap();
-                    assert!(
-                        img.rgb.iter().all(|c| c.is_finite()),
-                        "{what}: non-finite pixels"
-                    );
-                    std::fs::remove_file(&exr).unwrap();
+                if rendered_finite(&render_tiny(p, &exr, &[]), &exr, &what, &[p]) {
                     rendered += 1;
                 }
                 cases += 1;
