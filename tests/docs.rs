@@ -1,6 +1,7 @@
 //! The documentation against the code: the generated scene reference and JSON Schema are what
-//! the spec types make, and every TOML block in the docs (README.md, docs/, and the code's own
-//! doc comments) is a scene or tables of one, with only real keys and values of their types.
+//! the spec types make, every TOML block in the docs (README.md, docs/, and the code's own doc
+//! comments) is a scene or tables of one, with only real keys and values of their types, every
+//! relative link reaches its file and anchor, and the layers `src/lib.rs` declares hold.
 
 use nulltrack::scene::{Scene, SceneFile, reference};
 use std::path::{Path, PathBuf};
@@ -126,6 +127,62 @@ fn no_module_imports_one_declared_after_it_in_lib_rs() {
         }
     }
     assert!(back.is_empty(), "imports that run back up: {back:?}");
+}
+
+/// A heading's anchor as GitHub makes it: lower case, punctuation dropped, spaces as dashes.
+fn slug(heading: &str) -> String {
+    heading
+        .to_lowercase()
+        .chars()
+        .filter(|c| c.is_alphanumeric() || *c == '-' || *c == '_' || *c == ' ')
+        .map(|c| if c == ' ' { '-' } else { c })
+        .collect()
+}
+
+#[test]
+fn every_relative_link_in_the_docs_reaches_its_file_and_anchor() {
+    let root = root();
+    let mut pages = vec![root.join("README.md")];
+    files(&root.join("docs"), "md", &mut pages);
+    let mut broken = Vec::new();
+    for page in &pages {
+        let text = std::fs::read_to_string(page).unwrap();
+        for (i, _) in text.match_indices("](") {
+            let target: String = text[i + 2..]
+                .chars()
+                .take_while(|c| *c != ')' && !c.is_whitespace())
+                .collect();
+            if target.contains("://") || target.starts_with("mailto:") {
+                continue;
+            }
+            let (path, anchor) = target.split_once('#').unwrap_or((&target, ""));
+            let file = match path {
+                "" => page.clone(),
+                p => page.parent().unwrap().join(p),
+            };
+            if !file.exists() {
+                broken.push(format!("{}: {target}", page.display()));
+                continue;
+            }
+            if anchor.is_empty() || file.extension().is_none_or(|e| e != "md") {
+                continue;
+            }
+            let linked = std::fs::read_to_string(&file).unwrap();
+            let found = linked.contains(&format!("<a id=\"{anchor}\">"))
+                || linked
+                    .lines()
+                    .filter_map(|l| {
+                        l.trim_start_matches('#')
+                            .strip_prefix(' ')
+                            .filter(|_| l.starts_with('#'))
+                    })
+                    .any(|h| slug(h) == anchor);
+            if !found {
+                broken.push(format!("{}: {target} (no such anchor)", page.display()));
+            }
+        }
+    }
+    assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
 }
 
 /// The TOML blocks of a markdown text (```toml fences), or of a Rust file's doc comments.
