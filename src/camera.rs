@@ -78,10 +78,11 @@ pub struct CloseSpec {
     pub target: [f32; 3],
 }
 
-/// Blender's default shutter: half a frame, centred on the frame.
-const BLENDER_SHUTTER: [f32; 2] = [-0.25, 0.25];
-const FPS: f32 = 24.0;
 defaults! {
+    /// Blender's default shutter: half a frame, centred on the frame (the field is `None`
+    /// where a scene does not write it, so that a written scene names only what it chose).
+    SHUTTER: Option<[f32; 2]> = Some([-0.25, 0.25]);
+    FPS: Option<f32> = Some(24.0);
     UP: [f32; 3] = [0.0, 1.0, 0.0];
     FOV: f32 = 40.0;
     pub RESOLUTION: [u32; 2] = [512, 512];
@@ -106,14 +107,14 @@ pub struct CameraSpec {
     /// Image width and height, in pixels.
     #[serde(default = "default::RESOLUTION")]
     pub resolution: [u32; 2],
-    /// Shutter open and close, in frames from the frame. Read only where something moves
-    /// (`[motion]`, `[camera.close]`). Default: Blender's, half a frame centred on the frame,
-    /// `[-0.25, 0.25]`.
+    /// Shutter open and close, in frames from the frame (Blender's by default: half a frame,
+    /// centred on the frame). Read only where something moves (`[motion]`, `[camera.close]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(default = "default::SHUTTER")]
     pub shutter: Option<[f32; 2]>,
     /// Frames per second, which turn the shutter's frames into seconds for velocities.
-    /// Default: 24.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(default = "default::FPS")]
     pub fps: Option<f32>,
     /// The camera at shutter close, where it moves (`[camera.close]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -123,11 +124,11 @@ pub struct CameraSpec {
 impl CameraSpec {
     /// The shutter: `shutter` and `fps`, or Blender's defaults.
     pub fn shutter(&self) -> Shutter {
-        let [open, close] = self.shutter.unwrap_or(BLENDER_SHUTTER);
+        let [open, close] = self.shutter.or(SHUTTER).expect("a default");
         Shutter {
             open,
             close,
-            fps: self.fps.unwrap_or(FPS),
+            fps: self.fps.or(FPS).expect("a default"),
         }
     }
 }

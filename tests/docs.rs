@@ -112,16 +112,24 @@ fn no_module_imports_one_declared_after_it_in_lib_rs() {
         let text = std::fs::read_to_string(&path).unwrap();
         for line in text.lines().filter(|l| !l.trim_start().starts_with("//")) {
             for (i, _) in line.match_indices("crate::") {
-                let name: String = line[i + 7..]
-                    .chars()
-                    .take_while(|c| c.is_alphanumeric() || *c == '_')
-                    .collect();
-                if order
-                    .iter()
-                    .position(|m| *m == name)
-                    .is_some_and(|l| l > level)
-                {
-                    back.push(format!("{} uses crate::{name}", rel.display()));
+                // `crate::a::...`, or each of `crate::{a::..., b}`.
+                let rest = &line[i + 7..];
+                let names: Vec<&str> = match rest.strip_prefix('{') {
+                    Some(group) => group.split([',', '}']).map(str::trim).collect(),
+                    None => vec![rest],
+                };
+                for name in names {
+                    let name: String = name
+                        .chars()
+                        .take_while(|c| c.is_alphanumeric() || *c == '_')
+                        .collect();
+                    if order
+                        .iter()
+                        .position(|m| *m == name)
+                        .is_some_and(|l| l > level)
+                    {
+                        back.push(format!("{} uses crate::{name}", rel.display()));
+                    }
                 }
             }
         }

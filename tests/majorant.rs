@@ -429,6 +429,44 @@ fn a_learned_grid_saves_and_loads_and_a_mismatched_one_is_refused() {
     );
 }
 
+/// A scene's `render.majorant.load` names a file relative to the scene file, as every path of
+/// a scene does (and as the scene's check of its inputs reads it), not to the working directory.
+#[test]
+fn a_scene_loads_its_majorant_grid_relative_to_the_scene_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = [GRID, "render.majorant.source=\"progressive\"", COLD];
+    let mut r = Renderer::new(&load("plume_vdb.toml", [24, 24], &sets)).unwrap();
+    progressive(&mut r, 2);
+    std::fs::create_dir(dir.path().join("grids")).unwrap();
+    r.majorant
+        .save(&dir.path().join("grids/pilot.maj"))
+        .unwrap();
+    // The shipped scene, moved into the temporary folder (its asset by its absolute path).
+    let asset = scene("assets/smoke_plume_res64_f60_full.vdb");
+    let text = std::fs::read_to_string(scene("plume_vdb.toml"))
+        .unwrap()
+        .replace(
+            "\"assets/smoke_plume_res64_f60_full.vdb\"",
+            &format!("{asset:?}"),
+        );
+    let sets: Vec<String> = sets
+        .iter()
+        .map(|s| s.to_string())
+        .chain([
+            "camera.resolution=[24, 24]".into(),
+            "render.majorant.load=\"grids/pilot.maj\"".into(),
+        ])
+        .collect();
+    let moved = Scene::parse(&text, &dir.path().join("moved.toml"), &sets)
+        .unwrap_or_else(|e| panic!("{e:#}"));
+    assert!(
+        !std::path::Path::new("grids/pilot.maj").exists(),
+        "the working directory holds it"
+    );
+    let warm = Renderer::new(&moved).unwrap_or_else(|e| panic!("{e:#}"));
+    assert_eq!(warm.majorant.grid.values, r.majorant.grid.values);
+}
+
 /// `bytes` (a VDB file of one grid with a `ScaleTranslateMap`) with the map's x scale negated:
 /// the map stores translation, scale, voxel size, inverse scale, inverse scale squared and
 /// inverse twice the scale, three doubles each; all but the square change sign.

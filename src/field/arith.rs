@@ -224,8 +224,9 @@ impl Node for Fold {
 }
 
 defaults! {
-    ONE: f32 = 1.0;
-    UNIT: [f32; 2] = [0.0, 1.0];
+    CLAMP_MAX: f32 = 1.0;
+    AFFINE_SCALE: f32 = 1.0;
+    REMAP_TO: [f32; 2] = [0.0, 1.0];
 }
 
 /// `kind = "clamp"`: `input` clamped to [`min`, `max`].
@@ -238,7 +239,7 @@ pub struct ClampSpec {
     #[serde(default)]
     pub min: f32,
     /// The largest value (at least `min`).
-    #[serde(default = "default::ONE")]
+    #[serde(default = "default::CLAMP_MAX")]
     pub max: f32,
 }
 
@@ -249,7 +250,7 @@ pub struct AffineSpec {
     /// The node it maps.
     pub input: String,
     /// The factor.
-    #[serde(default = "default::ONE")]
+    #[serde(default = "default::AFFINE_SCALE")]
     pub scale: f32,
     /// Added after the factor.
     #[serde(default)]
@@ -265,7 +266,7 @@ pub struct RemapSpec {
     /// The input's interval `[lo, hi]`.
     pub from: [f32; 2],
     /// The interval `[lo, hi]` it maps onto.
-    #[serde(default = "default::UNIT")]
+    #[serde(default = "default::REMAP_TO")]
     pub to: [f32; 2],
 }
 

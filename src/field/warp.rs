@@ -182,7 +182,8 @@ defaults! {
 pub struct WarpSpec {
     /// The node it displaces.
     pub input: String,
-    /// The largest displacement, in world units.
+    /// The displacement's scale, in world units: a point moves by `amplitude` times a vector of
+    /// fbm noises, each within ±(1 + gain + gain^2 + ...) over the octaves.
     #[serde(default = "default::AMPLITUDE")]
     pub amplitude: f32,
     /// The displacement noise's first frequency, in cycles per world unit.

@@ -113,7 +113,7 @@ fn blurred_cell(medium: &Medium, res: UVec3) -> Vec3 {
     cell + 2.0 * medium.motion.as_ref().map_or(Vec3::ZERO, |m| m.reach)
 }
 /// Majorant grids of more cells than this are refused before they are allocated.
-const MAX_CELLS: u64 = 1 << 26;
+pub(super) const MAX_CELLS: u64 = 1 << 26;
 /// The most lattice points a cell gathers at once (the bake source and the lattice reference).
 const MAX_POINTS_PER_CELL: usize = 1 << 18;
 /// The most lookups the statistics' lattice reference may take in all (about 3 s here).

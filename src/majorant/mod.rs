@@ -135,11 +135,7 @@ impl Majorant {
 /// A value that is not finite, negative, or so large that tracking would take about
 /// `majorant * length` steps across a cell of a grid of `res` cells over `bounds` past 1e7
 /// (a hang), with those steps.
-pub(super) fn absurd(
-    res: UVec3,
-    bounds: &Aabb,
-    mut values: impl Iterator<Item = f32>,
-) -> Option<(f32, f32)> {
+fn absurd(res: UVec3, bounds: &Aabb, mut values: impl Iterator<Item = f32>) -> Option<(f32, f32)> {
     let diagonal = (bounds.max - bounds.min).length() / res.as_vec3().length().max(1.0);
     values
         .find(|v| !v.is_finite() || *v < 0.0 || *v * diagonal > MAX_STEPS_PER_CELL)

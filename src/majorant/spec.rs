@@ -111,7 +111,7 @@ pub struct LearnSpec {
     #[serde(default)]
     pub grow: bool,
     /// Learning never exceeds the cell's bound.
-    #[serde(default = "default::YES")]
+    #[serde(default = "default::CAP")]
     pub cap: bool,
     /// A raised value within this factor of the cap goes to the cap, in (0, 1] (1: never).
     /// Default: 0.25 for a pure VDB medium, whose bound is tight; 1 otherwise, where a loose
@@ -128,7 +128,7 @@ pub struct FixedSpec {
     #[serde(default = "default::INITIAL")]
     pub initial: f32,
     /// No cell above its bound.
-    #[serde(default = "default::YES")]
+    #[serde(default = "default::CAP")]
     pub cap: bool,
 }
 
@@ -155,7 +155,7 @@ pub enum Reference {
     Auto,
     /// Per cell, the maximum of sigma_t at the finest axis-aligned VDB input's voxel lattice
     /// and the cell's faces: the supremum of a trilinear grid, a lower bound of it for a
-    /// graph. (Also read as `exact`, its former name.)
+    /// graph. (Its former name `exact` is still read; the schema flags it.)
     #[serde(alias = "exact")]
     Lattice,
     /// The interval bound per cell.
@@ -182,7 +182,7 @@ defaults! {
     EPS: f32 = 0.1;
     MARGIN: f32 = 0.2;
     LEARN_RATE: f32 = 0.25;
-    YES: bool = true;
+    CAP: bool = true;
 }
 
 impl Default for LearnSpec {
@@ -367,11 +367,6 @@ fn own_keys<T: Serialize + Default>(spec: &T) -> Result<toml::Table, toml::ser::
     Ok(t)
 }
 
-/// `resolution`'s doc: a grid's own key, parsed by hand with the tags.
-const RESOLUTION_DOC: &str = "Cells along the longest axis (cubic cells), or per axis `[x, y, z]`, \
-    at most 1024 an axis and 67M in all. Default: cells of 4 voxels of the finest VDB input, at \
-    most 64 along an axis; 64 along the longest axis without VDB inputs (`grid::default_resolution`).";
-
 impl JsonSchema for MajorantSpec {
     fn schema_name() -> std::borrow::Cow<'static, str> {
         "MajorantSpec".into()
@@ -381,8 +376,18 @@ impl JsonSchema for MajorantSpec {
     /// ones, as `from_table` reads them.
     fn json_schema(generator: &mut SchemaGenerator) -> Schema {
         let shared = Shared::json_schema(generator);
+        // `resolution` is a grid's own key, parsed by hand with the tags: its doc is here,
+        // from the constants of the rule.
+        use super::grid::{DEFAULT_CELLS, VOXELS_PER_CELL};
         let mut resolution = generator.subschema_for::<Option<ResolutionSpec>>();
-        resolution.insert("description".into(), RESOLUTION_DOC.into());
+        let doc = format!(
+            "Cells along the longest axis (cubic cells), or per axis `[x, y, z]`, at most \
+             {MAX_RESOLUTION} an axis and {} in all. Default: cells of {VOXELS_PER_CELL} voxels \
+             of the finest VDB input, at most {DEFAULT_CELLS} along an axis; {DEFAULT_CELLS} \
+             along the longest axis without VDB inputs (`grid::default_resolution`).",
+            super::build::MAX_CELLS
+        );
+        resolution.insert("description".into(), doc.into());
         let grid = json_schema!({ "properties": { "resolution": resolution } });
         let bound = json_schema!({
             "description": "`source = \"bound\"`: an interval bound of sigma_t per cell (interval \

@@ -59,8 +59,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 defaults! {
-    ONE: Input = Input::Value(1.0);
-    ZERO: Input = Input::Value(0.0);
+    BLACKBODY_INTENSITY: Input = Input::Value(1.0);
+    STRENGTH: Input = Input::Value(0.0);
     WHITE: [f32; 3] = [1.0; 3];
 }
 
@@ -76,13 +76,13 @@ pub struct EmissionSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temperature: Option<Input>,
     /// The blackbody's multiplier (Principled Volume's Blackbody Intensity).
-    #[serde(default = "default::ONE")]
+    #[serde(default = "default::BLACKBODY_INTENSITY")]
     pub blackbody_intensity: Input,
     /// The blackbody's colour filter, linear RGB.
     #[serde(default = "default::WHITE")]
     pub blackbody_tint: [f32; 3],
     /// Emission strength (Principled Volume's Emission Strength), times `color`.
-    #[serde(default = "default::ZERO")]
+    #[serde(default = "default::STRENGTH")]
     pub strength: Input,
     /// Emission colour, linear RGB.
     #[serde(default = "default::WHITE")]
@@ -144,9 +144,9 @@ impl EmissionSpec {
     pub fn flame() -> EmissionSpec {
         EmissionSpec {
             temperature: None,
-            blackbody_intensity: ONE,
+            blackbody_intensity: BLACKBODY_INTENSITY,
             blackbody_tint: WHITE,
-            strength: ZERO,
+            strength: STRENGTH,
             color: [4.0, 1.6, 0.4],
             look: Look::Interpolated,
             sampling: Sampling::Tracking,
@@ -201,8 +201,8 @@ impl EmissionSpec {
         }
         non_negative("emission.blackbody_tint", self.blackbody_tint)?;
         non_negative("emission.color", self.color)?;
-        let blackbody = self.temperature.is_some() && self.blackbody_intensity != ZERO;
-        let flat = self.strength != ZERO && self.color.iter().any(|c| *c > 0.0);
+        let blackbody = self.temperature.is_some() && self.blackbody_intensity != Input::Value(0.0);
+        let flat = self.strength != Input::Value(0.0) && self.color.iter().any(|c| *c > 0.0);
         if !blackbody && !flat {
             bail!(
                 "scene key 'emission': nothing emits: give a temperature (blackbody) or a strength \

@@ -141,7 +141,10 @@ impl Renderer {
         let camera = Camera::new(&f.camera)?;
         let in_scene = || format!("scene {}", scene.path.display());
         let medium = scene.medium()?;
-        let majorant = Majorant::new(&f.render.majorant, &medium).with_context(in_scene)?;
+        // A grid to start from is named relative to the scene file, as its other paths are.
+        let mut spec = f.render.majorant.clone();
+        spec.load = spec.load.map(|p| scene.base.join(p));
+        let majorant = Majorant::new(&spec, &medium).with_context(in_scene)?;
         let r = &f.render;
         let volume_light = match &medium.emission {
             Some(e) if e.sampling == Sampling::Light => {

@@ -372,8 +372,8 @@ impl Page {
     }
 }
 
-/// Writes what `write` would into a string per file, for `nulltrack schema --check`: the
-/// files in `dir` that differ from it.
+/// The files in `dir` that differ from what `write` would write there (`nulltrack schema
+/// --check`, and the test of the committed copies).
 pub fn stale(dir: &Path) -> Vec<String> {
     outputs()
         .into_iter()
