@@ -21,7 +21,7 @@ pub struct LookupStats {
 
 pub struct Along<'r, 'a> {
     majorant: &'a Majorant,
-    sampler: &'r mut MediumEval<'a>,
+    eval: &'r mut MediumEval<'a>,
     stats: &'r mut LookupStats,
     /// sigma_t is clamped to the segment's majorant (the clamped estimator).
     clamp: bool,
@@ -35,7 +35,7 @@ impl Majorant {
     #[inline]
     pub fn along<'r, 'a>(
         &'a self,
-        sampler: &'r mut MediumEval<'a>,
+        eval: &'r mut MediumEval<'a>,
         stats: &'r mut LookupStats,
         clamp: bool,
         o: Vec3,
@@ -43,7 +43,7 @@ impl Majorant {
     ) -> Along<'r, 'a> {
         Along {
             majorant: self,
-            sampler,
+            eval,
             stats,
             clamp,
             o,
@@ -56,7 +56,7 @@ impl Along<'_, '_> {
     #[inline]
     fn lookup(&mut self, t: f32, seg: &Segment) -> f32 {
         self.stats.lookups += 1;
-        let sigma = self.sampler.sigma_t(self.o + t * self.d);
+        let sigma = self.eval.sigma_t(self.o + t * self.d);
         self.stats.above += (sigma > seg.maj) as u64;
         if let Some(l) = &self.majorant.learner {
             l.record(seg.cell, sigma);
@@ -78,12 +78,12 @@ impl Extinction for Along<'_, '_> {
 
     #[inline]
     fn emits(&self) -> bool {
-        self.sampler.emits()
+        self.eval.emits()
     }
 
     #[inline]
     fn emitted(&mut self, t: f32, sigma: f32, _: &Segment) -> Vec3 {
-        self.sampler.emitted(self.o + t * self.d, sigma)
+        self.eval.emitted(self.o + t * self.d, sigma)
     }
 
     #[inline]

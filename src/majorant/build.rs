@@ -53,10 +53,10 @@ fn bake_grid(medium: &Medium, res: UVec3, h: f32) -> CellGrid {
         medium.bounds,
         res,
         || medium.eval(),
-        |sampler, _, b| {
+        |eval, _, b| {
             let b = medium.blurred(&b);
             let lo = (b.min / h).floor().as_ivec3() - 1;
-            let values = sampler.lattice(lo, (b.max / h).ceil().as_ivec3() + 1, h);
+            let values = eval.lattice(lo, (b.max / h).ceil().as_ivec3() + 1, h);
             values.into_iter().fold(0.0f32, f32::max)
         },
     )
@@ -96,11 +96,11 @@ fn lattice_grid(medium: &Medium, res: UVec3) -> Result<CellGrid> {
         medium.bounds,
         res,
         || medium.eval(),
-        |sampler, _, b| {
+        |eval, _, b| {
             lattice
                 .points(&medium.blurred(&b))
                 .into_iter()
-                .map(|p| sampler.sigma_t(p))
+                .map(|p| eval.sigma_t(p))
                 .fold(0.0f32, f32::max)
         },
     ))
@@ -226,7 +226,7 @@ fn start(
                 medium.bounds,
                 res,
                 || medium.eval(),
-                |sampler, cell, b| {
+                |eval, cell, b| {
                     if cap[cell as usize] == 0.0 {
                         return 0.0;
                     }
@@ -242,9 +242,9 @@ fn start(
                         .into_iter()
                         .map(|p| {
                             if let Some(m) = &medium.motion {
-                                sampler.set_time(m.shutter.time(rng.next_f32()));
+                                eval.set_time(m.shutter.time(rng.next_f32()));
                             }
-                            sampler.sigma_t(p)
+                            eval.sigma_t(p)
                         })
                         .fold(0.0f32, f32::max)
                 },

@@ -61,9 +61,9 @@ impl std::ops::AddAssign for PathStats {
     }
 }
 
-/// One thread's state: its density sampler and counters.
+/// One thread's state: its medium lookups and counters.
 pub struct PathContext<'a> {
-    sampler: MediumEval<'a>,
+    eval: MediumEval<'a>,
     lookups: LookupStats,
     pub stats: PathStats,
 }
@@ -71,15 +71,15 @@ pub struct PathContext<'a> {
 impl PathContext<'_> {
     /// The paths from now on are at time `t` of the shutter (frames from the frame).
     pub fn set_time(&mut self, t: f32) {
-        self.sampler.set_time(t);
+        self.eval.set_time(t);
     }
 
-    /// Counters so far, with the lookups' and the sampler's.
+    /// Counters so far, with the lookups' and the medium's.
     pub fn take_stats(&mut self) -> PathStats {
         let mut s = std::mem::take(&mut self.stats);
         let l = std::mem::take(&mut self.lookups);
         (s.lookups, s.learning, s.above) = (l.lookups, l.learning, l.above);
-        s.bad_values = std::mem::take(&mut self.sampler.bad_values);
+        s.bad_values = std::mem::take(&mut self.eval.bad_values);
         s
     }
 }
@@ -131,10 +131,10 @@ impl<'a> Integrator<'a> {
     }
 
     pub fn context(&self) -> PathContext<'a> {
-        let mut sampler = self.medium.eval();
-        sampler.set_one_tap(self.one_tap);
+        let mut eval = self.medium.eval();
+        eval.set_one_tap(self.one_tap);
         PathContext {
-            sampler,
+            eval,
             lookups: LookupStats::default(),
             stats: PathStats::default(),
         }
@@ -158,7 +158,7 @@ impl<'a> Integrator<'a> {
         }
         let mut along = self
             .majorant
-            .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
+            .along(&mut ctx.eval, &mut ctx.lookups, self.clamp(), o, d);
         self.transmittance.estimate(
             self.majorant.segments(o, d, t0, t1),
             rng,
@@ -216,7 +216,7 @@ impl<'a> Integrator<'a> {
         let seg = self.majorant.at(q);
         let mut at_q = self
             .majorant
-            .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), q, wi);
+            .along(&mut ctx.eval, &mut ctx.lookups, self.clamp(), q, wi);
         let sigma = at_q.sigma(0.0, &seg);
         let le = at_q.emitted(0.0, sigma, &seg);
         if le == Vec3::ZERO {
@@ -266,7 +266,7 @@ impl<'a> Integrator<'a> {
             };
             let mut along =
                 self.majorant
-                    .along(&mut ctx.sampler, &mut ctx.lookups, self.clamp(), o, d);
+                    .along(&mut ctx.eval, &mut ctx.lookups, self.clamp(), o, d);
             let segments = self.majorant.segments(o, d, t0, t1);
             let chroma = self.medium.chroma;
             let flight = match (self.volume_light, against_light) {
@@ -308,7 +308,7 @@ impl<'a> Integrator<'a> {
             }
             // A real collision scatters a share albedo of each channel.
             let p = o + t * d;
-            let albedo = ctx.sampler.albedo(p);
+            let albedo = ctx.eval.albedo(p);
             if depth == 0 {
                 (s.alpha, s.first) = (1.0, Some((albedo, t)));
             }
