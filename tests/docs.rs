@@ -10,6 +10,13 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// README.md and every page under docs/.
+fn doc_pages() -> Vec<PathBuf> {
+    let mut pages = vec![root().join("README.md")];
+    files(&root().join("docs"), "md", &mut pages);
+    pages
+}
+
 #[test]
 fn the_committed_reference_and_schema_are_what_the_spec_types_make() {
     let docs = root().join("docs");
@@ -149,9 +156,7 @@ fn slug(heading: &str) -> String {
 
 #[test]
 fn every_relative_link_in_the_docs_reaches_its_file_and_anchor() {
-    let root = root();
-    let mut pages = vec![root.join("README.md")];
-    files(&root.join("docs"), "md", &mut pages);
+    let pages = doc_pages();
     let mut broken = Vec::new();
     for page in &pages {
         let text = std::fs::read_to_string(page).unwrap();
@@ -249,8 +254,7 @@ fn overlay(base: &mut toml::Table, over: toml::Table) {
 #[test]
 fn every_toml_block_in_the_docs_is_a_scene_or_tables_of_one() {
     let root = root();
-    let mut sources = vec![root.join("README.md")];
-    files(&root.join("docs"), "md", &mut sources);
+    let sources = doc_pages();
     let mut rust = Vec::new();
     files(&root.join("src"), "rs", &mut rust);
     let base: toml::Table = r#"

@@ -701,6 +701,45 @@ fn mutated_usd_stages_are_clear_errors_or_render_finite_images() {
     assert_eq!(outcomes.ok + outcomes.refused, 120);
 }
 
+/// The outputs of `schema` and of `bench --report` named where they cannot go (a file where a
+/// folder should be, a folder where a file should be) are clear errors naming the path, and
+/// leave no temporary file; `schema --check` on a folder without the reference fails naming it.
+#[test]
+fn unwritable_reference_and_report_paths_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, "").unwrap();
+    let (file_s, dir_s) = (file.to_str().unwrap(), dir.path().to_str().unwrap());
+    let under_file = format!("{file_s}/report.md");
+    let cases: [(&[&str], &str); 4] = [
+        (&["schema", "-o", file_s], file_s),
+        (&["schema", "--check", "-o", dir_s], "reference.md"),
+        (
+            &[
+                "bench",
+                "lookups",
+                "--lookups",
+                "1000",
+                "--report",
+                &under_file,
+            ],
+            file_s,
+        ),
+        (
+            &["bench", "lookups", "--lookups", "1000", "--report", dir_s],
+            dir_s,
+        ),
+    ];
+    for (args, name) in cases {
+        let out = nulltrack_within(LIMIT, args);
+        assert!(
+            !check(&out, &format!("{args:?}"), &[name]),
+            "{args:?} succeeded"
+        );
+    }
+    assert_no_temp_files(dir.path());
+}
+
 /// Tests that take half a minute or more alone on a 2-core machine: the full suite runs them,
 /// the quick tier (`scripts/test-quick.sh`) skips every `slow::` test.
 mod slow {

@@ -106,7 +106,8 @@ pub fn write(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     for (name, text) in outputs() {
         let path = dir.join(name);
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        crate::files::atomic::write_atomic(&path, |tmp| Ok(std::fs::write(tmp, &text)?))
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
